@@ -1,0 +1,34 @@
+# The two commands of the README. Each sets itself up on a fresh Debian machine.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libosmesa6
+STAMP := $(VENV)/.installed
+
+.PHONY: serve test setup system-deps lint clean
+
+system-deps:
+	@bash scripts/system-deps $(GL_PACKAGES)
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+
+setup: system-deps $(STAMP)
+
+serve: setup
+	$(BIN)/facet serve --host 127.0.0.1 --port $${PORT:-8000}
+
+test: setup
+	$(BIN)/ruff check app tests scripts
+	$(BIN)/mypy app
+	$(BIN)/python -m pytest -q
+
+lint: setup
+	$(BIN)/ruff check app tests scripts
+	$(BIN)/mypy app
+
+clean:
+	rm -rf $(VENV) build dist *.egg-info

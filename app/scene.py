@@ -1,0 +1,201 @@
+"""The request contract: inert, validated scene data (pydantic, extra="forbid").
+
+Conventions
+- Colours are linear RGB triples. Reflectances and surface colours lie in [0, 1]; light colours
+  (intensities) are >= 0 and may exceed 1.
+- Coordinates are right-handed, +Y up. With ``coordinates="normalized"`` (the default) positions
+  are given in the *normalised object space*: the mesh recentred on its bounding-sphere centre and
+  scaled to radius 1. With ``coordinates="mesh"`` they are in the mesh file's own units, and point
+  light distances for attenuation are measured in those units too.
+- Angles are degrees.
+- A directional light's ``direction`` points from the surface *towards* the light (the lecture's L).
+
+The same models back the CLI, the HTTP API and the batch tool; ``facet schema`` prints them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+MAX_LIGHTS = 1024
+MAX_SIDE = 8192
+MAX_PIXELS = 4096 * 4096
+MAX_SAMPLES = 8
+MAX_EXPONENT = 1e9
+
+Unit = Annotated[float, Field(ge=0.0, le=1.0)]
+NonNegative = Annotated[float, Field(ge=0.0, le=1e30)]
+Coordinate = Annotated[float, Field(ge=-1e15, le=1e15)]
+Color = tuple[Unit, Unit, Unit]
+Intensity = tuple[NonNegative, NonNegative, NonNegative]
+Vec3 = tuple[Coordinate, Coordinate, Coordinate]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+def _nonzero(v: Vec3, what: str) -> Vec3:
+    if sum(c * c for c in v) <= 0.0:
+        raise ValueError(f"{what} must be a non-zero vector")
+    return v
+
+
+class Material(_Model):
+    """Reflection coefficients of the surface (lecture: Ka, Kd, Ks, m, Od, Os)."""
+
+    ka: Unit = Field(0.15, description="ambient reflection coefficient Ka")
+    kd: Unit = Field(0.7, description="diffuse reflection coefficient Kd")
+    ks: Unit = Field(0.3, description="specular reflection coefficient Ks")
+    m: float = Field(
+        11.0, ge=0.0, le=MAX_EXPONENT, description="specular exponent m (fractional allowed, 0 = cos^0 = 1)"
+    )
+    diffuse_color: Color = Field((0.8, 0.8, 0.8), description="object diffuse colour Od")
+    specular_color: Color = Field((1.0, 1.0, 1.0), description="object specular colour Os")
+
+
+class DirectionalLight(_Model):
+    """A light at infinity: constant L, no attenuation."""
+
+    type: Literal["directional"] = "directional"
+    direction: Vec3 = Field((-0.4, 0.6, 0.7), description="vector from the surface towards the light")
+    color: Intensity = Field((1.0, 1.0, 1.0), description="light intensity Ip per channel")
+
+    @model_validator(mode="after")
+    def _check(self) -> DirectionalLight:
+        _nonzero(self.direction, "direction")
+        return self
+
+
+class PointLight(_Model):
+    """A light at a finite position, attenuated by f_att = min(1, 1/(c1 + c2 d + c3 d^2))."""
+
+    type: Literal["point"] = "point"
+    position: Vec3 = Field((2.0, 2.0, 2.0))
+    color: Intensity = Field((1.0, 1.0, 1.0), description="light intensity Ip per channel")
+    attenuation: Intensity = Field((1.0, 0.0, 0.0), description="(c1, c2, c3); not all zero")
+
+    @model_validator(mode="after")
+    def _check(self) -> PointLight:
+        if max(self.attenuation) <= 0.0:
+            raise ValueError("attenuation: c1, c2 and c3 must not all be zero")
+        return self
+
+
+Light = Annotated[DirectionalLight | PointLight, Field(discriminator="type")]
+
+
+class Camera(_Model):
+    """Where the viewer is. By default it orbits the bounding sphere and frames it."""
+
+    azimuth: float = Field(30.0, ge=-3600, le=3600, description="degrees about +Y; 0 looks from +Z")
+    elevation: float = Field(20.0, ge=-90, le=90, description="degrees above the XZ plane")
+    fov: float = Field(35.0, gt=0.0, lt=179.0, description="vertical field of view, degrees")
+    projection: Literal["perspective", "orthographic"] = "perspective"
+    zoom: float = Field(1.0, gt=1e-6, le=1e9, description="> 1 zooms in on the target")
+    eye: Vec3 | None = Field(None, description="explicit eye position; overrides azimuth/elevation")
+    target: Vec3 | None = Field(None, description="look-at point (default: the bounding-sphere centre)")
+    up: Vec3 = (0.0, 1.0, 0.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> Camera:
+        _nonzero(self.up, "up")
+        if self.eye is not None:
+            target = self.target or (0.0, 0.0, 0.0)
+            d = [e - t for e, t in zip(self.eye, target, strict=True)]
+            _nonzero((d[0], d[1], d[2]), "eye - target")
+            norm = sum(c * c for c in d) ** 0.5
+            cross = (
+                d[1] * self.up[2] - d[2] * self.up[1],
+                d[2] * self.up[0] - d[0] * self.up[2],
+                d[0] * self.up[1] - d[1] * self.up[0],
+            )
+            up_norm = sum(c * c for c in self.up) ** 0.5
+            if sum(c * c for c in cross) ** 0.5 <= 1e-9 * norm * up_norm:
+                raise ValueError("up must not be parallel to the viewing direction")
+        return self
+
+
+class Output(_Model):
+    """The image: size, background, anti-aliasing and the tone mapping of intensities > 1."""
+
+    width: int = Field(256, ge=1, le=MAX_SIDE)
+    height: int = Field(256, ge=1, le=MAX_SIDE)
+    background: Color = (0.0, 0.0, 0.0)
+    transparent: bool = Field(False, description="write an alpha channel; the background is transparent")
+    samples: int = Field(4, ge=1, le=MAX_SAMPLES, description="MSAA samples per pixel")
+    tone: Literal["clamp", "normalize", "log"] = "clamp"
+    log_k: float = Field(9.0, gt=0.0, le=1e6, description="k of log(1 + k I) / log(1 + k)")
+    bits: Literal[8, 16] = 8
+    srgb: bool = Field(False, description="encode the output with the sRGB transfer curve")
+
+    @model_validator(mode="after")
+    def _check(self) -> Output:
+        if self.width * self.height > MAX_PIXELS:
+            raise ValueError(f"width*height must be at most {MAX_PIXELS} pixels")
+        return self
+
+
+class DepthCue(_Model):
+    """Atmospheric attenuation I' = s I + (1 - s) I_dc, s linear in depth between front and back.
+
+    front/back are positions in the depth range of the bounding sphere (0 = its nearest point,
+    1 = its farthest); s is s_front in front of ``front``, s_back behind ``back``.
+    """
+
+    color: Intensity = Field((0.0, 0.0, 0.0), description="I_dc, the colour far objects fade to")
+    s_front: Unit = 1.0
+    s_back: Unit = 0.2
+    front: float = Field(0.0, ge=-1e3, le=1e3)
+    back: float = Field(1.0, ge=-1e3, le=1e3)
+
+    @model_validator(mode="after")
+    def _check(self) -> DepthCue:
+        if self.back <= self.front:
+            raise ValueError("back must be greater than front")
+        return self
+
+
+class Normals(_Model):
+    """How vertex normals are obtained (Gouraud and Phong shading use them)."""
+
+    weighting: Literal["mean", "area", "angle"] = Field(
+        "mean", description="mean: the lecture's plain average of adjacent face normals"
+    )
+    crease_angle: float | None = Field(
+        None, gt=0.0, le=180.0, description="degrees; faces meeting at a sharper angle keep a hard edge"
+    )
+    recompute: bool = Field(False, description="ignore normals stored in the file")
+
+
+class Scene(_Model):
+    """Everything about a render except the mesh itself."""
+
+    material: Material = Material()
+    ambient: Intensity = Field((1.0, 1.0, 1.0), description="ambient light Ia")
+    lights: list[Light] = Field(default_factory=lambda: [DirectionalLight()], max_length=MAX_LIGHTS)
+    camera: Camera = Camera()
+    output: Output = Output()
+    shading: Literal["flat", "gouraud", "phong", "auto"] = "phong"
+    error_budget: float = Field(1.0, gt=0.0, le=255.0, description="auto: allowed RMSE in 8-bit levels")
+    specular_model: Literal["phong", "blinn"] = "phong"
+    viewer: Literal["local", "infinite"] = "local"
+    depth_cue: DepthCue | None = None
+    normals: Normals = Normals()
+    coordinates: Literal["normalized", "mesh"] = "normalized"
+
+    def canonical_json(self) -> str:
+        """Sorted, compact JSON of every field (defaults included): equal scenes, equal text."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def digest(self) -> str:
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+
+
+def parse_scene(text: str | bytes) -> Scene:
+    """Validate a JSON scene; raises pydantic.ValidationError naming the field at fault."""
+    return Scene.model_validate_json(text)
