@@ -1,0 +1,166 @@
+"""Creating the headless OpenGL context: EGL first, OSMesa as the fallback.
+
+``FACET_GL_BACKEND=egl|osmesa`` forces one backend. Libraries are named by soname
+(``libEGL.so.1``, ``libGL.so.1``, ``libOSMesa.so.8``) because the unversioned links exist only
+where -dev packages are installed. Every context needs OpenGL 4.3 core (storage buffers).
+A context belongs to the thread that created it; Facet gives each render worker its own.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import moderngl
+
+GL_REQUIRE = 430
+EGL_LIBRARY = os.environ.get("FACET_LIBEGL", "libEGL.so.1")
+GL_LIBRARY = os.environ.get("FACET_LIBGL", "libGL.so.1")
+OSMESA_LIBRARY = os.environ.get("FACET_LIBOSMESA", "libOSMesa.so.8")
+BACKENDS = ("egl", "osmesa")
+
+# OSMesa constants (GL/osmesa.h)
+_OSMESA_FORMAT = 0x22
+_OSMESA_DEPTH_BITS = 0x30
+_OSMESA_STENCIL_BITS = 0x31
+_OSMESA_ACCUM_BITS = 0x32
+_OSMESA_PROFILE = 0x33
+_OSMESA_CORE_PROFILE = 0x34
+_OSMESA_CONTEXT_MAJOR_VERSION = 0x36
+_OSMESA_CONTEXT_MINOR_VERSION = 0x37
+_GL_RGBA = 0x1908
+_GL_UNSIGNED_BYTE = 0x1401
+
+
+class GLUnavailable(RuntimeError):
+    """No headless OpenGL context could be created; the message names what is missing."""
+
+
+@dataclass
+class GLContext:
+    """A moderngl context plus what made it. Keep ``keepalive`` referenced for OSMesa."""
+
+    ctx: moderngl.Context
+    backend: str
+    keepalive: Any = None
+
+    def info(self) -> dict[str, Any]:
+        """Backend, renderer, version and the limits Facet depends on."""
+        info = self.ctx.info
+        return {
+            "backend": self.backend,
+            "vendor": info.get("GL_VENDOR"),
+            "renderer": info.get("GL_RENDERER"),
+            "version": info.get("GL_VERSION"),
+            "max_samples": self.ctx.max_samples,
+            "max_texture_size": info.get("GL_MAX_TEXTURE_SIZE"),
+            "max_renderbuffer_size": info.get("GL_MAX_RENDERBUFFER_SIZE"),
+            "max_viewport_dims": info.get("GL_MAX_VIEWPORT_DIMS"),
+            "max_shader_storage_block_size": info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE"),
+        }
+
+
+def _egl() -> GLContext:
+    try:
+        ctypes.CDLL(EGL_LIBRARY)
+    except OSError as exc:
+        raise GLUnavailable(f"EGL: cannot load {EGL_LIBRARY} (apt-get install libegl1 libegl-mesa0)") from exc
+    kwargs: dict[str, Any] = {"backend": "egl", "libegl": EGL_LIBRARY, "libgl": GL_LIBRARY}
+    if "FACET_EGL_DEVICE" in os.environ:
+        kwargs["device_index"] = int(os.environ["FACET_EGL_DEVICE"])
+    try:
+        ctx = moderngl.create_standalone_context(require=GL_REQUIRE, **kwargs)
+    except Exception as exc:  # glcontext raises plain Exception
+        raise GLUnavailable(f"EGL: no OpenGL {GL_REQUIRE // 100}.{GL_REQUIRE % 100 // 10} context ({exc})") from exc
+    return GLContext(ctx, "egl")
+
+
+class _OSMesaLoader:
+    """The loader moderngl.init_context asks for GL entry points."""
+
+    def __init__(self, lib: ctypes.CDLL):
+        self._get = lib.OSMesaGetProcAddress
+        self._get.restype = ctypes.c_void_p
+        self._get.argtypes = [ctypes.c_char_p]
+
+    def load_opengl_function(self, name: str) -> int:
+        return self._get(name.encode()) or 0
+
+    def release(self) -> None:  # moderngl calls this when the context is released
+        pass
+
+
+@dataclass
+class _OSMesaHandle:
+    lib: ctypes.CDLL
+    context: int
+    buffer: Any
+
+    def __del__(self) -> None:
+        try:
+            self.lib.OSMesaDestroyContext(ctypes.c_void_p(self.context))
+        except Exception:
+            pass
+
+
+def _osmesa() -> GLContext:
+    try:
+        lib = ctypes.CDLL(OSMESA_LIBRARY)
+    except OSError as exc:
+        raise GLUnavailable(f"OSMesa: cannot load {OSMESA_LIBRARY} (apt-get install libosmesa6)") from exc
+    lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
+    lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
+    lib.OSMesaMakeCurrent.restype = ctypes.c_ubyte
+    lib.OSMesaMakeCurrent.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_int]
+    lib.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
+    attribs = [
+        _OSMESA_FORMAT, _GL_RGBA,
+        _OSMESA_DEPTH_BITS, 24,
+        _OSMESA_STENCIL_BITS, 0,
+        _OSMESA_ACCUM_BITS, 0,
+        _OSMESA_PROFILE, _OSMESA_CORE_PROFILE,
+        _OSMESA_CONTEXT_MAJOR_VERSION, GL_REQUIRE // 100,
+        _OSMESA_CONTEXT_MINOR_VERSION, GL_REQUIRE % 100 // 10,
+        0,
+    ]  # fmt: skip
+    handle = lib.OSMesaCreateContextAttribs((ctypes.c_int * len(attribs))(*attribs), None)
+    if not handle:
+        raise GLUnavailable(f"OSMesa: OSMesaCreateContextAttribs failed for OpenGL {GL_REQUIRE} core")
+    buffer = (ctypes.c_ubyte * (4 * 4 * 4))()  # rendering goes to framebuffer objects
+    if not lib.OSMesaMakeCurrent(handle, buffer, _GL_UNSIGNED_BYTE, 4, 4):
+        lib.OSMesaDestroyContext(handle)
+        raise GLUnavailable("OSMesa: OSMesaMakeCurrent failed")
+    keep = _OSMesaHandle(lib, handle, buffer)
+    try:
+        moderngl.init_context(_OSMesaLoader(lib))
+        ctx = moderngl.get_context()
+    except Exception as exc:
+        raise GLUnavailable(f"OSMesa: moderngl could not use the context ({exc})") from exc
+    # moderngl keeps a process-wide default context; Facet owns this one explicitly.
+    import moderngl as _mgl
+
+    _mgl._store.default_context = None  # type: ignore[attr-defined]
+    if ctx.version_code < GL_REQUIRE:
+        raise GLUnavailable(f"OSMesa: OpenGL {ctx.version_code} < {GL_REQUIRE}")
+    return GLContext(ctx, "osmesa", keep)
+
+
+_FACTORIES = {"egl": _egl, "osmesa": _osmesa}
+
+
+def create_context(backend: str | None = None) -> GLContext:
+    """A new headless context: ``backend`` or $FACET_GL_BACKEND, else EGL then OSMesa."""
+    wanted = backend or os.environ.get("FACET_GL_BACKEND") or None
+    if wanted is not None:
+        if wanted not in _FACTORIES:
+            raise GLUnavailable(f"FACET_GL_BACKEND must be one of {', '.join(BACKENDS)}, not {wanted!r}")
+        return _FACTORIES[wanted]()
+    errors = []
+    for name in BACKENDS:
+        try:
+            return _FACTORIES[name]()
+        except GLUnavailable as exc:
+            errors.append(str(exc))
+    raise GLUnavailable("no headless OpenGL: " + "; ".join(errors))

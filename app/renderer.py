@@ -1,0 +1,219 @@
+"""The only code that touches GL objects: upload, draw, resolve, read back.
+
+A Renderer owns one headless context (create it on the thread that uses it) and keeps warm what
+is expensive: compiled programs (by variant key), render targets (by size and samples) and mesh
+buffers (an LRU bounded by bytes, keyed by mesh content hash and normal options).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from .camera import make_view
+from .geometry import Geometry, geometry_for
+from .gl import GLContext, create_context
+from .lighting import Lighting, resolve_lighting
+from .meshes import Mesh
+from .scene import Scene
+from .shaders import ProgramCache, Shading, VariantKey, variant_for
+
+DEFAULT_MESH_CACHE_BYTES = 512 * 1024 * 1024
+
+
+@dataclass
+class Frame:
+    """A rendered float image before tone mapping. Arrays are top row first."""
+
+    rgb: np.ndarray  # (H, W, 3) float32 straight linear intensities (0 where uncovered)
+    alpha: np.ndarray  # (H, W) float32 coverage
+    shading: Shading
+    variant: VariantKey
+    samples: int  # MSAA samples actually used
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+
+
+@dataclass
+class _GpuMesh:
+    vbo: Any
+    ibo: Any
+    vertex_count: int
+    nbytes: int
+    layout: tuple[str, ...]
+    vaos: dict[VariantKey, Any] = field(default_factory=dict)
+
+    def release(self) -> None:
+        for vao in self.vaos.values():
+            vao.release()
+        self.vbo.release()
+        if self.ibo is not None:
+            self.ibo.release()
+
+
+class Renderer:
+    def __init__(self, backend: str | None = None, mesh_cache_bytes: int = DEFAULT_MESH_CACHE_BYTES):
+        self.gl: GLContext = create_context(backend)
+        self.ctx = self.gl.ctx
+        self.programs = ProgramCache(self.ctx)
+        self.mesh_cache_bytes = mesh_cache_bytes
+        self._meshes: OrderedDict[tuple, _GpuMesh] = OrderedDict()
+        self._targets: dict[tuple[int, int, int], tuple[Any, Any | None]] = {}
+        self._light_buffer = self.ctx.buffer(reserve=48)
+        self.mesh_cache_hits = 0
+        self.mesh_cache_misses = 0
+
+    # -- caches -------------------------------------------------------------------------------
+    def _gpu_mesh(self, mesh: Mesh, shading: Shading, scene: Scene) -> _GpuMesh:
+        key = (mesh.content_hash, "flat") if shading == "flat" else (mesh.content_hash, scene.normals)
+        cached = self._meshes.get(key)
+        if cached is not None:
+            self._meshes.move_to_end(key)
+            self.mesh_cache_hits += 1
+            return cached
+        self.mesh_cache_misses += 1
+        geometry = geometry_for(mesh, shading, scene.normals)
+        gpu = self._upload(geometry)
+        self._meshes[key] = gpu
+        total = sum(m.nbytes for m in self._meshes.values())
+        while total > self.mesh_cache_bytes and len(self._meshes) > 1:
+            _, old = self._meshes.popitem(last=False)
+            total -= old.nbytes
+            old.release()
+        return gpu
+
+    def _upload(self, geometry: Geometry) -> _GpuMesh:
+        vbo = self.ctx.buffer(np.ascontiguousarray(geometry.attributes, dtype=np.float32).tobytes())
+        ibo = None
+        if geometry.indices is not None:
+            ibo = self.ctx.buffer(np.ascontiguousarray(geometry.indices, dtype=np.uint32).tobytes())
+            count = geometry.indices.size
+        else:
+            count = geometry.attributes.shape[0]
+        return _GpuMesh(vbo, ibo, count, geometry.nbytes, geometry.layout)
+
+    def _vao(self, gpu: _GpuMesh, key: VariantKey, program: Any) -> Any:
+        vao = gpu.vaos.get(key)
+        if vao is None:
+            fmt = " ".join(["3f"] * len(gpu.layout))
+            vao = self.ctx.vertex_array(
+                program, [(gpu.vbo, fmt, *gpu.layout)], index_buffer=gpu.ibo, index_element_size=4
+            )
+            gpu.vaos[key] = vao
+        return vao
+
+    def _target(self, width: int, height: int, samples: int) -> tuple[Any, Any | None]:
+        key = (width, height, samples)
+        target = self._targets.get(key)
+        if target is None:
+            if len(self._targets) >= 8:
+                for fbo_pair in self._targets.values():
+                    for fbo in fbo_pair:
+                        if fbo is not None:
+                            for attachment in (*fbo.color_attachments, fbo.depth_attachment):
+                                attachment.release()
+                            fbo.release()
+                self._targets.clear()
+            color = self.ctx.renderbuffer((width, height), 4, samples=samples, dtype="f4")
+            depth = self.ctx.depth_renderbuffer((width, height), samples=samples)
+            draw = self.ctx.framebuffer([color], depth)
+            resolve = None
+            if samples > 1:
+                resolve_color = self.ctx.renderbuffer((width, height), 4, dtype="f4")
+                resolve = self.ctx.framebuffer([resolve_color])
+            target = (draw, resolve)
+            self._targets[key] = target
+        return target
+
+    # -- drawing ------------------------------------------------------------------------------
+    def _set_uniforms(self, program: Any, lighting: Lighting, mvp: np.ndarray, view: np.ndarray) -> None:
+        values: dict[str, Any] = {
+            "u_mvp": tuple(mvp.T.astype(np.float32).ravel()),
+            "u_view": tuple(view.T.astype(np.float32).ravel()),
+            "u_num_directional": len(lighting.directions),
+            "u_num_point": len(lighting.positions),
+            "u_ambient_term": tuple(lighting.ambient_term),
+            "u_diffuse_color": tuple(lighting.diffuse_color),
+            "u_specular_color": tuple(lighting.specular_color),
+            "u_m": lighting.m,
+            "u_eye": tuple(lighting.eye),
+            "u_view_dir": tuple(lighting.view_dir),
+            "u_distance_scale": lighting.distance_scale,
+            "u_cue_color": tuple(lighting.cue_color) if lighting.cue_color is not None else (0.0, 0.0, 0.0),
+            "u_cue_depth": lighting.cue_depth,
+            "u_cue_s": lighting.cue_s,
+        }
+        for name, value in values.items():
+            if name in program:  # the compiler drops uniforms a variant does not use
+                program[name].value = value
+
+    def _upload_lights(self, lighting: Lighting) -> None:
+        data = lighting.light_buffer().tobytes() or bytes(48)
+        if len(data) > self._light_buffer.size:
+            self._light_buffer.release()
+            self._light_buffer = self.ctx.buffer(reserve=max(len(data), 2 * self._light_buffer.size))
+        self._light_buffer.write(data)
+        self._light_buffer.bind_to_storage_buffer(0)
+
+    def render(
+        self,
+        scene: Scene,
+        mesh: Mesh,
+        shading: Shading | None = None,
+        naive_specular: bool = False,
+        uber: bool = False,
+    ) -> Frame:
+        """Draw ``mesh`` lit by ``scene``. ``shading`` overrides the scene's mode (needed for auto)."""
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        mode: Shading = shading or ("phong" if scene.shading == "auto" else scene.shading)  # type: ignore[assignment]
+        out = scene.output
+        samples = max(1, min(out.samples, self.ctx.max_samples))
+        view = make_view(scene.camera, out.width, out.height, mesh.to_normalized)
+        lighting = resolve_lighting(scene, view, mesh.center, mesh.radius)
+        key = variant_for(scene, mode, mesh.closed, naive_specular)
+        if uber:
+            key = VariantKey(shading=mode, uber=True)
+        program = self.programs.get(key)
+        if uber:
+            flags = (scene.material.ks > 0) | (scene.specular_model == "blinn") << 1 | (scene.viewer == "local") << 2
+            program["u_uber_flags"].value = int(flags)
+        t1 = time.perf_counter()
+        gpu = self._gpu_mesh(mesh, mode, scene)
+        vao = self._vao(gpu, key, program)
+        t2 = time.perf_counter()
+        self._set_uniforms(program, lighting, view.mvp, view.view)
+        self._upload_lights(lighting)
+        draw, resolve = self._target(out.width, out.height, samples)
+        draw.use()
+        self.ctx.viewport = (0, 0, out.width, out.height)
+        self.ctx.disable(moderngl.CULL_FACE)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        draw.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        vao.render(moderngl.TRIANGLES, vertices=gpu.vertex_count)
+        if resolve is not None:
+            self.ctx.copy_framebuffer(resolve, draw)
+        source = resolve if resolve is not None else draw
+        t3 = time.perf_counter()
+        raw = source.read(components=4, dtype="f4")
+        t4 = time.perf_counter()
+        image = np.frombuffer(raw, dtype=np.float32).reshape(out.height, out.width, 4)[::-1]
+        alpha = image[..., 3]
+        covered = alpha > 0
+        rgb = np.zeros(image.shape[:2] + (3,), dtype=np.float32)
+        rgb[covered] = image[..., :3][covered] / alpha[covered, None]
+        timings.update(setup=t1 - t0, upload=t2 - t1, draw=t3 - t2, readback=t4 - t3)
+        return Frame(rgb, np.ascontiguousarray(alpha), mode, key, samples, timings)
+
+    def info(self) -> dict[str, Any]:
+        return {**self.gl.info(), "programs": self.programs.stats(), "meshes_cached": len(self._meshes)}
+
+    def release(self) -> None:
+        for gpu in self._meshes.values():
+            gpu.release()
+        self._meshes.clear()
+        self.ctx.release()

@@ -1,0 +1,125 @@
+// The illumination model of DESIGN.md section 2, shared by both stages.
+// Variant defines (only what the scene needs is compiled):
+//   HAS_DIRECTIONAL, HAS_POINT      light kinds present (point lights carry attenuation)
+//   SPECULAR_PHONG | SPECULAR_BLINN specular term (absent when Ks = 0 or there are no lights)
+//   NAIVE_SPECULAR                  pow(cos, m): kept only to prove the stable form is needed
+//   VIEWER_LOCAL                    V per point (else constant u_view_dir)
+//   UBER                            evaluate every term for every light slot at runtime (benchmark)
+
+struct Light {
+    vec4 position;    // directional: unit vector towards the light; point: position (normalised space)
+    vec4 color;       // rgb = Ip
+    vec4 attenuation; // c1, c2, c3 (point lights)
+};
+
+layout(std430, binding = 0) readonly buffer LightBlock { Light u_lights[]; };
+
+uniform int u_num_directional;   // lights [0, u_num_directional) are directional,
+uniform int u_num_point;         // the next u_num_point are point lights
+uniform vec3 u_ambient_term;     // Ia * Ka * Od
+uniform vec3 u_diffuse_color;    // Kd * Od
+uniform vec3 u_specular_color;   // Ks * Os
+uniform float u_m;               // specular exponent, >= 0
+uniform vec3 u_eye;              // viewer position (local viewer)
+uniform vec3 u_view_dir;         // unit vector towards the viewer (infinite viewer)
+uniform float u_distance_scale;  // normalised distance -> attenuation units
+#ifdef UBER
+uniform int u_uber_flags;        // bit 0 specular, 1 blinn, 2 local viewer
+#endif
+
+const float TINY2 = 1e-30;
+
+vec3 safe_normalize(vec3 v, vec3 fallback) {
+    float l2 = dot(v, v);
+    return l2 > TINY2 ? v * inversesqrt(l2) : fallback;
+}
+
+// ln(1 - x) for 0 <= x < 1, accurate also where 1 - x rounds to 1 in float32.
+float log1m(float x) {
+    if (x < 0.03) {
+        return -x * (1.0 + x * (0.5 + x * (1.0 / 3.0 + x * (0.25 + x * 0.2))));
+    }
+    return log(1.0 - x);
+}
+
+// cos^m of the angle between two unit vectors a, b, from x = 1 - cos = |a - b|^2 / 2.
+float cos_power(vec3 a, vec3 b) {
+#ifdef NAIVE_SPECULAR
+    float c = dot(a, b);
+    return c > 0.0 ? pow(c, u_m) : 0.0;
+#else
+    vec3 d = a - b;
+    float x = 0.5 * dot(d, d);
+    if (x >= 1.0) return 0.0;           // angle >= 90 degrees
+    if (u_m == 0.0) return 1.0;         // cos^0 = 1 inside the lit hemisphere
+    return exp(u_m * log1m(x));
+#endif
+}
+
+float specular_factor(vec3 N, vec3 L, vec3 V, float n_dot_l, bool blinn) {
+    if (blinn) {
+        vec3 h = L + V;
+        if (dot(h, h) <= 1e-12) return 0.0;  // L = -V: no half-vector
+        return cos_power(N, normalize(h));
+    }
+    vec3 R = 2.0 * n_dot_l * N - L;
+    return cos_power(R, V);
+}
+
+// Diffuse + specular of one light with unit direction L and intensity Ip (attenuation applied).
+vec3 light_contribution(vec3 N, vec3 L, vec3 V, vec3 Ip) {
+    float n_dot_l = dot(N, L);
+    if (n_dot_l <= 0.0) return vec3(0.0);
+    vec3 c = u_diffuse_color * n_dot_l;
+#ifdef UBER
+    if ((u_uber_flags & 1) != 0) c += u_specular_color * specular_factor(N, L, V, n_dot_l, (u_uber_flags & 2) != 0);
+#elif defined(SPECULAR_PHONG)
+    c += u_specular_color * specular_factor(N, L, V, n_dot_l, false);
+#elif defined(SPECULAR_BLINN)
+    c += u_specular_color * specular_factor(N, L, V, n_dot_l, true);
+#endif
+    return Ip * c;
+}
+
+// f_att = min(1, 1 / (c1 + c2 d + c3 d^2)), without dividing by zero.
+float attenuation(vec3 c, float d) {
+    float denom = c.x + d * (c.y + d * c.z);
+    return denom <= 1.0 ? 1.0 : 1.0 / denom;
+}
+
+// I = Ia Ka Od + sum_i f_att,i Ip,i [Kd Od max(N.L, 0) + Ks Os spec_i]; P, N in normalised space, N unit.
+vec3 illuminate(vec3 P, vec3 N) {
+    vec3 I = u_ambient_term;
+    vec3 V = u_view_dir;
+#if defined(UBER)
+    if ((u_uber_flags & 4) != 0) V = safe_normalize(u_eye - P, N);
+#elif defined(VIEWER_LOCAL)
+    V = safe_normalize(u_eye - P, N);
+#endif
+#if defined(UBER)
+    for (int i = 0; i < u_num_directional + u_num_point; ++i) {
+        Light light = u_lights[i];
+        vec3 to_light = light.position.xyz - P * light.position.w;
+        float d = length(to_light);
+        vec3 L = safe_normalize(to_light, N);
+        float f = light.position.w > 0.5 ? attenuation(light.attenuation.xyz, d * u_distance_scale) : 1.0;
+        I += f * light_contribution(N, L, V, light.color.rgb);
+    }
+#else
+#ifdef HAS_DIRECTIONAL
+    for (int i = 0; i < u_num_directional; ++i) {
+        I += light_contribution(N, u_lights[i].position.xyz, V, u_lights[i].color.rgb);
+    }
+#endif
+#ifdef HAS_POINT
+    for (int i = u_num_directional; i < u_num_directional + u_num_point; ++i) {
+        vec3 to_light = u_lights[i].position.xyz - P;
+        float d = length(to_light);
+        vec3 L = safe_normalize(to_light, N);  // a light on the surface shines along N
+        float f = attenuation(u_lights[i].attenuation.xyz, d * u_distance_scale);
+        I += f * light_contribution(N, L, V, u_lights[i].color.rgb);
+    }
+#endif
+#endif
+    return I;
+}

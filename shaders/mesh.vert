@@ -1,0 +1,50 @@
+// Vertex stage. SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG; TWO_SIDED; DEPTH_CUE.
+// Flat: in_normal is the face normal and in_centroid the triangle's centroid (one intensity per face).
+
+uniform mat4 u_mvp;
+uniform mat4 u_view;
+
+in vec3 in_position;
+in vec3 in_normal;
+#ifdef SHADING_FLAT
+in vec3 in_centroid;
+#endif
+
+#if defined(SHADING_PHONG)
+out vec3 v_position;
+out vec3 v_normal;
+#elif defined(SHADING_GOURAUD)
+noperspective out vec3 v_color;      // the lecture's scanline interpolation is linear in screen space
+#ifdef TWO_SIDED
+noperspective out vec3 v_color_back;
+#endif
+#else
+flat out vec3 v_color;
+#ifdef TWO_SIDED
+flat out vec3 v_color_back;
+#endif
+#endif
+#ifdef DEPTH_CUE
+out float v_depth;
+#endif
+
+void main() {
+    gl_Position = u_mvp * vec4(in_position, 1.0);
+#ifdef DEPTH_CUE
+    v_depth = -(u_view * vec4(in_position, 1.0)).z;
+#endif
+#if defined(SHADING_PHONG)
+    v_position = in_position;
+    v_normal = in_normal;
+#else
+#ifdef SHADING_FLAT
+    vec3 P = in_centroid;
+#else
+    vec3 P = in_position;
+#endif
+    v_color = illuminate(P, in_normal);
+#ifdef TWO_SIDED
+    v_color_back = illuminate(P, -in_normal);
+#endif
+#endif
+}
