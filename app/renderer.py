@@ -118,8 +118,9 @@ class Renderer:
                                 attachment.release()
                             fbo.release()
                 self._targets.clear()
-            color = self.ctx.renderbuffer((width, height), 4, samples=samples, dtype="f4")
-            depth = self.ctx.depth_renderbuffer((width, height), samples=samples)
+            gl_samples = samples if samples > 1 else 0  # 0: a single-sample renderbuffer
+            color = self.ctx.renderbuffer((width, height), 4, samples=gl_samples, dtype="f4")
+            depth = self.ctx.depth_renderbuffer((width, height), samples=gl_samples)
             draw = self.ctx.framebuffer([color], depth)
             resolve = None
             if samples > 1:
@@ -154,8 +155,9 @@ class Renderer:
     def _upload_lights(self, lighting: Lighting) -> None:
         data = lighting.light_buffer().tobytes() or bytes(48)
         if len(data) > self._light_buffer.size:
+            size = max(len(data), 2 * self._light_buffer.size)
             self._light_buffer.release()
-            self._light_buffer = self.ctx.buffer(reserve=max(len(data), 2 * self._light_buffer.size))
+            self._light_buffer = self.ctx.buffer(reserve=size)
         self._light_buffer.write(data)
         self._light_buffer.bind_to_storage_buffer(0)
 
