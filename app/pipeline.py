@@ -1,0 +1,56 @@
+"""One render, end to end: validated scene + mesh -> shading choice -> frame -> tone -> PNG.
+
+The CLI, the HTTP workers and the batch tool all call ``render_png``; it is pure apart from the
+Renderer (which owns the GL context).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from .auto import choose_shading
+from .meshes import Mesh
+from .png import DEFAULT_COMPRESS_LEVEL, encode_png
+from .renderer import Frame, Renderer
+from .scene import Scene
+from .tone import quantize, tone_map
+
+
+@dataclass
+class RenderResult:
+    png: bytes
+    width: int
+    height: int
+    shading: str
+    variant: str
+    samples: int
+    reason: str  # why this shading mode (auto explains its choice)
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def encode_frame(frame: Frame, scene: Scene, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> bytes:
+    image = tone_map(frame.rgb, frame.alpha, scene.output)
+    return encode_png(quantize(image, scene.output.bits), compress_level)
+
+
+def render_png(
+    renderer: Renderer, scene: Scene, mesh: Mesh, compress_level: int = DEFAULT_COMPRESS_LEVEL
+) -> RenderResult:
+    start = time.perf_counter()
+    shading, reason = choose_shading(scene, mesh)
+    frame = renderer.render(scene, mesh, shading=shading)
+    encode_start = time.perf_counter()
+    data = encode_frame(frame, scene, compress_level)
+    end = time.perf_counter()
+    timings = {**frame.timings, "encode": end - encode_start, "total": end - start}
+    return RenderResult(
+        data,
+        scene.output.width,
+        scene.output.height,
+        frame.shading,
+        frame.variant.label(),
+        frame.samples,
+        reason,
+        timings,
+    )
