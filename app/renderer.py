@@ -99,9 +99,10 @@ class Renderer:
     def _vao(self, gpu: _GpuMesh, key: VariantKey, program: Any) -> Any:
         vao = gpu.vaos.get(key)
         if vao is None:
-            fmt = " ".join(["3f"] * len(gpu.layout))
+            used = [name for name in gpu.layout if name in program]  # the compiler drops unused inputs
+            fmt = " ".join("3f" if name in used else "3x4" for name in gpu.layout)
             vao = self.ctx.vertex_array(
-                program, [(gpu.vbo, fmt, *gpu.layout)], index_buffer=gpu.ibo, index_element_size=4
+                program, [(gpu.vbo, fmt, *used)], index_buffer=gpu.ibo, index_element_size=4
             )
             gpu.vaos[key] = vao
         return vao
