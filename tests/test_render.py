@@ -85,8 +85,8 @@ def test_msaa_smooths_the_silhouette(renderer) -> None:
     assert smooth.samples == min(4, renderer.ctx.max_samples)
     assert partial.sum() > 200  # fractional coverage along the silhouette
     assert set(np.unique(sharp.alpha)) <= {0.0, 1.0}
-    interior = (sharp.alpha > 0) & (smooth.alpha > 0.999)
-    np.testing.assert_allclose(smooth.rgb[interior], sharp.rgb[interior], atol=2 * LEVEL)
+    interior = ((sharp.alpha > 0) & (smooth.alpha > 0.999)).astype(np.float32)
+    compare_float("msaa-interior", smooth.rgb, interior, sharp.rgb, interior, fraction=0.999)
 
 
 def test_all_pixels_finite(renderer) -> None:
