@@ -115,4 +115,6 @@ def make_view(camera: Camera, width: int, height: int, to_normalized=None) -> Vi
         extent = FRAME_MARGIN / camera.zoom
         half_h = extent / min(1.0, aspect)
         proj = orthographic(half_h * aspect, half_h, near, far)
-    return View(eye, target, view, proj, near, far, width, height, camera.projection == "orthographic", center_depth)
+    return View(
+        eye, target, view, proj, near, far, width, height, camera.projection == "orthographic", center_depth
+    )

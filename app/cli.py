@@ -50,7 +50,10 @@ def parse_light(text: str) -> dict[str, Any]:
     kind, _, rest = text.partition(":")
     fields = rest.split(":") if rest else []
     if kind in ("dir", "directional") and 1 <= len(fields) <= 2:
-        light: dict[str, Any] = {"type": "directional", "direction": _floats(fields[0], 3, "--light direction")}
+        light: dict[str, Any] = {
+            "type": "directional",
+            "direction": _floats(fields[0], 3, "--light direction"),
+        }
     elif kind == "point" and 1 <= len(fields) <= 3:
         light = {"type": "point", "position": _floats(fields[0], 3, "--light position")}
         if len(fields) == 3:
@@ -135,7 +138,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     write_atomic(args.output, result.png)
     if args.verbose:
         times = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
-        print(f"{args.output}: {result.width}x{result.height} {result.variant} samples={result.samples}; {times}")
+        size = f"{result.width}x{result.height}"
+        print(f"{args.output}: {size} {result.variant} samples={result.samples}; {times}")
     return 0
 
 
@@ -171,14 +175,18 @@ def _add_render_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", help="N or WxH pixels")
     for name in ("ka", "kd", "ks", "m"):
         p.add_argument(f"--{name}", type=float)
-    p.add_argument("--light", action="append", help="dir:x,y,z[:r,g,b] or point:x,y,z[:r,g,b[:c1,c2,c3]]; repeatable")
+    p.add_argument(
+        "--light", action="append", help="dir:x,y,z[:r,g,b] or point:x,y,z[:r,g,b[:c1,c2,c3]]; repeatable"
+    )
     p.add_argument("--samples", type=int)
     p.add_argument("--tone", choices=["clamp", "normalize", "log"])
     p.add_argument("--bits", type=int, choices=[8, 16])
     p.add_argument("--transparent", action="store_true")
     p.add_argument("--azimuth", type=float)
     p.add_argument("--elevation", type=float)
-    p.add_argument("--backend", choices=["egl", "osmesa"], help="default: $FACET_GL_BACKEND, else EGL then OSMesa")
+    p.add_argument(
+        "--backend", choices=["egl", "osmesa"], help="default: $FACET_GL_BACKEND, else EGL then OSMesa"
+    )
 
 
 def make_parser() -> argparse.ArgumentParser:

@@ -73,7 +73,9 @@ def _egl() -> GLContext:
     try:
         ctx = moderngl.create_standalone_context(require=GL_REQUIRE, **kwargs)
     except Exception as exc:  # glcontext raises plain Exception
-        raise GLUnavailable(f"EGL: no OpenGL {GL_REQUIRE // 100}.{GL_REQUIRE % 100 // 10} context ({exc})") from exc
+        raise GLUnavailable(
+            f"EGL: no OpenGL {GL_REQUIRE // 100}.{GL_REQUIRE % 100 // 10} context ({exc})"
+        ) from exc
     return GLContext(ctx, "egl")
 
 
@@ -113,7 +115,13 @@ def _osmesa() -> GLContext:
     lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
     lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
     lib.OSMesaMakeCurrent.restype = ctypes.c_ubyte
-    lib.OSMesaMakeCurrent.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_int, ctypes.c_int]
+    lib.OSMesaMakeCurrent.argtypes = [
+        ctypes.c_void_p,
+        ctypes.c_void_p,
+        ctypes.c_uint,
+        ctypes.c_int,
+        ctypes.c_int,
+    ]
     lib.OSMesaDestroyContext.argtypes = [ctypes.c_void_p]
     attribs = [
         _OSMESA_FORMAT, _GL_RGBA,

@@ -58,7 +58,9 @@ def resolve_lighting(scene: Scene, view: View, center: np.ndarray, radius: float
     directional = [light for light in scene.lights if light.type == "directional"]
     points = [light for light in scene.lights if light.type == "point"]
     directions = _rows([light.direction for light in directional])
-    directions = directions / np.linalg.norm(directions, axis=1, keepdims=True) if len(directions) else directions
+    directions = (
+        directions / np.linalg.norm(directions, axis=1, keepdims=True) if len(directions) else directions
+    )
     positions = _rows([light.position for light in points])
     if in_mesh_units:
         positions = (positions - center) / radius

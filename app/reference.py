@@ -91,7 +91,9 @@ def illuminate(lighting: Lighting, P: np.ndarray, N: np.ndarray, scene: Scene) -
 
     for direction, color in zip(lighting.directions, lighting.directional_colors, strict=True):
         add(np.broadcast_to(direction, P.shape), color, 1.0)
-    for position, color, c in zip(lighting.positions, lighting.point_colors, lighting.attenuations, strict=True):
+    for position, color, c in zip(
+        lighting.positions, lighting.point_colors, lighting.attenuations, strict=True
+    ):
         to_light = position[None, :] - P
         d = np.sqrt(np.einsum("ij,ij->i", to_light, to_light)) * lighting.distance_scale
         denom = c[0] + d * (c[1] + d * c[2])
@@ -118,7 +120,9 @@ def _to_window(view: View, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     clip = np.c_[P, np.ones(len(P))] @ view.mvp.T
     w = clip[:, 3]
     ndc = clip[:, :3] / w[:, None]
-    win = np.c_[(ndc[:, 0] + 1) * 0.5 * view.width, (ndc[:, 1] + 1) * 0.5 * view.height, (ndc[:, 2] + 1) * 0.5]
+    win = np.c_[
+        (ndc[:, 0] + 1) * 0.5 * view.width, (ndc[:, 1] + 1) * 0.5 * view.height, (ndc[:, 2] + 1) * 0.5
+    ]
     return win, w
 
 
@@ -136,7 +140,7 @@ def rasterize(win: np.ndarray, attrs: np.ndarray, width: int, height: int):
     order = np.argsort(win[:, :, 1], axis=1, kind="stable")
     win = np.take_along_axis(win, order[:, :, None], axis=1)
     attrs = np.take_along_axis(attrs, order[:, :, None], axis=1)
-    y0, y1, y2 = win[:, 0, 1], win[:, 1, 1], win[:, 2, 1]
+    y0, y2 = win[:, 0, 1], win[:, 2, 1]
     first = np.clip(np.ceil(y0 - 0.5), 0, height).astype(np.int64)
     last = np.clip(np.ceil(y2 - 0.5), 0, height).astype(np.int64)  # exclusive
     rows = np.maximum(last - first, 0)
@@ -150,7 +154,9 @@ def rasterize(win: np.ndarray, attrs: np.ndarray, width: int, height: int):
     a = attrs[tri]
     # edge 1-3 (the long edge) and the short edge crossed at ys
     xa = _lerp(v[:, 0, :1], v[:, 2, :1], v[:, 0, 1] - ys, v[:, 0, 1] - v[:, 2, 1])[:, 0]
-    Ia = _lerp(np.c_[v[:, 0, 2:3], a[:, 0]], np.c_[v[:, 2, 2:3], a[:, 2]], v[:, 0, 1] - ys, v[:, 0, 1] - v[:, 2, 1])
+    Ia = _lerp(
+        np.c_[v[:, 0, 2:3], a[:, 0]], np.c_[v[:, 2, 2:3], a[:, 2]], v[:, 0, 1] - ys, v[:, 0, 1] - v[:, 2, 1]
+    )
     upper = ys >= v[:, 1, 1]
     s0 = np.where(upper, 1, 0)
     s1 = np.where(upper, 2, 1)
@@ -206,7 +212,9 @@ def render_reference(scene: Scene, mesh: Mesh, shading: str | None = None) -> Re
     e1, e2 = win[:, 1, :2] - win[:, 0, :2], win[:, 2, :2] - win[:, 0, :2]
     front = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 0  # counter-clockwise on screen
     sign = np.where(front, 1.0, -1.0)[:, None]
-    eye_depth_v = w_v if not view.orthographic else -(np.c_[positions, np.ones(len(positions))] @ view.view.T)[:, 2]
+    eye_depth_v = (
+        w_v if not view.orthographic else -(np.c_[positions, np.ones(len(positions))] @ view.view.T)[:, 2]
+    )
     if mode == "flat":
         centroids = positions[faces].mean(axis=1)
         colors = illuminate(lighting, centroids, fn * sign, scene)

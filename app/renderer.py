@@ -183,7 +183,11 @@ class Renderer:
             key = VariantKey(shading=mode, uber=True)
         program = self.programs.get(key)
         if uber:
-            flags = (scene.material.ks > 0) | (scene.specular_model == "blinn") << 1 | (scene.viewer == "local") << 2
+            flags = (
+                (scene.material.ks > 0)
+                | (scene.specular_model == "blinn") << 1
+                | (scene.viewer == "local") << 2
+            )
             program["u_uber_flags"].value = int(flags)
         t1 = time.perf_counter()
         gpu = self._gpu_mesh(mesh, mode, scene)

@@ -172,12 +172,16 @@ class Normals(_Model):
     recompute: bool = Field(False, description="ignore normals stored in the file")
 
 
+def _default_lights() -> list[Light]:
+    return [DirectionalLight()]
+
+
 class Scene(_Model):
     """Everything about a render except the mesh itself."""
 
     material: Material = Material()
     ambient: Intensity = Field((1.0, 1.0, 1.0), description="ambient light Ia")
-    lights: list[Light] = Field(default_factory=lambda: [DirectionalLight()], max_length=MAX_LIGHTS)
+    lights: list[Light] = Field(default_factory=lambda: _default_lights(), max_length=MAX_LIGHTS)
     camera: Camera = Camera()
     output: Output = Output()
     shading: Literal["flat", "gouraud", "phong", "auto"] = "phong"

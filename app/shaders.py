@@ -56,7 +56,7 @@ class VariantKey:
         """Short human-readable name, e.g. ``phong+blinn+dir+local``."""
         if self.uber:
             return f"{self.shading}+uber"
-        parts = [self.shading]
+        parts: list[str] = [self.shading]
         parts += [self.specular] if self.specular else ["nospec"]
         parts += ["dir"] * self.directional + ["point"] * self.point
         parts += ["local" if self.viewer_local else "infinite"] if self.specular else []
@@ -65,7 +65,9 @@ class VariantKey:
         return "+".join(parts)
 
 
-def variant_for(scene: Scene, shading: Shading, mesh_closed: bool = False, naive_specular: bool = False) -> VariantKey:
+def variant_for(
+    scene: Scene, shading: Shading, mesh_closed: bool = False, naive_specular: bool = False
+) -> VariantKey:
     """The smallest variant that renders ``scene`` exactly."""
     lights = scene.lights
     has_specular = scene.material.ks > 0.0 and max(scene.material.specular_color) > 0.0 and bool(lights)

@@ -24,7 +24,10 @@ def main() -> int:
     for name, (mesh_name, scene) in CASES.items():
         result = render_png(renderer, scene, load_builtin(mesh_name), compress_level=9)
         write_atomic(GOLDEN / f"{name}.png", result.png)
-        write_atomic(GOLDEN / f"{name}.json", (f'{{"mesh": "{mesh_name}", "scene": {scene.canonical_json()}}}\n').encode())
+        write_atomic(
+            GOLDEN / f"{name}.json",
+            (f'{{"mesh": "{mesh_name}", "scene": {scene.canonical_json()}}}\n').encode(),
+        )
         print(f"{name}: {mesh_name} {result.variant}")
     return 0
 

@@ -59,13 +59,17 @@ TOL = 2e-5
 
 @pytest.mark.parametrize("mode", ["flat", "gouraud", "phong"])
 def test_ambient(renderer, mode: str) -> None:
-    s = scene(lights=[], ambient=(1.0, 0.5, 0.25), material=Material(ka=0.5, kd=0.9, ks=0.9, diffuse_color=OD))
+    s = scene(
+        lights=[], ambient=(1.0, 0.5, 0.25), material=Material(ka=0.5, kd=0.9, ks=0.9, diffuse_color=OD)
+    )
     np.testing.assert_allclose(centre(renderer, s, mode), 0.5 * np.array(OD) * [1.0, 0.5, 0.25], atol=TOL)
 
 
 @pytest.mark.parametrize("mode", ["flat", "gouraud", "phong"])
 def test_lambert_diffuse(renderer, mode: str) -> None:
-    s = scene(lights=[light_at(60.0, color=(1.0, 0.8, 0.6))], material=Material(kd=0.7, ks=0.0, diffuse_color=OD))
+    s = scene(
+        lights=[light_at(60.0, color=(1.0, 0.8, 0.6))], material=Material(kd=0.7, ks=0.0, diffuse_color=OD)
+    )
     expected = 0.7 * np.array(OD) * math.cos(math.radians(60.0)) * np.array([1.0, 0.8, 0.6])
     np.testing.assert_allclose(centre(renderer, s, mode), expected, atol=TOL)
 
@@ -78,14 +82,18 @@ def test_phong_specular_uses_reflection_vector(renderer) -> None:
 
 def test_blinn_specular_uses_half_vector(renderer) -> None:
     s = scene(
-        lights=[light_at(20.0)], specular_model="blinn", material=Material(kd=0.0, ks=0.8, m=7.0, specular_color=OS)
+        lights=[light_at(20.0)],
+        specular_model="blinn",
+        material=Material(kd=0.0, ks=0.8, m=7.0, specular_color=OS),
     )
     expected = 0.8 * np.array(OS) * math.cos(math.radians(10.0)) ** 7  # N.H = cos(theta / 2)
     np.testing.assert_allclose(centre(renderer, s), expected, atol=TOL)
 
 
 def test_specular_colour_is_os_not_od(renderer) -> None:
-    s = scene(lights=[light_at(0.0)], material=Material(kd=0.5, ks=0.5, m=3.0, diffuse_color=OD, specular_color=OS))
+    s = scene(
+        lights=[light_at(0.0)], material=Material(kd=0.5, ks=0.5, m=3.0, diffuse_color=OD, specular_color=OS)
+    )
     expected = 0.5 * np.array(OD) + 0.5 * np.array(OS)
     np.testing.assert_allclose(centre(renderer, s), expected, atol=TOL)
 
@@ -95,7 +103,9 @@ def test_no_specular_when_light_is_behind(renderer) -> None:
     np.testing.assert_allclose(centre(renderer, s), 0.0, atol=TOL)
 
 
-@pytest.mark.parametrize(("c", "d"), [((0.2, 0.1, 0.05), 2.0), ((1.0, 0.0, 0.0), 3.0), ((0.0, 0.0, 0.5), 4.0)])
+@pytest.mark.parametrize(
+    ("c", "d"), [((0.2, 0.1, 0.05), 2.0), ((1.0, 0.0, 0.0), 3.0), ((0.0, 0.0, 0.5), 4.0)]
+)
 def test_point_light_attenuation(renderer, c, d: float) -> None:
     s = scene(lights=[PointLight(position=(0.0, 0.0, d), attenuation=c)], material=Material(kd=1.0, ks=0.0))
     f_att = min(1.0, 1.0 / (c[0] + c[1] * d + c[2] * d * d))
@@ -158,9 +168,13 @@ def test_tone_modes(renderer) -> None:
     bright = [light_at(0.0, color=(3.0, 1.5, 0.5))]
     material = Material(kd=1.0, ks=0.0, diffuse_color=(1.0, 1.0, 1.0))
     intensity = np.array([3.0, 1.5, 0.5])
-    clamp = _png_centre(renderer, scene(lights=bright, material=material, output=OUT.model_copy(update={"tone": "clamp"})))
+    clamp = _png_centre(
+        renderer, scene(lights=bright, material=material, output=OUT.model_copy(update={"tone": "clamp"}))
+    )
     np.testing.assert_allclose(clamp, np.rint(np.minimum(intensity, 1) * 255), atol=0.5)
-    norm = _png_centre(renderer, scene(lights=bright, material=material, output=OUT.model_copy(update={"tone": "normalize"})))
+    norm = _png_centre(
+        renderer, scene(lights=bright, material=material, output=OUT.model_copy(update={"tone": "normalize"}))
+    )
     np.testing.assert_allclose(norm, np.rint(intensity / 3.0 * 255), atol=0.5)
     log_out = OUT.model_copy(update={"tone": "log", "log_k": 4.0})
     log = _png_centre(renderer, scene(lights=bright, material=material, output=log_out))
@@ -169,7 +183,9 @@ def test_tone_modes(renderer) -> None:
 
 
 def test_sixteen_bit_output(renderer) -> None:
-    s = scene(lights=[light_at(60.0)], material=Material(kd=0.7, ks=0.0), output=OUT.model_copy(update={"bits": 16}))
+    s = scene(
+        lights=[light_at(60.0)], material=Material(kd=0.7, ks=0.0), output=OUT.model_copy(update={"bits": 16})
+    )
     data = render_png(renderer, s, SQUARE).png
     width, height, rows, info = pypng.Reader(bytes=data).read()
     assert info["bitdepth"] == 16
@@ -181,9 +197,19 @@ def test_sixteen_bit_output(renderer) -> None:
 def test_transparent_and_coloured_background(renderer) -> None:
     wide = OUT.model_copy(update={"width": 97})  # the square leaves columns of background
     lit = scene(lights=[light_at(0.0)], material=Material(kd=0.5, ks=0.0))
-    rgba = decode_png(render_png(renderer, lit.model_copy(update={"output": wide.model_copy(update={"transparent": True})}), SQUARE).png)
+    rgba = decode_png(
+        render_png(
+            renderer, lit.model_copy(update={"output": wide.model_copy(update={"transparent": True})}), SQUARE
+        ).png
+    )
     assert rgba.shape == (65, 97, 4)
     assert rgba[32, 0, 3] == 0 and rgba[32, 48, 3] == 255
-    rgb = decode_png(render_png(renderer, lit.model_copy(update={"output": wide.model_copy(update={"background": (1.0, 0.5, 0.0)})}), SQUARE).png)
+    rgb = decode_png(
+        render_png(
+            renderer,
+            lit.model_copy(update={"output": wide.model_copy(update={"background": (1.0, 0.5, 0.0)})}),
+            SQUARE,
+        ).png
+    )
     assert rgb.shape == (65, 97, 3)
     assert tuple(rgb[32, 0]) == (255, 128, 0)
