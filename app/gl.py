@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,13 +39,25 @@ class GLUnavailable(RuntimeError):
     """No headless OpenGL context could be created; the message names what is missing."""
 
 
-@dataclass
+_current = threading.local()  # the GLContext last made current on this thread
+
+
+@dataclass(eq=False)
 class GLContext:
     """A moderngl context plus what made it. Keep ``keepalive`` referenced for OSMesa."""
 
     ctx: moderngl.Context
     backend: str
     keepalive: Any = None
+
+    def __post_init__(self) -> None:
+        _current.context = self  # creating a context makes it current
+
+    def make_current(self) -> None:
+        """Make this context current on the calling thread (cheap when it already is)."""
+        if getattr(_current, "context", None) is not self:
+            self.ctx.__enter__()
+            _current.context = self
 
     def info(self) -> dict[str, Any]:
         """Backend, renderer, version and the limits Facet depends on."""
@@ -82,13 +95,24 @@ def _egl() -> GLContext:
 class _OSMesaLoader:
     """The loader moderngl.init_context asks for GL entry points."""
 
+    handle: _OSMesaHandle | None = None
+
     def __init__(self, lib: ctypes.CDLL):
+        self._make_current = lib.OSMesaMakeCurrent
         self._get = lib.OSMesaGetProcAddress
         self._get.restype = ctypes.c_void_p
         self._get.argtypes = [ctypes.c_char_p]
 
     def load_opengl_function(self, name: str) -> int:
         return self._get(name.encode()) or 0
+
+    def __enter__(self) -> None:  # moderngl calls this from Context.__enter__
+        handle = self.handle
+        if handle is not None:
+            self._make_current(handle.context, handle.buffer, _GL_UNSIGNED_BYTE, 4, 4)
+
+    def __exit__(self, *args: object) -> None:
+        pass
 
     def release(self) -> None:  # moderngl calls this when the context is released
         pass
@@ -141,8 +165,10 @@ def _osmesa() -> GLContext:
         lib.OSMesaDestroyContext(handle)
         raise GLUnavailable("OSMesa: OSMesaMakeCurrent failed")
     keep = _OSMesaHandle(lib, handle, buffer)
+    loader = _OSMesaLoader(lib)
+    loader.handle = keep
     try:
-        moderngl.init_context(_OSMesaLoader(lib))
+        moderngl.init_context(loader)
         ctx = moderngl.get_context()
     except Exception as exc:
         raise GLUnavailable(f"OSMesa: moderngl could not use the context ({exc})") from exc

@@ -59,7 +59,7 @@ class Renderer:
     def __init__(self, backend: str | None = None, mesh_cache_bytes: int = DEFAULT_MESH_CACHE_BYTES):
         self.gl: GLContext = create_context(backend)
         self.ctx = self.gl.ctx
-        self.programs = ProgramCache(self.ctx)
+        self.programs = ProgramCache(self.ctx, self.gl.make_current)
         self.mesh_cache_bytes = mesh_cache_bytes
         self._meshes: OrderedDict[tuple, _GpuMesh] = OrderedDict()
         self._targets: dict[tuple[int, int, int], tuple[Any, Any | None]] = {}
@@ -173,6 +173,7 @@ class Renderer:
         """Draw ``mesh`` lit by ``scene``. ``shading`` overrides the scene's mode (needed for auto)."""
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
+        self.gl.make_current()
         mode: Shading = shading or ("phong" if scene.shading == "auto" else scene.shading)  # type: ignore[assignment]
         out = scene.output
         samples = max(1, min(out.samples, self.ctx.max_samples))
@@ -217,9 +218,11 @@ class Renderer:
         return Frame(rgb, np.ascontiguousarray(alpha), mode, key, samples, timings)
 
     def info(self) -> dict[str, Any]:
+        self.gl.make_current()
         return {**self.gl.info(), "programs": self.programs.stats(), "meshes_cached": len(self._meshes)}
 
     def release(self) -> None:
+        self.gl.make_current()
         for gpu in self._meshes.values():
             gpu.release()
         self._meshes.clear()

@@ -12,6 +12,7 @@ import time
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
+from collections.abc import Callable
 from typing import Any, Literal
 
 from .scene import Scene
@@ -103,6 +104,7 @@ class ProgramCache:
     """Compiles each variant once per GL context. ``ctx`` is a moderngl.Context."""
 
     ctx: Any
+    activate: Callable[[], None] = lambda: None  # makes the owning context current
     programs: dict[VariantKey, Any] = field(default_factory=dict)
     hits: int = 0
     misses: int = 0
@@ -114,6 +116,7 @@ class ProgramCache:
             self.hits += 1
             return program
         self.misses += 1
+        self.activate()
         start = time.perf_counter()
         vertex, fragment = assemble(key)
         program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
