@@ -9,10 +9,10 @@ infinite viewer, no depth cue when it is off). Light counts are data (a storage 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
-from collections.abc import Callable
 from typing import Any, Literal
 
 from .scene import Scene
