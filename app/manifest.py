@@ -1,0 +1,117 @@
+"""The batch manifest: a JSONL file, one record per output thumbnail, appended and fsynced line by
+line so that a killed run loses nothing it had finished.
+
+A later run reads it back (last record per output wins; a torn last line is ignored) to decide
+what is up to date: a record is current when its source hash, scene digest and view match and
+the PNG it describes is on disk with the recorded size and sha256.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import IO, Literal
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+
+class Record(BaseModel):
+    """One output of one source file."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    source: str  # the source file's path as found (absolute)
+    source_sha256: str | None  # None when the file could not be read
+    scene: str  # sha256 of the canonical scene JSON with this view's camera applied
+    view: str  # iso, front, top, side, turn000...
+    output: str  # the PNG's path relative to the output folder (POSIX separators)
+    status: Literal["ok", "failed"]
+    reason: str | None = None  # why it failed (or which shading mode auto chose)
+    width: int | None = None
+    height: int | None = None
+    png_bytes: int | None = None
+    png_sha256: str | None = None
+    variant: str | None = None
+    timings: dict[str, float] = {}  # seconds: read, parse, render, encode, write
+    engine: str = "local"
+    time: str = ""  # UTC, ISO 8601
+
+
+def now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def sha256_file(path: str | os.PathLike[str]) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while block := handle.read(1 << 20):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def read_records(path: str | os.PathLike[str]) -> dict[str, Record]:
+    """The last record of each output in the manifest; unreadable lines are skipped."""
+    records: dict[str, Record] = {}
+    try:
+        with open(path, "rb") as handle:
+            for line in handle:
+                if not line.endswith(b"\n"):
+                    break  # a torn last line from a killed run
+                try:
+                    record = Record.model_validate_json(line)
+                except ValidationError:
+                    continue
+                records[record.output] = record
+    except FileNotFoundError:
+        pass
+    return records
+
+
+def png_complete(path: Path, record: Record) -> bool:
+    """The PNG described by an ok record exists, with the recorded size and content hash."""
+    try:
+        if record.png_bytes is None or path.stat().st_size != record.png_bytes:
+            return False
+        return sha256_file(path) == record.png_sha256
+    except OSError:
+        return False
+
+
+class ManifestWriter:
+    """Appends records; each line is flushed and fsynced before ``append`` returns."""
+
+    def __init__(self, path: str | os.PathLike[str]):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._handle: IO[bytes] = open(self.path, "ab")
+        self._repair_tail()
+
+    def _repair_tail(self) -> None:
+        """A run killed mid-line left a partial line: end it so the next record starts afresh."""
+        size = self._handle.tell()
+        if size == 0:
+            return
+        with open(self.path, "rb") as reader:
+            reader.seek(size - 1)
+            last = reader.read(1)
+        if last != b"\n":
+            self._write(b"\n")
+
+    def _write(self, data: bytes) -> None:
+        self._handle.write(data)
+        self._handle.flush()
+        os.fsync(self._handle.fileno())
+
+    def append(self, record: Record) -> None:
+        self._write(record.model_dump_json().encode() + b"\n")
+
+    def close(self) -> None:
+        self._handle.close()
+
+    def __enter__(self) -> ManifestWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
