@@ -48,18 +48,20 @@ def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         h ^= col
         h *= _MIX
         h ^= h >> _SHIFT
-    order = np.argsort(h, kind="stable")
-    hs, rs = h[order], bits[order]
+    order = np.argsort(h)
+    hs = h[order]
     new = np.empty(n, dtype=bool)
     new[0] = True
     np.not_equal(hs[1:], hs[:-1], out=new[1:])
-    new[1:] |= (rs[1:] != rs[:-1]).any(axis=1)
-    first = order[new]
-    rank = np.argsort(first, kind="stable")
+    for col in bits.T:  # column-wise gathers are much faster than gathering whole rows
+        cs = np.take(col, order)
+        new[1:] |= cs[1:] != cs[:-1]
+    first = np.minimum.reduceat(order, np.flatnonzero(new))  # first occurrence of each group
+    rank = np.argsort(first)
     remap = np.empty_like(rank)
     remap[rank] = np.arange(len(rank))
     inverse = np.empty(n, dtype=np.int64)
-    inverse[order] = remap[np.cumsum(new) - 1]
+    inverse[order] = remap[np.cumsum(new.view(np.int8), dtype=np.int64) - 1]
     return first[rank], inverse
 
 
@@ -76,7 +78,8 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     e2 = v[f[:, 2]] - p0
     c = np.cross(e1, e2)
     length = np.sqrt(_dot(c, c))
-    ok = np.isfinite(length) & (length > 0) & (length > _DEGENERATE_SIN * np.sqrt(_dot(e1, e1) * _dot(e2, e2)))
+    scale = np.sqrt(_dot(e1, e1) * _dot(e2, e2))
+    ok = np.isfinite(length) & (length > 0) & (length > _DEGENERATE_SIN * scale)
     normals = np.zeros_like(c)
     normals[ok] = c[ok] / length[ok, None]
     return normals, np.where(ok, 0.5 * length, 0.0)
@@ -89,20 +92,19 @@ def _corner_weights(v: np.ndarray, f: np.ndarray, areas: np.ndarray, weighting: 
         return np.repeat(ok.astype(np.float64)[:, None], 3, axis=1)
     if weighting == "area":
         return np.repeat(areas[:, None], 3, axis=1)
-    p = v[f]  # (F, 3, 3)
-    e = np.roll(p, -1, axis=1) - p  # e[:, k] = edge from corner k to corner k+1
-    # angle at corner k between e[k] and -e[k-1]; |cross| is 2*area at every corner
-    dots = -np.einsum("fkc,fkc->fk", e, np.roll(e, 1, axis=1))
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e0, e1, e2 = p1 - p0, p2 - p1, p0 - p2  # corner k lies between e_k and -e_(k-1)
+    dots = -np.column_stack([_dot(e0, e2), _dot(e1, e0), _dot(e2, e1)])
     angles = np.arctan2(np.repeat(2.0 * areas[:, None], 3, axis=1), dots)
     return np.where(ok[:, None], angles, 0.0)
 
 
 def _unitize(s: np.ndarray, wsum: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """s / |s| per row; the fallback row where |s| is ~0 relative to the summed weights."""
     length = np.sqrt(_dot(s, s))
     ok = np.isfinite(length) & (length > 0) & (length > _CANCEL_REL * wsum)
-    out = np.array(fallback, dtype=np.float64, copy=True)
-    out[ok] = s[ok] / length[ok, None]
-    return out
+    unit = s / np.where(ok, length, 1.0)[:, None]
+    return np.where(ok[:, None], unit, fallback)
 
 
 def _sum_by(index: np.ndarray, fn: np.ndarray, w: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -147,9 +149,34 @@ def vertex_normals(
     smooth = _unitize(*_sum_by(cv, cfn, w, nv), fallback)
     if crease_angle is None or crease_angle >= 180.0:
         return v, smooth, f
-    corner = _crease_corner_normals(cv, cfn, w, nv, math.cos(math.radians(crease_angle)), smooth)
-    first, inverse = group_rows(np.column_stack([cv, np.rint(corner / _KEY_QUANTUM)]))
-    return v[cv[first]], corner[first], inverse.reshape(-1, 3)
+    return _split_creases(v, cv, cfn, w, areas[cf] > 0, smooth, crease_angle)
+
+
+def _split_creases(
+    v: np.ndarray, cv: np.ndarray, cfn: np.ndarray, w: np.ndarray, good: np.ndarray, smooth: np.ndarray,
+    crease_angle: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices whose face normals all lie within crease/2 of the smooth normal are smooth (every
+    pair is then within the crease); only the others go through the pairwise computation and are
+    split into one vertex per distinct resulting normal. Unreferenced vertices are dropped."""
+    nv = len(v)
+    cos_half = math.cos(math.radians(crease_angle) / 2.0)
+    sharp = good & (_dot(cfn, smooth[cv]) < cos_half - 1e-12)
+    at_sharp = (np.bincount(cv[sharp], minlength=nv) > 0)[cv]
+    corner_vertex = cv.copy()
+    positions, normals = v, smooth
+    if at_sharp.any():
+        sub_cv = cv[at_sharp]
+        cos_t = math.cos(math.radians(crease_angle))
+        sub_n = _crease_corner_normals(sub_cv, cfn[at_sharp], w[at_sharp], nv, cos_t, smooth)
+        first, inverse = group_rows(np.column_stack([sub_cv, np.rint(sub_n / _KEY_QUANTUM)]))
+        corner_vertex[at_sharp] = nv + inverse
+        positions = np.vstack([v, v[sub_cv[first]]])
+        normals = np.vstack([smooth, sub_n[first]])
+    used = np.zeros(len(positions), dtype=bool)
+    used[corner_vertex] = True
+    new_id = np.cumsum(used.view(np.int8), dtype=np.int64) - 1
+    return positions[used], normals[used], new_id[corner_vertex].reshape(-1, 3)
 
 
 def _crease_units(cv: np.ndarray, cfn: np.ndarray, nv: int) -> tuple[np.ndarray, np.ndarray]:
