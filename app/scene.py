@@ -129,7 +129,10 @@ class Output(_Model):
     transparent: bool = Field(False, description="write an alpha channel; the background is transparent")
     samples: int = Field(4, ge=1, le=MAX_SAMPLES, description="MSAA samples per pixel")
     tone: Literal["clamp", "normalize", "log"] = "clamp"
-    log_k: float = Field(9.0, gt=0.0, le=1e6, description="k of log(1 + k I) / log(1 + k)")
+    log_k: float = Field(9.0, gt=0.0, le=1e6, description="k of log(1 + k I/W) / log(1 + k)")
+    log_white: float | Literal["max"] = Field(
+        1.0, description="W, the intensity the log tone maps to 1 (> 0), or 'max': the image's maximum"
+    )
     bits: Literal[8, 16] = 8
     srgb: bool = Field(False, description="encode the output with the sRGB transfer curve")
 
@@ -137,6 +140,8 @@ class Output(_Model):
     def _check(self) -> Output:
         if self.width * self.height > MAX_PIXELS:
             raise ValueError(f"width*height must be at most {MAX_PIXELS} pixels")
+        if self.log_white != "max" and not 0.0 < self.log_white <= 1e30:
+            raise ValueError("log_white must be > 0 (and at most 1e30) or 'max'")
         return self
 
 

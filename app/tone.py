@@ -2,7 +2,8 @@
 
 Input: straight (not premultiplied) linear RGB and a coverage alpha in [0, 1], top row first.
 clamp: min(I, 1) per channel; normalize: I / max over covered pixels (an all-black image stays
-black); log: log(1 + k I) / log(1 + k). The background is composited after tone mapping.
+black); log: log(1 + k I/W) / log(1 + k), W = ``log_white`` (1 by default, or the image maximum).
+The background is composited after tone mapping.
 """
 
 from __future__ import annotations
@@ -16,11 +17,12 @@ def tone_map(rgb: np.ndarray, alpha: np.ndarray, output: Output) -> np.ndarray:
     """Float image in [0, 1], (H, W, 3) or (H, W, 4) with ``output.transparent``."""
     rgb = np.maximum(rgb.astype(np.float64), 0.0)
     if output.tone == "normalize":
-        covered = alpha > 0
-        peak = float(rgb[covered].max()) if covered.any() else 0.0
+        peak = _peak(rgb, alpha)
         mapped = rgb / peak if peak > 0.0 else rgb
     elif output.tone == "log":
-        mapped = np.log1p(output.log_k * rgb) / np.log1p(output.log_k)
+        white = _peak(rgb, alpha) if output.log_white == "max" else float(output.log_white)
+        scaled = rgb / white if white > 0.0 else rgb
+        mapped = np.log1p(output.log_k * scaled) / np.log1p(output.log_k)
     else:
         mapped = rgb
     mapped = np.clip(mapped, 0.0, 1.0)
@@ -33,6 +35,12 @@ def tone_map(rgb: np.ndarray, alpha: np.ndarray, output: Output) -> np.ndarray:
     if output.srgb:
         background = srgb_encode(background)
     return mapped * a + background * (1.0 - a)
+
+
+def _peak(rgb: np.ndarray, alpha: np.ndarray) -> float:
+    """The largest channel value over covered pixels (0 for an empty image)."""
+    covered = alpha > 0
+    return float(rgb[covered].max()) if covered.any() else 0.0
 
 
 def srgb_encode(linear: np.ndarray) -> np.ndarray:
