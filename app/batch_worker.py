@@ -69,6 +69,20 @@ def read_file(job: Job) -> bytes:
     return Path(job.source).read_bytes()
 
 
+def _file_mode() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def write_png(path: str, data: bytes, mode: int | None = None) -> None:
+    """Atomically; then the usual permissions (the temp file was created private, 0600)."""
+    from .files import write_atomic
+
+    write_atomic(path, data)
+    os.chmod(path, _file_mode() if mode is None else mode)
+
+
 def run_pipeline(
     jobs: Iterable[Job],
     fetch: Callable[[Job], bytes],
@@ -203,7 +217,6 @@ def worker_main(
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
         return
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    from .files import write_atomic
     from .gl import GLUnavailable
     from .renderer import Renderer
 
@@ -224,8 +237,10 @@ def worker_main(
                 return
             yield job
 
+    mode = _file_mode()
+
     def store(output: Output, png: bytes) -> None:
-        write_atomic(output.path, png)
+        write_png(output.path, png, mode)
 
     def finish(job: Job, results: list[Result]) -> None:
         result_conn.send(("done", job.index, results))
