@@ -51,8 +51,7 @@ float cos_power(vec3 a, vec3 b) {
     vec3 d = a - b;
     float x = 0.5 * dot(d, d);
     if (x >= 1.0) return 0.0;           // angle >= 90 degrees
-    if (u_m == 0.0) return 1.0;         // cos^0 = 1 inside the lit hemisphere
-    return exp(u_m * log1m(x));
+    return exp(u_m * log1m(x));         // m = 0: exp(0) = 1, log1m(x) is finite for x < 1
 #endif
 }
 

@@ -15,3 +15,17 @@ def renderer() -> Renderer:
     r = Renderer(backend=os.environ.get("FACET_GL_BACKEND") or None)
     yield r
     r.release()
+
+
+# Hypothesis: CI replays a fixed set of examples (derandomized) so a landing never depends on
+# luck; locally every run explores new ones. HYPOTHESIS_PROFILE=explore runs many more.
+from hypothesis import settings as _hypothesis_settings  # noqa: E402
+
+_hypothesis_settings.register_profile("default", max_examples=40)
+_hypothesis_settings.register_profile("ci", max_examples=40, derandomize=True, print_blob=True)
+_hypothesis_settings.register_profile("explore", max_examples=1000)
+_hypothesis_settings.load_profile("default")
+if os.environ.get("HYPOTHESIS_PROFILE"):
+    _hypothesis_settings.load_profile(os.environ["HYPOTHESIS_PROFILE"])
+elif os.environ.get("CI"):
+    _hypothesis_settings.load_profile("ci")

@@ -63,9 +63,10 @@ def check(
     if (ref.alpha > 0).sum() == 0 and (frame.alpha > 0).sum() == 0:
         return {"max": 0.0, "covered": 0}
     alpha = ref.alpha
-    if conditioned:
-        other = render_reference(jittered(scene), mesh, mode)
-        alpha = alpha * (np.abs(other.rgb - ref.rgb).max(axis=2) <= kw.get("tol", 2 * LEVEL))
+    if conditioned:  # move the lights both ways: a knife edge flips in one of them
+        for eps in (1e-6, -1e-6):
+            other = render_reference(jittered(scene, eps), mesh, mode)
+            alpha = alpha * (np.abs(other.rgb - ref.rgb).max(axis=2) <= kw.get("tol", 2 * LEVEL))
     return compare_float(name, frame.rgb, frame.alpha, ref.rgb, alpha, **kw)
 
 
@@ -412,7 +413,7 @@ light_strategy = st.one_of(
 )
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     m=st.one_of(st.just(0.0), st.floats(1e-6, 1e9)),
     ks=st.floats(0, 1),
@@ -436,7 +437,7 @@ def test_random_scenes_are_finite_and_match_reference(
     check(renderer, scene, load_builtin(mesh_name), mode, name="property", conditioned=True, fraction=0.99)
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     points=st.lists(st.tuples(*[st.floats(-1e3, 1e3)] * 3), min_size=3, max_size=8),
     data=st.data(),
