@@ -217,6 +217,47 @@ class Renderer:
         timings.update(setup=t1 - t0, upload=t2 - t1, draw=t3 - t2, readback=t4 - t3)
         return Frame(rgb, np.ascontiguousarray(alpha), mode, key, samples, timings)
 
+    def evaluate(
+        self,
+        scene: Scene,
+        mesh: Mesh,
+        points: np.ndarray,
+        normals: np.ndarray,
+        geometric: np.ndarray | None = None,
+        front: np.ndarray | None = None,
+        naive_specular: bool = False,
+    ) -> np.ndarray:
+        """The shaders' own illumination (``shading_normal`` + ``illuminate``) at exact inputs.
+
+        points, normals (interpolated, not necessarily unit), geometric: (n, 3) in normalised
+        space; front: (n,) bools (default all front-facing). Returns (n, 3) float32 intensities,
+        before depth cueing. For tests and diagnostics of the GLSL numerics.
+        """
+        self.gl.make_current()
+        n = len(points)
+        geometric = np.tile([0.0, 0.0, 1.0], (n, 1)) if geometric is None else geometric
+        front = np.ones(n, bool) if front is None else front
+        rows = np.zeros((n, 3, 4), np.float32)
+        rows[:, 0, :3], rows[:, 1, :3], rows[:, 2, :3] = points, normals, geometric
+        rows[:, 2, 3] = front
+        out = scene.output
+        view = make_view(scene.camera, out.width, out.height, mesh.to_normalized)
+        lighting = resolve_lighting(scene, view, mesh.center, mesh.radius)
+        program = self.programs.compute(variant_for(scene, "phong", mesh.closed, naive_specular))
+        self._set_uniforms(program, lighting, view.mvp, view.view)
+        if "u_count" in program:
+            program["u_count"].value = n
+        self._upload_lights(lighting)
+        inputs = self.ctx.buffer(rows.tobytes())
+        outputs = self.ctx.buffer(reserve=max(16, n * 16))
+        inputs.bind_to_storage_buffer(1)
+        outputs.bind_to_storage_buffer(2)
+        program.run(group_x=(n + 63) // 64)
+        result = np.frombuffer(outputs.read(), np.float32).reshape(-1, 4)[:n, :3].copy()
+        inputs.release()
+        outputs.release()
+        return result
+
     def info(self) -> dict[str, Any]:
         self.gl.make_current()
         return {**self.gl.info(), "programs": self.programs.stats(), "meshes_cached": len(self._meshes)}

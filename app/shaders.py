@@ -99,13 +99,19 @@ def assemble(key: VariantKey) -> tuple[str, str]:
     )
 
 
+def assemble_compute(key: VariantKey) -> str:
+    """The compute program that evaluates ``illuminate`` at given points (``evaluate.comp``)."""
+    header = "\n".join([GLSL_VERSION, *(f"#define {d}" for d in key.defines()), ""])
+    return header + _source("lighting.glsl") + "\n" + _source("evaluate.comp")
+
+
 @dataclass
 class ProgramCache:
     """Compiles each variant once per GL context. ``ctx`` is a moderngl.Context."""
 
     ctx: Any
     activate: Callable[[], None] = lambda: None  # makes the owning context current
-    programs: dict[VariantKey, Any] = field(default_factory=dict)
+    programs: dict[Any, Any] = field(default_factory=dict)  # VariantKey or ("compute", key)
     hits: int = 0
     misses: int = 0
     compile_seconds: float = 0.0
@@ -122,6 +128,16 @@ class ProgramCache:
         program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
         self.compile_seconds += time.perf_counter() - start
         self.programs[key] = program
+        return program
+
+    def compute(self, key: VariantKey) -> Any:
+        """The compute program for ``key`` (cached like the draw programs)."""
+        cache_key = ("compute", key)
+        program = self.programs.get(cache_key)
+        if program is None:
+            self.activate()
+            program = self.ctx.compute_shader(assemble_compute(key))
+            self.programs[cache_key] = program
         return program
 
     def stats(self) -> dict[str, float]:

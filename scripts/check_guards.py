@@ -37,7 +37,7 @@ GUARDS = [
         "return l2 > TINY2 ? v * inversesqrt(l2) : fallback;",
         "return v * inversesqrt(l2);",
     ),
-    ("cancelling interpolated normals", "shaders/mesh.frag", "if (l2 > TINY2) {", "if (true) {"),
+    ("cancelling interpolated normals", "shaders/lighting.glsl", "if (l2 > TINY2) {", "if (true) {"),
     (
         "degenerate faces get a zero normal",
         "app/normals.py",
@@ -74,7 +74,7 @@ _COPIED = {"shaders/": "app/glsl/", "meshes/": "app/mesh_data/"}
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument(
-        "--tests", nargs="*", default=["tests/test_extremes.py", "tests/test_model.py", "tests/test_tone.py"]
+        "--tests", nargs="*", default=["tests/test_extremes.py", "tests/test_glsl.py", "tests/test_model.py", "tests/test_tone.py"]
     )
     args = parser.parse_args()
     uncaught = 0

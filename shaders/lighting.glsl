@@ -34,6 +34,18 @@ vec3 safe_normalize(vec3 v, vec3 fallback) {
     return l2 > TINY2 ? v * inversesqrt(l2) : fallback;
 }
 
+// Phong shading's per-pixel normal: the interpolated normal renormalised and turned towards the
+// viewer on back faces; where the interpolated normals cancel, the face's own normal
+// (``geometric``, already facing the viewer).
+vec3 shading_normal(vec3 interpolated, vec3 geometric, bool front_facing) {
+    float l2 = dot(interpolated, interpolated);
+    if (l2 > TINY2) {
+        vec3 N = interpolated * inversesqrt(l2);
+        return front_facing ? N : -N;
+    }
+    return safe_normalize(geometric, vec3(0.0, 0.0, 1.0));
+}
+
 // ln(1 - x) for 0 <= x < 1, accurate also where 1 - x rounds to 1 in float32.
 float log1m(float x) {
     if (x < 0.03) {

@@ -26,17 +26,8 @@ layout(location = 0) out vec4 frag_color;
 
 void main() {
 #if defined(SHADING_PHONG)
-    // Renormalise the interpolated normal; where the normals cancel, use the face's own normal.
     vec3 geometric = cross(dFdx(v_position), dFdy(v_position));   // faces the viewer
-    float l2 = dot(v_normal, v_normal);
-    vec3 N;
-    if (l2 > TINY2) {
-        N = v_normal * inversesqrt(l2);
-        if (!gl_FrontFacing) N = -N;
-    } else {
-        N = safe_normalize(geometric, vec3(0.0, 0.0, 1.0));
-    }
-    vec3 I = illuminate(v_position, N);
+    vec3 I = illuminate(v_position, shading_normal(v_normal, geometric, gl_FrontFacing));
 #elif defined(TWO_SIDED)
     vec3 I = gl_FrontFacing ? v_color : v_color_back;
 #else

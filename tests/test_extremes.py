@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from app.meshes import MeshError, load_builtin, mesh_from_arrays, vertex_normals
+from app.meshes import MeshError, face_normals, load_builtin, mesh_from_arrays, vertex_normals
 from app.pipeline import encode_frame
 from app.png import decode_png
 from app.reference import render_reference
@@ -454,3 +454,30 @@ def test_random_meshes_never_give_nan(renderer, points, data) -> None:
     for mode in ("flat", "gouraud", "phong"):
         frame = renderer.render(scene, mesh, shading=mode)
         assert np.isfinite(frame.rgb).all()
+
+
+@pytest.mark.parametrize("mode", ["flat", "gouraud", "phong"])
+def test_fin_whose_vertex_normals_cancel(renderer, mode: str) -> None:
+    """One triangle in both windings: at every vertex the face normals sum to zero."""
+    vertices = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.2]])
+    mesh = mesh_from_arrays(vertices, np.array([[0, 1, 2], [0, 2, 1]]), name="fin")
+    scene = Scene(output=SMALL, lights=[DirectionalLight(direction=(0.2, 0.3, 1.0)), PointLight()])
+    check(renderer, scene, mesh, mode, name=f"fin-{mode}")
+
+
+def test_degenerate_faces_have_finite_zero_normals() -> None:
+    mesh = _degenerate_mesh()
+    normals, areas = face_normals(mesh.vertices, mesh.faces)
+    assert np.isfinite(normals).all() and np.isfinite(areas).all()
+    degenerate = areas == 0
+    assert degenerate.sum() == 3
+    np.testing.assert_array_equal(normals[degenerate], 0.0)
+    np.testing.assert_allclose(np.linalg.norm(normals[~degenerate], axis=1), 1.0)
+
+
+@pytest.mark.parametrize("mode", ["gouraud", "flat"])
+def test_point_light_exactly_at_a_vertex(renderer, mode: str) -> None:
+    """Gouraud lights the vertex itself (and flat the centroid): there L = 0 exactly."""
+    light = SQUARE.vertices[0] if mode == "gouraud" else SQUARE.vertices[SQUARE.faces[0]].mean(axis=0)
+    scene = flat_scene(PointLight(position=tuple(light), attenuation=(0.0, 1.0, 0.0)))
+    check(renderer, scene, SQUARE, mode, name=f"light-at-vertex-{mode}")
