@@ -73,9 +73,8 @@ _COPIED = {"shaders/": "app/glsl/", "meshes/": "app/mesh_data/"}
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument(
-        "--tests", nargs="*", default=["tests/test_extremes.py", "tests/test_glsl.py", "tests/test_model.py", "tests/test_tone.py"]
-    )
+    suites = ["tests/test_extremes.py", "tests/test_glsl.py", "tests/test_model.py", "tests/test_tone.py"]
+    parser.add_argument("--tests", nargs="*", default=suites)
     args = parser.parse_args()
     uncaught = 0
     work = Path(tempfile.mkdtemp(prefix="facet-guards-"))
