@@ -1,0 +1,71 @@
+"""Service settings (pydantic-settings): every limit and knob of ``facet serve``, read from the
+environment with the prefix ``FACET_`` (e.g. ``FACET_WORKERS=4``, ``FACET_API_TOKEN=...``)."""
+
+from __future__ import annotations
+
+import os
+from typing import Literal
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from .png import DEFAULT_COMPRESS_LEVEL
+from .scene import MAX_LIGHTS, MAX_SAMPLES
+
+MiB = 1024 * 1024
+
+
+def _default_workers() -> int:
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="FACET_", extra="ignore", frozen=True)
+
+    # -- limits on requests (JSON errors name the field at fault)
+    max_body_bytes: int = Field(
+        64 * MiB, ge=1024, description="request body limit, enforced on the stream (413)"
+    )
+    max_triangles: int = Field(2_000_000, ge=1, description="triangles per mesh (413)")
+    max_pixels: int = Field(2048 * 2048, ge=1, description="width*height of one image or a whole sheet (422)")
+    max_lights: int = Field(MAX_LIGHTS, ge=0, le=MAX_LIGHTS, description="lights per scene (422)")
+    max_samples: int = Field(MAX_SAMPLES, ge=1, le=MAX_SAMPLES, description="MSAA samples (422)")
+    max_sheet_tiles: int = Field(36, ge=1, le=256, description="images per contact sheet (422)")
+
+    # -- the render pool
+    workers: int = Field(default_factory=_default_workers, ge=1, le=64, description="render worker processes")
+    queue_size: int = Field(32, ge=1, description="jobs waiting beyond those in flight; full -> 503")
+    job_deadline_s: float = Field(30.0, gt=0, description="a render running longer is killed (504)")
+    queue_timeout_s: float = Field(30.0, gt=0, description="a job waiting longer in the queue gets 503")
+    worker_rss_limit_mb: float = Field(2048.0, gt=0, description="a worker above this RSS is killed/recycled")
+    worker_max_renders: int = Field(1000, ge=1, description="a worker is recycled after this many renders")
+    worker_start_timeout_s: float = Field(60.0, gt=0)
+    retry_crashed: bool = Field(
+        True, description="retry a job once on a fresh worker when its worker crashed"
+    )
+    retry_after_s: int = Field(1, ge=0, description="Retry-After of a 503")
+    shutdown_timeout_s: float = Field(
+        30.0, ge=0, description="graceful shutdown: time to finish jobs in flight"
+    )
+    gl_backend: Literal["egl", "osmesa"] | None = Field(None, description="FACET_GL_BACKEND, as for the CLI")
+    compress_level: int = Field(DEFAULT_COMPRESS_LEVEL, ge=0, le=9, description="PNG zlib level")
+
+    # -- caches
+    upload_cache_bytes: int = Field(256 * MiB, ge=0, description="server: uploaded mesh files kept by hash")
+    worker_mesh_cache_bytes: int = Field(256 * MiB, ge=0, description="each worker: parsed meshes (LRU)")
+    gpu_mesh_cache_bytes: int = Field(256 * MiB, ge=0, description="each worker: GPU mesh buffers (LRU)")
+    cache_max_age_s: int = Field(3600, ge=0, description="Cache-Control max-age of rendered images")
+
+    # -- health, auth, logs
+    readiness_interval_s: float = Field(10.0, gt=0, description="a probe image is rendered this often")
+    api_token: SecretStr | None = Field(None, description="bearer token required on all but /healthz")
+    access_log: bool = True
+
+    @property
+    def readiness_max_age_s(self) -> float:
+        """/readyz fails when no probe succeeded for this long."""
+        return 3.0 * self.readiness_interval_s + self.job_deadline_s
+
+    def token(self) -> str | None:
+        value = self.api_token.get_secret_value() if self.api_token is not None else ""
+        return value or None
