@@ -10,6 +10,18 @@ import pytest
 from app.renderer import Renderer
 
 
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """FACET_ERROR_REPORT=file.json: write every image comparison's error statistics there."""
+    target = os.environ.get("FACET_ERROR_REPORT")
+    if target:
+        import json
+
+        from tests.imagecheck import RECORDED
+
+        with open(target, "w") as handle:
+            json.dump(RECORDED, handle, indent=1)
+
+
 @pytest.fixture(scope="session")
 def renderer() -> Renderer:
     r = Renderer(backend=os.environ.get("FACET_GL_BACKEND") or None)

@@ -10,6 +10,7 @@ from PIL import Image
 
 FAILURES = Path(__file__).parent / "_failures"
 LEVEL = 1.0 / 255.0
+RECORDED: list[dict] = []  # every comparison's statistics (conftest writes them on request)
 
 
 def _save(name: str, kind: str, rgb: np.ndarray) -> Path:
@@ -46,6 +47,7 @@ def compare_float(
         "covered": int(both.sum()),
         "coverage_mismatch": int(((actual_alpha > 0) != (expected_alpha > 0)).sum()),
     }
+    RECORDED.append({"name": name, **stats})
     if within < fraction:
         _save(name, "actual", actual)
         _save(name, "expected", expected)
