@@ -21,6 +21,7 @@ from typing import Any
 
 from .batch_plan import BatchError, Job
 from .batch_worker import DEFAULT_MAX_TRIANGLES, Result, failed, run_pipeline, write_png
+from .gl import GLUnavailable
 from .scene import Scene
 
 TASKS_PER_ACTOR = 2  # one running, one queued behind it
@@ -40,7 +41,13 @@ class ThumbActor:
 
     def _renderer(self) -> Any:
         if self.renderer is None or self.thread != threading.get_ident():
+            import ray
+
             from .renderer import Renderer
+
+            gpus = ray.get_gpu_ids()
+            if gpus and "FACET_EGL_DEVICE" not in os.environ:  # render on the GPU Ray gave us
+                os.environ["FACET_EGL_DEVICE"] = str(int(gpus[0]))
 
             self.renderer = Renderer(backend=self.backend)
             self.thread = threading.get_ident()
@@ -70,6 +77,9 @@ def _connect(ray: Any, address: str | None, actors: int) -> bool:
         return False
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     if address == "local":
+        # a one-machine cluster: every Ray process on loopback (Ray's own switch for laptops;
+        # without it the agents and workers use the machine's network address)
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
         ray.init(address="local", num_cpus=max(1, actors), include_dashboard=False,
                  _node_ip_address="127.0.0.1", log_to_driver=False)
     else:
@@ -108,9 +118,11 @@ def run_ray(
     except ImportError as exc:
         raise BatchError("the ray engine needs Ray: pip install 'facet[ray]'") from exc
     started = _connect(ray, address, workers)
-    remote = ray.remote(num_cpus=1, num_gpus=gpus_per_actor, max_restarts=-1, max_task_retries=0)(ThumbActor)
-    actors = [remote.remote(scenes, backend, max_triangles)
-              for _ in range(_actor_count(ray, min(workers, len(jobs)), gpus_per_actor))]
+    remote: Any = ray.remote(num_cpus=1, num_gpus=gpus_per_actor, max_restarts=-1, max_task_retries=0)(
+        ThumbActor
+    )
+    count = _actor_count(ray, min(workers, len(jobs)), gpus_per_actor)
+    actors: list[Any] = [remote.remote(scenes, backend, max_triangles) for _ in range(count)]
     mode: int | None = None
     pending: deque[Job] = deque(jobs)
     suspects: deque[Job] = deque()
@@ -178,6 +190,9 @@ def run_ray(
                     for index, results in ray.get(ref):
                         store(results)
                         on_result(next(job for job in chunk if job.index == index), results)
+                except GLUnavailable as exc:  # no actor can render: stop, as the local engine does
+                    lines = [line for line in str(exc).splitlines() if line.strip()]
+                    raise GLUnavailable(lines[-1].removeprefix("app.gl.GLUnavailable: ")) from None
                 except RayActorError:
                     reason = f"timed out: no result within {timeout:g} s" if ref in timed_out else (
                         "the render actor died")
@@ -189,7 +204,7 @@ def run_ray(
                     for job in chunk:
                         on_result(job, failed(job, f"Ray task failed: {str(exc).splitlines()[0][:200]}"))
             now = time.monotonic()
-            for ref, (actor, chunk, deadline) in inflight.items():
+            for ref, (actor, _chunk, deadline) in inflight.items():
                 if now > deadline and ref not in timed_out:
                     timed_out.add(ref)
                     ray.kill(actors[actor], no_restart=False)

@@ -185,7 +185,9 @@ def crashing_worker(*args: object) -> None:
     batch_worker.worker_main(*args)  # type: ignore[arg-type]
 
 
-def test_worker_crash_and_timeout_fail_only_their_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_worker_crash_and_timeout_fail_only_their_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     src, out = tmp_path / "src", tmp_path / "out"
     data = trimesh.creation.icosphere(subdivisions=1).export(file_type="stl")
     names = ["a.stl", "b.stl", "crash.stl", "c.stl", "d.stl", "slow.stl", "e.stl"]
@@ -284,13 +286,14 @@ def test_sigkill_at_random_points_never_leaves_a_partial_png(tmp_path: Path) -> 
     _check_folder(out, size)
 
 
-def test_ray_engine_matches_local_pixel_for_pixel(tmp_path: Path) -> None:
+def test_ray_engine_matches_local_pixel_for_pixel(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'facet[ray]')")
     src = tmp_path / "src"
     good, bad = make_good(src), make_bad(src)
     views = "iso,turntable:2"
     local = thumbnails([src], tmp_path / "local", size=SIZE, views=views, jobs=1, progress=False)
-    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # every Ray process on 127.0.0.1
     ray.init(address="local", num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
              log_to_driver=False)
     try:
