@@ -3,6 +3,7 @@ Ray engine giving the same pixels as the local one."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import random
@@ -169,6 +170,25 @@ def test_every_format_failures_recorded_and_rerun_renders_nothing(tmp_path: Path
     assert decode(out / "cylinder.png").shape == (SIZE, SIZE, 3)
 
 
+def test_batch_pixels_equal_render_png(tmp_path: Path, renderer) -> None:  # type: ignore[no-untyped-def]
+    """The worker pipeline (render and encode on two threads) makes what ``facet render`` makes."""
+    from app.meshes import load_mesh
+    from app.pipeline import render_png
+
+    src, out = tmp_path / "src", tmp_path / "out"
+    files = make_good(src)[:3]
+    scene = Scene.model_validate({"output": {"width": 48, "height": 40}, "shading": "gouraud"})
+    summary = thumbnails(files, out, scene=scene, views="front,turntable:3", progress=False)
+    assert (summary.succeeded, summary.failed) == (12, 0)
+    for path in files:
+        mesh = load_mesh(path)
+        for view, label in [("front", "front"), ("turn002:3", "turn002")]:
+            expected = render_png(renderer, view_scene(scene, view), mesh).png
+            actual = decode(out / f"{path.stem}.{label}.png")
+            assert actual.shape == (40, 48, 3)
+            assert np.array_equal(actual, np.asarray(Image.open(io.BytesIO(expected)))), path
+
+
 def crashing_worker(*args: object) -> None:
     """A pool worker whose loader dies on files named crash*, and hangs on slow*."""
     original = batch_worker.read_file
@@ -286,23 +306,32 @@ def test_sigkill_at_random_points_never_leaves_a_partial_png(tmp_path: Path) -> 
     _check_folder(out, size)
 
 
-def test_ray_engine_matches_local_pixel_for_pixel(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.fixture(scope="module")
+def ray_cluster():  # type: ignore[no-untyped-def]
+    """A local Ray cluster on 127.0.0.1 (2 CPUs, no dashboard), shut down after the module."""
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'facet[ray]')")
+    saved = {k: os.environ.get(k) for k in ("RAY_USAGE_STATS_ENABLED", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")}
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"  # every Ray process on loopback
+    ray.init(address="local", num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
+             log_to_driver=False)
+    yield ray
+    ray.shutdown()
+    for key, value in saved.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+
+
+def test_ray_engine_matches_local_pixel_for_pixel(tmp_path: Path, ray_cluster) -> None:  # type: ignore[no-untyped-def]
     src = tmp_path / "src"
     good, bad = make_good(src), make_bad(src)
     views = "iso,turntable:2"
     local = thumbnails([src], tmp_path / "local", size=SIZE, views=views, jobs=1, progress=False)
-    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # every Ray process on 127.0.0.1
-    ray.init(address="local", num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1",
-             log_to_driver=False)
-    try:
-        remote = thumbnails([src], tmp_path / "ray", size=SIZE, views=views, jobs=2, engine="ray",
-                            chunk_files=3, progress=False)
-        again = thumbnails([src], tmp_path / "ray", size=SIZE, views=views, jobs=2, engine="ray",
-                           progress=False)
-    finally:
-        ray.shutdown()
+    remote = thumbnails([src], tmp_path / "ray", size=SIZE, views=views, jobs=2, engine="ray",
+                        chunk_files=3, progress=False)
+    again = thumbnails([src], tmp_path / "ray", size=SIZE, views=views, jobs=2, engine="ray", progress=False)
     count = 3 * len(good)
     assert (local.succeeded, local.failed) == (count, 3 * len(bad))
     assert (remote.succeeded, remote.skipped, remote.failed) == (count, 0, 3 * len(bad))
@@ -320,3 +349,40 @@ def test_ray_engine_matches_local_pixel_for_pixel(tmp_path: Path, monkeypatch: p
         assert (other.status, other.source_sha256, other.scene, other.view, other.png_sha256) == (
             record.status, record.source_sha256, record.scene, record.view, record.png_sha256)
         assert other.engine == "ray"
+
+
+def _crashy_actor():  # type: ignore[no-untyped-def]
+    """A ThumbActor that dies on crash* files and hangs on slow* files."""
+    from app.batch_ray import ThumbActor
+
+    class CrashyActor(ThumbActor):
+        def render(self, chunk):  # type: ignore[no-untyped-def]
+            for job, _data in chunk:
+                if Path(job.source).name.startswith("crash"):
+                    os.kill(os.getpid(), signal.SIGKILL)
+                if Path(job.source).name.startswith("slow"):
+                    time.sleep(60)
+            return super().render(chunk)
+
+    return CrashyActor
+
+
+def test_ray_actor_crash_and_timeout_fail_only_their_file(
+    tmp_path: Path, ray_cluster, monkeypatch: pytest.MonkeyPatch  # type: ignore[no-untyped-def]
+) -> None:
+    from app import batch_ray
+
+    ray_cluster.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the actor class travels
+    src, out = tmp_path / "src", tmp_path / "out"
+    data = trimesh.creation.icosphere(subdivisions=1).export(file_type="stl")
+    for name in ["a.stl", "b.stl", "crash.stl", "c.stl", "d.stl", "slow.stl", "e.stl"]:
+        _write(src / name, data)
+    monkeypatch.setattr(batch_ray, "ThumbActor", _crashy_actor())
+    summary = thumbnails([src], out, size=32, jobs=2, engine="ray", timeout=3.0, chunk_files=3,
+                         progress=False)
+    reasons = {f.output: f.reason for f in summary.failures}
+    assert (summary.succeeded, summary.failed) == (5, 2), reasons
+    assert reasons["crash.png"] == "the render actor died"
+    assert reasons["slow.png"].startswith("timed out")
+    for name in "abcde":
+        assert decode(out / f"{name}.png").shape == (32, 32, 3)
