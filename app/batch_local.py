@@ -49,8 +49,10 @@ class _Worker:
         self.jobs.send(job)
 
     def stop(self, timeout: float = 10.0) -> None:
+        """Ask it to finish what it holds and exit (timeout 0: kill it now)."""
         try:
-            self.jobs.send(None)
+            if timeout > 0:
+                self.jobs.send(None)
         except OSError:
             pass
         self.process.join(timeout)
@@ -141,9 +143,12 @@ def run_local(
                     worker.process.kill()
                     worker.process.join()
                     replace(worker, f"timed out: no result within {timeout:g} s")
-    finally:
+    except BaseException:  # Ctrl-C, or no GL: what the workers hold would go unrecorded anyway
         for w in pool:
-            w.stop()
+            w.stop(timeout=0)
+        raise
+    for w in pool:
+        w.stop()
 
 
 def _handle(worker: _Worker, message: tuple[Any, ...], on_result: OnResult) -> None:
