@@ -27,7 +27,7 @@ from .meshes import Mesh, face_normals, vertex_normals
 from .scene import Scene
 
 TINY2 = 1e-30
-PAIR_CHUNK = 4_000_000
+TRIANGLE_CHUNK = 200_000  # rasterise this many triangles at a time (bounded memory)
 
 
 @dataclass
@@ -189,6 +189,27 @@ def _resolve_depth(tri, pixel, z, values, width, height, k):
     return image, depth, winner
 
 
+def _rasterize_chunks(win: np.ndarray, attrs: np.ndarray, width: int, height: int):
+    """Rasterise and depth-resolve in chunks of triangles; earlier triangles win depth ties."""
+    k = attrs.shape[2] + 1
+    image, depth, winner = (
+        np.zeros((height * width, k - 1)),
+        np.full(height * width, np.inf),
+        np.full(height * width, -1),
+    )
+    for start in range(0, len(win), TRIANGLE_CHUNK):
+        stop = start + TRIANGLE_CHUNK
+        tri, pixel, z, values = rasterize(win[start:stop], attrs[start:stop], width, height)
+        part, part_depth, part_winner = _resolve_depth(tri, pixel, z, values, width, height, k - 1)
+        closer = part_depth < depth
+        image[closer], depth[closer], winner[closer] = (
+            part[closer],
+            part_depth[closer],
+            part_winner[closer] + start,
+        )
+    return image, depth, winner
+
+
 def render_reference(scene: Scene, mesh: Mesh, shading: str | None = None) -> ReferenceImage:
     """The float64 image of ``mesh`` under ``scene`` (no anti-aliasing; samples are ignored)."""
     mode = shading or ("phong" if scene.shading == "auto" else scene.shading)
@@ -230,8 +251,7 @@ def render_reference(scene: Scene, mesh: Mesh, shading: str | None = None) -> Re
     if lighting.cue_color is not None and mode != "phong":
         inv_w = 1.0 / w_v
         attrs = np.concatenate([attrs, np.c_[inv_w, eye_depth_v * inv_w][faces]], axis=2)
-    tri, pixel, z, values = rasterize(win, attrs, width, height)
-    image, depth, winner = _resolve_depth(tri, pixel, z, values, width, height, values.shape[1])
+    image, depth, winner = _rasterize_chunks(win, attrs, width, height)
     covered = winner >= 0
     frag = image[covered]
     if mode == "phong":
