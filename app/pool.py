@@ -205,6 +205,11 @@ class _Slot:
             self._discard()
             self.state = "failed"
             raise _WorkerDied("start", detail)
+        rss_mb = _rss_bytes(proc.pid) / 1048576
+        if rss_mb > s.worker_rss_limit_mb:
+            self._discard()
+            self.state = "failed"
+            raise _WorkerDied("start", f"a fresh worker uses {rss_mb:.0f} MB, over the RSS ceiling")
         self.state = "idle"
         self.pool.metrics.workers_alive.inc()
 
@@ -275,9 +280,10 @@ class _Slot:
             message["data"] = job.data
         deadline = time.monotonic() + self.pool.settings.job_deadline_s
         reply = self._exchange(message, deadline)
-        if reply.get("need_mesh"):
+        if reply.get("need_mesh"):  # evicted from the worker's LRU since we sent it
             message["data"] = job.data
             reply = self._exchange(message, deadline)
+            reply["mesh_resent"] = True
         if upload and job.mesh is not None:
             self.sent.add(job.mesh.hash)
         return reply
