@@ -1,0 +1,112 @@
+"""Facet through its Python API, in Facet's own venv (the runner uses the ``facet`` CLI for the
+cold and batch measurements; this script does the warm frames and the per-stage timings).
+
+Warm frame = ``Renderer.render`` (draw, MSAA resolve, float readback, unpremultiply): what the
+service and the batch workers call per thumbnail before tone mapping and encoding.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import _common as common
+import numpy as np
+
+from app.meshes import Mesh, load_mesh, mesh_from_arrays
+from app.pipeline import encode_frame
+from app.renderer import Renderer
+from app.scene import Camera, Output, Scene
+
+
+def scene_for(size: int) -> Scene:
+    return Scene(camera=Camera(azimuth=common.AZIMUTH, elevation=common.ELEVATION),
+                 output=Output(width=size, height=size, samples=common.SAMPLES))
+
+
+class Facet:
+    def __init__(self, size: int):
+        self.renderer = Renderer()
+        self.scene = scene_for(size)
+        self.mesh: Mesh | None = None
+        self.timings: list[dict[str, float]] = []
+
+    def resize(self, size: int) -> None:
+        self.scene = scene_for(size)
+
+    def load(self, path: str) -> None:
+        self.mesh = load_mesh(path)
+
+    def frame(self) -> np.ndarray:
+        assert self.mesh is not None
+        frame = self.renderer.render(self.scene, self.mesh)
+        self.timings.append(frame.timings)
+        return frame.rgb
+
+    def save(self, out: str) -> None:
+        assert self.mesh is not None
+        frame = self.renderer.render(self.scene, self.mesh)
+        Path(out).write_bytes(encode_frame(frame, self.scene))
+
+    @property
+    def extra(self) -> dict[str, float]:
+        """Medians of Facet's own stage timings over the frames since the last call."""
+        taken, self.timings = self.timings, []
+        return {f"{k}_ms": statistics.median(t[k] for t in taken) * 1e3 for k in (taken[0] if taken else {})}
+
+
+def stages(meshes: list[str], sizes: list[int], repeat: int) -> dict:
+    """Facet's stages: parse (load_mesh), upload (normals + buffers, a cache miss each time),
+    draw, readback (Frame.timings), encode (tone map + PNG, as render_png does)."""
+    t0 = time.perf_counter()
+    renderer = Renderer(mesh_cache_bytes=0)  # keeps one mesh: alternating two forces an upload
+    once = {"context_ms": (time.perf_counter() - t0) * 1e3}
+    rows = []
+    for path in meshes:
+        for size in sizes:
+            scene = scene_for(size)
+            samples: dict[str, list[float]] = {k: [] for k in ("parse", "setup", "upload", "draw",
+                                                               "readback", "encode")}
+            for i in range(repeat + 1):
+                t = time.perf_counter()
+                mesh = load_mesh(path)
+                parse = time.perf_counter() - t
+                if i % 2:  # the same geometry under another content hash: a cache miss
+                    mesh = mesh_from_arrays(mesh.vertices, mesh.faces, name="copy")
+                frame = renderer.render(scene, mesh)
+                t = time.perf_counter()
+                encode_frame(frame, scene)
+                encode = time.perf_counter() - t
+                if i:
+                    samples["parse"].append(parse)
+                    samples["encode"].append(encode)
+                    for k in ("setup", "upload", "draw", "readback"):
+                        samples[k].append(frame.timings[k])
+            row = {"mesh": Path(path).stem, "size": size, "repeat": repeat}
+            row.update({f"{k}_ms": statistics.median(v) * 1e3 for k, v in samples.items()})
+            row["upload_ms"] += row.pop("setup_ms")  # program lookup and uniforms: part of the upload
+            row["total_ms"] = sum(row[f"{k}_ms"] for k in ("parse", "upload", "draw", "readback", "encode"))
+            rows.append(row)
+    return {"once": once, "stages": rows}
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] != "stages":
+        common.run(Facet, argv)
+        return
+    p = argparse.ArgumentParser(prog="facet_peer.py stages")
+    p.add_argument("--mesh", action="append", required=True)
+    p.add_argument("--sizes", default="256,1024")
+    p.add_argument("--frames", type=int, default=10)
+    args = p.parse_args(argv[1:])
+    result = stages(args.mesh, [int(s) for s in args.sizes.split(",")], args.frames)
+    sys.stdout.write(common.RESULT_MARK + json.dumps(result) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,466 @@
+"""The side-by-side run: Facet, the floor (bench/floor.py) and each installed peer on the same
+files, sizes and machine, in one run, every process bounded by a timeout.
+
+Measured per runner: warm frame (render + readback in process, median of N after 2 untimed),
+cold thumbnail (one process, file -> PNG on disk: wall time and peak RSS from wait4, median of R),
+batch throughput (B files of mixed meshes -> PNGs: thumbnails/s of the whole run, one process
+and one process per core). Facet runs as its product does: ``facet render`` for the cold
+thumbnail, ``facet thumbs -j 1|cores`` for the batch, ``Renderer.render`` for the warm frame.
+Peers run in the bench venv (``bench/.venv``) as subprocesses; a peer that is not installed
+is skipped with a message. Only the standard library and numpy here (Facet's venv runs this).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent.parent
+sys.path.insert(0, str(HERE))
+import _common as common  # noqa: E402
+
+RUNNERS = ("facet", "floor", "pyrender", "vtk", "f3d", "stl-thumb")
+SCRIPT_PEERS = {"pyrender": "pyrender_peer.py", "vtk": "vtk_peer.py", "f3d": "f3d_peer.py"}
+IMPORTS = {"pyrender": "import pyrender, trimesh", "vtk": "import vtkmodules.vtkRenderingOpenGL2",
+           "f3d": "import f3d"}
+INSTALL_HINT = "bench/.venv/bin/pip install -r bench/peers/requirements.txt"
+STL_THUMB_HINT = "cargo install stl-thumb --root bench/.tools/stl-thumb"
+
+
+@dataclass
+class Plan:
+    sizes: list[int] = field(default_factory=lambda: [256, 1024])
+    meshes: list[str] = field(default_factory=lambda: ["ico1k", "ico100k", "ico1m",
+                                                       "teapot6k", "teapot100k", "teapot1m"])
+    warm_frames: int = 20
+    cold_repeat: int = 5
+    batch_files: int = 200
+    batch_jobs: list[int] = field(default_factory=lambda: [1, os.cpu_count() or 1])
+    stage_repeat: int = 5
+    timeout: float = 600.0  # seconds per process
+
+    @classmethod
+    def quick(cls) -> Plan:
+        return cls(sizes=[64], meshes=["ico300"], warm_frames=3, cold_repeat=1, batch_files=4,
+                   batch_jobs=[1], stage_repeat=1, timeout=120.0)
+
+
+MESHES: dict[str, tuple[str, int]] = {  # name -> (base, subdivisions)
+    "ico300": ("ico", 2), "ico1k": ("ico", 3), "ico100k": ("ico", 6), "ico1m": ("ico", 8),
+    "teapot6k": ("teapot", 0), "teapot100k": ("teapot", 2), "teapot1m": ("teapot", 4),
+}
+
+
+def _teapot() -> tuple[np.ndarray, np.ndarray]:
+    from app.meshes import load_builtin  # the runner runs in Facet's venv
+
+    mesh = load_builtin("teapot")
+    return np.array(mesh.vertices), np.array(mesh.faces)
+
+
+def make_mesh(name: str) -> tuple[np.ndarray, np.ndarray]:
+    base, level = MESHES[name]
+    if base == "ico":
+        return common.icosphere(level)
+    v, f = _teapot()
+    for _ in range(level):
+        v, f = common.subdivide(v, f)
+    return v, f
+
+
+def write_meshes(folder: Path, names: list[str]) -> dict[str, dict[str, Any]]:
+    out = {}
+    for name in names:
+        v, f = make_mesh(name)
+        path = folder / f"{name}.stl"
+        common.write_stl(path, v, f)
+        out[name] = {"path": str(path), "triangles": int(len(f))}
+    return out
+
+
+def write_batch(folder: Path, count: int) -> list[str]:
+    """``count`` distinct small files: icospheres (320-5k triangles) and the teapot (6.3k),
+    each randomly rotated, so no runner can cache one file's work for the next."""
+    folder.mkdir(parents=True, exist_ok=True)
+    bases = [common.icosphere(2), common.icosphere(3), common.icosphere(4), _teapot()]
+    paths = []
+    for i in range(count):
+        v, f = bases[i % len(bases)]
+        path = folder / f"m{i:04d}.stl"
+        common.write_stl(path, v @ common.rotation(i).T, f)
+        paths.append(str(path))
+    return paths
+
+
+# ---------------------------------------------------------------------------- processes
+
+
+@dataclass
+class Run:
+    rc: int
+    wall_s: float
+    rss_mb: float
+    stdout: str
+    stderr: str
+
+    def result(self) -> Any:
+        lines = [x for x in self.stdout.splitlines() if x.startswith(common.RESULT_MARK)]
+        return json.loads(lines[-1][len(common.RESULT_MARK):]) if lines else None
+
+    def error(self) -> str:
+        tail = (self.stderr.strip() or self.stdout.strip()).splitlines()[-3:]
+        return f"exit {self.rc}: " + " | ".join(tail)[-400:]
+
+
+def run_process(cmd: list[str], timeout: float, env: dict[str, str] | None = None) -> Run:
+    """Wall time and peak RSS (wait4) of one process; killed past ``timeout`` (rc -9)."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env)
+        timer = threading.Timer(timeout, proc.kill)
+        timer.start()
+        try:
+            _, status, usage = os.wait4(proc.pid, 0)
+        finally:
+            timer.cancel()
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        err.seek(0)
+        return Run(proc.returncode, wall, usage.ru_maxrss / 1024.0,
+                   out.read().decode(errors="replace"), err.read().decode(errors="replace"))
+
+
+def run_parallel(cmds: list[list[str]], timeout: float, env: dict[str, str] | None = None) -> list[Run]:
+    results: list[Run | None] = [None] * len(cmds)
+
+    def one(i: int) -> None:
+        results[i] = run_process(cmds[i], timeout, env)
+
+    threads = [threading.Thread(target=one, args=(i,)) for i in range(len(cmds))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return [r for r in results if r is not None]
+
+
+def png_is_blank(path: str) -> bool | None:
+    """True when the PNG has one colour only (None when it cannot be read)."""
+    try:
+        from PIL import Image
+
+        with Image.open(path) as image:
+            extrema = image.convert("RGB").getextrema()
+        return all(lo == hi for lo, hi in extrema)
+    except Exception:
+        return None
+
+
+# ------------------------------------------------------------------------------ runners
+
+
+class Runner:
+    """How one runner is started for each measurement."""
+
+    def __init__(self, name: str, python: str, env: dict[str, str], facet_cli: list[str] | None = None,
+                 binary: str | None = None):
+        self.name, self.python, self.env = name, python, env
+        self.facet_cli, self.binary = facet_cli, binary
+
+    def script(self) -> str:
+        if self.name == "facet":
+            return str(HERE / "facet_peer.py")
+        if self.name == "floor":
+            return str(REPO / "bench" / "floor.py")
+        return str(HERE / SCRIPT_PEERS[self.name])
+
+    def warm_cmd(self, meshes: list[str], sizes: list[int], frames: int) -> list[str] | None:
+        if self.name == "stl-thumb":
+            return None  # a command-line tool: no in-process frame to time
+        return [self.python, self.script(), "warm", "--sizes", ",".join(map(str, sizes)),
+                "--frames", str(frames), *[a for m in meshes for a in ("--mesh", m)]]
+
+    def thumb_cmd(self, mesh: str, size: int, out: str) -> list[str]:
+        if self.name == "facet":
+            assert self.facet_cli is not None
+            return [*self.facet_cli, "render", mesh, "-o", out, "--size", str(size),
+                    "--azimuth", str(common.AZIMUTH), "--elevation", str(common.ELEVATION)]
+        if self.name == "stl-thumb":
+            assert self.binary is not None
+            return [self.binary, "-s", str(size), mesh, out]
+        return [self.python, self.script(), "thumb", "--mesh", mesh, "--size", str(size), "--out", out]
+
+    def batch(self, files: list[str], folder: str, size: int, jobs: int, outdir: Path,
+              timeout: float) -> dict[str, Any]:
+        """Render every file; the rate is files / wall time of the whole run (start-up included)."""
+        if outdir.exists():
+            shutil.rmtree(outdir)
+        outdir.mkdir(parents=True)
+        start = time.perf_counter()
+        if self.name == "facet":
+            assert self.facet_cli is not None
+            runs = [run_process([*self.facet_cli, "thumbs", folder, "-o", str(outdir), "--size", str(size),
+                                 "-j", str(jobs), "--no-progress"], timeout, self.env)]
+        elif self.name == "stl-thumb":
+            assert self.binary is not None
+            binary = self.binary
+            runs = []
+            lock = threading.Lock()
+            queue = list(files)
+
+            def worker() -> None:
+                while True:
+                    with lock:
+                        if not queue:
+                            return
+                        path = queue.pop()
+                    run = run_process([binary, "-s", str(size), path,
+                                       str(outdir / (Path(path).stem + ".png"))], timeout, self.env)
+                    with lock:
+                        runs.append(run)
+
+            threads = [threading.Thread(target=worker) for _ in range(jobs)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+        else:
+            lists = []
+            for k in range(jobs):
+                listing = outdir / f".list{k}"
+                listing.write_text("\n".join(files[k::jobs]) + "\n")
+                lists.append([self.python, self.script(), "batch", "--list", str(listing),
+                              "--size", str(size), "--outdir", str(outdir)])
+            runs = run_parallel(lists, timeout, self.env)
+        wall = time.perf_counter() - start
+        written = len(list(outdir.glob("*.png")))
+        failed = [r for r in runs if r.rc != 0]
+        row: dict[str, Any] = {"jobs": jobs, "files": len(files), "written": written, "wall_s": wall,
+                               "thumbs_per_s": written / wall if wall > 0 else None,
+                               "peak_rss_mb": max((r.rss_mb for r in runs), default=None)}
+        if failed:
+            row["error"] = failed[0].error()
+        if written < len(files):
+            row["thumbs_per_s"] = None
+            row.setdefault("error", f"{written} of {len(files)} PNGs written")
+        return row
+
+
+def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]) -> dict[str, Runner]:
+    env = dict(os.environ)
+    env.setdefault("PYOPENGL_PLATFORM", "egl")
+    env.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    facet_bin = Path(sys.executable).parent / "facet"
+    facet_cli = [str(facet_bin)] if facet_bin.exists() else [sys.executable, "-m", "app.cli"]
+    found: dict[str, Runner] = {}
+    for name in names:
+        if name in ("facet", "floor"):
+            found[name] = Runner(name, sys.executable, env, facet_cli=facet_cli)
+        elif name == "stl-thumb":
+            local = REPO / "bench" / ".tools" / "stl-thumb" / "bin" / "stl-thumb"
+            binary = str(local) if local.exists() else shutil.which("stl-thumb")
+            if binary is None:
+                log(f"skipped stl-thumb: not installed ({STL_THUMB_HINT})")
+            else:
+                found[name] = Runner(name, "", env, binary=binary)
+        elif name in SCRIPT_PEERS:
+            if not Path(bench_python).exists():
+                log(f"skipped {name}: no bench venv at {bench_python} ({INSTALL_HINT})")
+                continue
+            probe = run_process([bench_python, "-c", IMPORTS[name]], 120, env)
+            if probe.rc != 0:
+                log(f"skipped {name}: cannot be imported in the bench venv ({probe.error()}; {INSTALL_HINT})")
+            else:
+                found[name] = Runner(name, bench_python, env)
+        else:
+            log(f"skipped {name}: unknown peer (known: {', '.join(RUNNERS)})")
+    return found
+
+
+# ---------------------------------------------------------------------------- the run
+
+
+def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
+            log: Callable[[str], None]) -> dict[str, Any]:
+    meshes = write_meshes(workdir, plan.meshes)
+    batch_dir = workdir / "batch"
+    batch_files = write_batch(batch_dir, plan.batch_files)
+    rows: list[dict[str, Any]] = []
+    notes: list[str] = []
+
+    def note(text: str) -> None:
+        notes.append(text)
+        log(text)
+
+    for name, runner in runners.items():  # warm: one process per runner, every mesh and size
+        cmd = runner.warm_cmd([m["path"] for m in meshes.values()], plan.sizes, plan.warm_frames)
+        if cmd is None:
+            continue
+        log(f"warm: {name}")
+        run = run_process(cmd, plan.timeout, runner.env)
+        result = run.result()
+        if run.rc != 0 or result is None:
+            note(f"{name} warm failed: {run.error()}")
+            continue
+        for r in result["warm"]:
+            extra = {k: v for k, v in r.items() if k.endswith("_ms") and k not in ("ms", "ms_p90")}
+            rows.append({"metric": "warm_ms", "runner": name, "mesh": r["mesh"], "size": r["size"],
+                         "value": r["ms"], "p90": r["ms_p90"], "frames": r["frames"], **extra})
+    for mesh_name, mesh in meshes.items():  # cold: a process per thumbnail
+        for size in plan.sizes:
+            for name, runner in runners.items():
+                log(f"cold: {name} {mesh_name} {size}")
+                out = str(workdir / f"cold-{name}-{mesh_name}-{size}.png")
+                runs = []
+                for _ in range(plan.cold_repeat):
+                    Path(out).unlink(missing_ok=True)
+                    cmd = runner.thumb_cmd(mesh["path"], size, out)
+                    runs.append(run_process(cmd, plan.timeout, runner.env))
+                    if runs[-1].rc != 0 or not Path(out).exists():
+                        break
+                ok = [r for r in runs if r.rc == 0] if Path(out).exists() else []
+                if len(ok) < len(runs) or not ok:
+                    why = runs[-1].error() if runs[-1].rc else "no PNG written"
+                    note(f"{name} cold {mesh_name} {size}: {why}")
+                    continue
+                blank = png_is_blank(out)
+                if blank:
+                    note(f"{name} cold {mesh_name} {size}: writes empty PNGs (one colour) headless")
+                base = {"runner": name, "mesh": mesh_name, "size": size, "repeat": len(ok), "blank": blank}
+                wall = statistics.median(r.wall_s for r in ok) * 1e3
+                rows.append({"metric": "cold_ms", **base, "value": wall})
+                rss = statistics.median(r.rss_mb for r in ok)
+                rows.append({"metric": "cold_rss_mb", **base, "value": rss})
+    for size in plan.sizes:  # batch
+        for jobs in plan.batch_jobs:
+            for name, runner in runners.items():
+                log(f"batch: {name} {size} jobs={jobs}")
+                outdir = workdir / f"out-{name}"
+                row = runner.batch(batch_files, str(batch_dir), size, jobs, outdir, plan.timeout)
+                if row.get("error"):
+                    note(f"{name} batch {size} jobs={jobs}: {row['error']}")
+                if row["thumbs_per_s"] is not None:
+                    rows.append({"metric": f"batch_j{jobs}_per_s", "runner": name, "mesh": "mixed",
+                                 "size": size, "value": row["thumbs_per_s"], **row})
+    stages = None
+    if "floor" in runners and "facet" in runners:  # the floor's stages against Facet's
+        log("stages: floor vs facet")
+        cmd = [sys.executable, runners["floor"].script(), "stages", "--facet",
+               "--repeat", str(plan.stage_repeat), "--sizes", ",".join(map(str, plan.sizes)),
+               *[a for m in meshes.values() for a in ("--mesh", m["path"])]]
+        run = run_process(cmd, plan.timeout * 2, runners["floor"].env)
+        stages = run.result()
+        if run.rc != 0 or stages is None:
+            note(f"stages failed: {run.error()}")
+    return {"rows": rows, "notes": notes, "stages": stages,
+            "meshes": {k: v["triangles"] for k, v in meshes.items()}, "batch_files": len(batch_files)}
+
+
+def machine(facet_cli: list[str], env: dict[str, str]) -> dict[str, Any]:
+    info: dict[str, Any] = {"cores": os.cpu_count()}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                info["cpu"] = line.split(":", 1)[1].strip()
+                break
+        info["load_average"] = list(os.getloadavg())
+    except OSError:
+        pass
+    run = run_process([*facet_cli, "info", "--json"], 120, env)
+    if run.rc == 0:
+        gl = json.loads(run.stdout)
+        info.update({"gl_backend": gl.get("backend"), "gl_renderer": gl.get("renderer"),
+                     "gl_version": gl.get("version")})
+    info["date"] = time.strftime("%Y-%m-%d %H:%M:%S %z")
+    return info
+
+
+# ------------------------------------------------------------------------------- output
+
+LABELS = {"warm_ms": "warm frame ms", "cold_ms": "cold thumb ms", "cold_rss_mb": "cold peak RSS MB"}
+
+
+def table(document: dict[str, Any]) -> str:
+    """One row per (metric, mesh, size): each runner's value, then Facet/peer for each peer."""
+    rows = document["rows"]
+    names = [n for n in RUNNERS if any(r["runner"] == n for r in rows)]
+    peers = [n for n in names if n != "facet"]
+    keys: list[tuple[str, str, int]] = []
+    for r in rows:
+        key = (r["metric"], r["mesh"], r["size"])
+        if key not in keys:
+            keys.append(key)
+    value = {(r["metric"], r["mesh"], r["size"], r["runner"]): r["value"] for r in rows}
+    header = ["metric", "mesh", "size", *names, *[f"facet/{p}" for p in peers]]
+    cells = [header]
+    for metric, mesh, size in keys:
+        line = [LABELS.get(metric, metric.replace("batch_j", "batch thumbs/s -j").replace("_per_s", "")),
+                mesh, str(size)]
+        line += [_fmt(value.get((metric, mesh, size, n))) for n in names]
+        facet = value.get((metric, mesh, size, "facet"))
+        for p in peers:
+            other = value.get((metric, mesh, size, p))
+            line.append(f"{facet / other:.2f}" if facet is not None and other else "-")
+        cells.append(line)
+    widths = [max(len(c[i]) for c in cells) for i in range(len(header))]
+    out = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w)
+                     for i, (c, w) in enumerate(zip(line, widths, strict=True))) for line in cells]
+    out.insert(1, "  ".join("-" * w for w in widths))
+    out.append("facet/peer: < 1 means Facet is faster for ms (and lighter for MB); > 1 means Facet "
+               "is faster for thumbs/s.")
+    return "\n".join(out)
+
+
+def _fmt(v: float | None) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.0f}" if abs(v) >= 100 else f"{v:.1f}" if abs(v) >= 10 else f"{v:.2f}"
+
+
+def run_all(plan: Plan, names: list[str], out_dir: Path, bench_python: str,
+            log: Callable[[str], None] = print, keep: bool = False) -> dict[str, Any]:
+    runners = find_runners(names, bench_python, log)
+    skipped = [n for n in names if n not in runners]
+    facet_cli = runners["facet"].facet_cli if "facet" in runners else [sys.executable, "-m", "app.cli"]
+    env = next(iter(runners.values())).env if runners else dict(os.environ)
+    workdir = Path(tempfile.mkdtemp(prefix="facet-peers-"))
+    try:
+        document: dict[str, Any] = {"machine": machine(facet_cli or [], env), "plan": asdict(plan),
+                                    "runners": list(runners), "skipped": skipped}
+        document.update(measure(plan, runners, workdir, log))
+    finally:
+        if not keep:
+            shutil.rmtree(workdir, ignore_errors=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    document["table"] = table(document)
+    (out_dir / "peers.json").write_text(json.dumps(document, indent=1))
+    (out_dir / "peers.txt").write_text(document["table"] + "\n")
+    return document
+
+
+if __name__ == "__main__":
+    import argparse
+
+    p = argparse.ArgumentParser(description="Facet against its peers (see docs/performance.md)")
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--peers", default=",".join(RUNNERS))
+    p.add_argument("--out", default="bench/results")
+    p.add_argument("--bench-python", default=str(REPO / "bench" / ".venv" / "bin" / "python"))
+    a = p.parse_args()
+    doc = run_all(Plan.quick() if a.quick else Plan(), a.peers.split(","), Path(a.out), a.bench_python)
+    print(doc["table"])
