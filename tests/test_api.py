@@ -372,3 +372,20 @@ def test_serve_refuses_public_bind_without_token():
     )
     assert result.returncode == 2
     assert "FACET_API_TOKEN" in result.stderr and "--insecure" in result.stderr
+
+
+def test_bench_http_quick(tmp_path):
+    command = [sys.executable, "-m", "app.cli", "bench", "http", "--quick", "--out", str(tmp_path)]
+    result = subprocess.run(command, env=serve_env(), cwd=ROOT, capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stderr[-2000:]
+    lines = result.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.lstrip().startswith("concurrency"))
+    for column in ("requests", "errors", "req/s", "p50 ms", "p99 ms", "in-process ms"):
+        assert column in lines[header]
+    assert [int(line.split()[0]) for line in lines[header + 2 : header + 5]] == [1, 4, 16]
+    assert "in-process render_png: median" in result.stdout
+    document = json.loads((tmp_path / "http.json").read_text())
+    assert [row["concurrency"] for row in document["rows"]] == [1, 4, 16]
+    for row in document["rows"]:
+        assert row["errors"] == 0 and row["requests"] == 12
+        assert row["p99_ms"] >= row["p50_ms"] > 0 and row["throughput"] > 0
