@@ -1,0 +1,82 @@
+"""``facet bench peers``: Facet against pyrender, VTK, f3d and stl-thumb, and the moderngl floor,
+side by side in one run (see docs/performance.md).
+
+The peers live in the source tree's ``bench/peers/`` and run in the bench venv
+(``bench/.venv``: ``python3 -m venv bench/.venv && bench/.venv/bin/pip install -r
+bench/peers/requirements.txt``) as subprocesses, so Facet itself depends on none of them; a peer
+that is not installed is skipped with a message (then only Facet and the floor appear).
+Writes ``peers.json`` (every measurement, the machine, the plan) and ``peers.txt`` (the table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+from ..cli import CliError
+
+PEERS_DIR = Path(__file__).resolve().parents[2] / "bench" / "peers"
+DEFAULT_PEERS = "facet,floor,pyrender,vtk,f3d,stl-thumb"
+
+
+def load_runner(folder: Path = PEERS_DIR) -> ModuleType:
+    """bench/peers/runner.py of the source tree (it is not part of the installed package)."""
+    path = folder / "runner.py"
+    if not path.is_file():
+        raise CliError(f"facet bench peers needs the source tree: {path} is missing")
+    spec = importlib.util.spec_from_file_location("facet_bench_peers_runner", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up by name
+    spec.loader.exec_module(module)
+    return module
+
+
+def run(args: argparse.Namespace) -> int:
+    runner = load_runner()
+    plan = runner.Plan.quick() if args.quick else runner.Plan()
+    if args.sizes:
+        plan.sizes = [int(s) for s in args.sizes.split(",")]
+    if args.meshes:
+        plan.meshes = args.meshes.split(",")
+    if args.batch_files:
+        plan.batch_files = args.batch_files
+    names = [n.strip() for n in args.peers.split(",") if n.strip()]
+    bench_python = args.bench_python or str(PEERS_DIR.parent / ".venv" / "bin" / "python")
+
+    def log(text: str) -> None:
+        print(f"facet bench peers: {text}", file=sys.stderr, flush=True)
+
+    document: dict[str, Any] = runner.run_all(plan, names, Path(args.out), bench_python, log)
+    machine = document["machine"]
+    print(f"machine: {machine.get('cpu')} ({machine.get('cores')} cores), GL {machine.get('gl_renderer')}"
+          f" via {machine.get('gl_backend')}; load average at start {machine.get('load_average')}")
+    for name in document["skipped"]:
+        print(f"skipped: {name}")
+    print(document["table"])
+    for note in document["notes"]:
+        print(f"note: {note}")
+    print(f"wrote {Path(args.out) / 'peers.json'} and {Path(args.out) / 'peers.txt'}")
+    return 0
+
+
+def register(kinds: Any) -> None:
+    parser = kinds.add_parser(
+        "peers",
+        help="Facet against pyrender, VTK, f3d, stl-thumb and a bare moderngl floor, side by side",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--quick", action="store_true",
+                        help="tiny sizes, one mesh, few frames (a smoke test, about a minute)")
+    parser.add_argument("--peers", default=DEFAULT_PEERS, help="comma-separated (default %(default)s)")
+    parser.add_argument("--out", default="bench/results", help="folder for peers.json/peers.txt")
+    parser.add_argument("--sizes", help="comma-separated image sides (default 256,1024)")
+    parser.add_argument("--meshes", help="comma-separated generated meshes (default: all six)")
+    parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
+    parser.add_argument("--bench-python", help="the peers' interpreter (default bench/.venv/bin/python)")
+    parser.set_defaults(func=run)
