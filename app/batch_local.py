@@ -25,6 +25,7 @@ from .scene import Scene
 
 JOBS_AHEAD = 3  # jobs in flight per worker: one parsing, one rendering, one encoding
 MAX_STARTUP_DEATHS = 3
+STARTUP_TIMEOUT = 120.0  # seconds for a worker to import, create its GL context and say "ready"
 OnResult = Callable[[Job, list[Result]], None]
 
 
@@ -43,7 +44,7 @@ class _Worker:
         self.last_activity = time.monotonic()
 
     def give(self, job: Job) -> None:
-        if not self.outstanding:
+        if not self.outstanding and self.ready:
             self.last_activity = time.monotonic()
         self.outstanding.append(job)
         self.jobs.send(job)
@@ -94,7 +95,9 @@ def run_local(
     def replace(worker: _Worker, reason: str) -> None:
         nonlocal startup_deaths
         held = worker.outstanding
-        if held and (worker.isolated or len(held) == 1):
+        if not worker.ready:  # it died starting up: not the fault of the files it was given
+            (suspects if worker.isolated else pending).extendleft(reversed(held))
+        elif held and (worker.isolated or len(held) == 1):
             on_result(held[0], failed(held[0], reason))
             suspects.extend(held[1:])
         else:
@@ -139,7 +142,11 @@ def run_local(
                 replace(worker, _death_reason(worker.process.exitcode))
             now = time.monotonic()
             for worker in list(pool):
-                if worker.outstanding and now - worker.last_activity > timeout:
+                if not worker.ready and now - worker.last_activity > max(timeout, STARTUP_TIMEOUT):
+                    worker.process.kill()
+                    worker.process.join()
+                    replace(worker, f"the render worker did not start within {STARTUP_TIMEOUT:g} s")
+                elif worker.ready and worker.outstanding and now - worker.last_activity > timeout:
                     worker.process.kill()
                     worker.process.join()
                     replace(worker, f"timed out: no result within {timeout:g} s")

@@ -20,11 +20,13 @@ from collections.abc import Callable
 from typing import Any
 
 from .batch_plan import BatchError, Job
-from .batch_worker import DEFAULT_MAX_TRIANGLES, Result, failed, run_pipeline, write_png
+from .batch_worker import DEFAULT_MAX_TRIANGLES, Result, failed, file_mode, run_pipeline, write_png
 from .gl import GLUnavailable
 from .scene import Scene
 
 TASKS_PER_ACTOR = 2  # one running, one queued behind it
+STARTUP_TIMEOUT = 120.0  # seconds for an actor to start (or restart) and create its renderer
+MAX_STARTUP_DEATHS = 3
 CHUNK_BYTES = 32 * 1024 * 1024
 OnResult = Callable[[Job, list[Result]], None]
 
@@ -53,7 +55,9 @@ class ThumbActor:
             self.thread = threading.get_ident()
         return self.renderer
 
-    def pid(self) -> int:
+    def ready(self) -> int:
+        """Create the Renderer now (the driver sends work only to actors that answered)."""
+        self._renderer()
         return os.getpid()
 
     def render(self, chunk: list[tuple[Job, bytes]]) -> list[tuple[int, list[Result]]]:
@@ -98,6 +102,149 @@ def _actor_count(ray: Any, wanted: int, gpus_per_actor: float) -> int:
     return max(1, min(wanted, fits))
 
 
+class _Driver:
+    """Feeds ready actors, collects results, supervises deaths and deadlines."""
+
+    def __init__(self, ray: Any, actors: list[Any], jobs: list[Job], on_result: OnResult,
+                 timeout: float, chunk_files: int):
+        from ray.exceptions import RayActorError, RayTaskError
+
+        self.ray, self.actors, self.on_result = ray, actors, on_result
+        self.timeout, self.chunk_files = timeout, chunk_files
+        self.actor_error, self.task_error = RayActorError, RayTaskError
+        self.pending: deque[Job] = deque(jobs)
+        self.suspects: deque[Job] = deque()
+        self.inflight: dict[Any, tuple[int, list[Job], float]] = {}  # ref -> actor, jobs, deadline
+        self.starting: dict[Any, tuple[int, float]] = {}  # ready() ref -> actor, deadline
+        self.ready = [False] * len(actors)
+        self.load = [0] * len(actors)
+        self.isolated = [False] * len(actors)
+        self.timed_out: set[Any] = set()
+        self.startup_deaths = 0
+        self.mode = file_mode()
+        for actor in range(len(actors)):
+            self.start(actor)
+
+    def start(self, actor: int) -> None:
+        self.ready[actor] = False
+        if all(a != actor for a, _ in self.starting.values()):
+            deadline = time.monotonic() + max(self.timeout, STARTUP_TIMEOUT)
+            self.starting[self.actors[actor].ready.remote()] = (actor, deadline)
+
+    def run(self) -> None:
+        while self.pending or self.suspects or self.inflight:
+            self.feed()
+            refs = [*self.inflight, *self.starting]
+            done, _ = self.ray.wait(refs, num_returns=1, timeout=1.0) if refs else ([], [])
+            for ref in done:
+                if ref in self.starting:
+                    self.started(ref)
+                else:
+                    self.finished(ref)
+            self.check_deadlines()
+
+    def feed(self) -> None:
+        for actor in range(len(self.actors)):
+            if not self.ready[actor]:
+                continue
+            if self.load[actor] == 0 and self.suspects:
+                self.submit(actor, [self.suspects.popleft()], alone=True)
+            while not self.isolated[actor] and self.pending and self.load[actor] < TASKS_PER_ACTOR:
+                self.submit(actor, self.take_chunk(), alone=False)
+
+    def take_chunk(self) -> list[Job]:
+        chunk: list[Job] = []
+        size = 0
+        while self.pending and len(chunk) < self.chunk_files and size < CHUNK_BYTES:
+            chunk.append(self.pending.popleft())
+            try:
+                size += os.path.getsize(chunk[-1].source)
+            except OSError:
+                pass
+        return chunk
+
+    def submit(self, actor: int, chunk: list[Job], alone: bool) -> None:
+        payload = []
+        for job in chunk:
+            try:
+                with open(job.source, "rb") as handle:
+                    payload.append((job, handle.read()))
+            except OSError as exc:
+                self.on_result(job, failed(job, f"cannot read the file: {exc.strerror or exc}"))
+        if payload:
+            ahead = sum(len(c) for a, c, _ in self.inflight.values() if a == actor)  # queued before it
+            ref = self.actors[actor].render.remote(payload)
+            deadline = time.monotonic() + self.timeout * (len(payload) + ahead)
+            self.inflight[ref] = (actor, [job for job, _ in payload], deadline)
+            self.load[actor] += 1
+            self.isolated[actor] = alone
+
+    def started(self, ref: Any) -> None:
+        actor, _ = self.starting.pop(ref)
+        try:
+            self.ray.get(ref)
+        except GLUnavailable as exc:  # no actor can render: stop, as the local engine does
+            raise GLUnavailable(_last_line(exc)) from None
+        except self.actor_error as exc:
+            self.startup_deaths += 1
+            if self.startup_deaths >= MAX_STARTUP_DEATHS:
+                raise GLUnavailable(f"render actors die while starting: {_last_line(exc)}") from None
+            self.start(actor)
+            return
+        self.ready[actor] = True
+        self.startup_deaths = 0
+
+    def finished(self, ref: Any) -> None:
+        actor, chunk, _ = self.inflight.pop(ref)
+        self.load[actor] -= 1
+        self.isolated[actor] = False
+        try:
+            for index, results in self.ray.get(ref):
+                self.store(results)
+                self.on_result(next(job for job in chunk if job.index == index), results)
+        except GLUnavailable as exc:
+            raise GLUnavailable(_last_line(exc)) from None
+        except self.actor_error:
+            self.start(actor)  # Ray restarts it; no work until it answers again
+            if ref in self.timed_out:
+                reason = f"timed out: no result within {self.timeout:g} s"
+            else:
+                reason = "the render actor died"
+            if len(chunk) == 1:
+                self.on_result(chunk[0], failed(chunk[0], reason))
+            else:
+                self.suspects.extend(chunk)  # retried one at a time
+        except self.task_error as exc:
+            for job in chunk:
+                self.on_result(job, failed(job, f"Ray task failed: {_last_line(exc)[:200]}"))
+
+    def store(self, results: list[Result]) -> None:
+        for result in results:
+            if result.status == "ok" and result.data is not None:
+                t0 = time.perf_counter()
+                try:
+                    write_png(result.output.path, result.data, self.mode)
+                    result.timings["write"] = time.perf_counter() - t0
+                except OSError as exc:
+                    result.status, result.reason = "failed", f"cannot write {result.output.rel}: {exc}"
+                result.data = None
+
+    def check_deadlines(self) -> None:
+        now = time.monotonic()
+        for ref, (actor, _chunk, deadline) in self.inflight.items():
+            if now > deadline and ref not in self.timed_out:
+                self.timed_out.add(ref)
+                self.ray.kill(self.actors[actor], no_restart=False)
+        for _actor, deadline in self.starting.values():
+            if now > deadline:
+                raise GLUnavailable(f"a render actor did not start within {STARTUP_TIMEOUT:g} s")
+
+
+def _last_line(exc: BaseException) -> str:
+    lines = [line for line in str(exc).splitlines() if line.strip()]
+    return lines[-1].removeprefix("app.gl.GLUnavailable: ") if lines else type(exc).__name__
+
+
 def run_ray(
     jobs: list[Job],
     scenes: dict[str, Scene],
@@ -110,107 +257,24 @@ def run_ray(
     gpus_per_actor: float = 0.0,
     chunk_files: int = 8,
 ) -> None:
+    """Render ``jobs`` on Ray actors; ``on_result`` is called on the driver once per job."""
     if not jobs:
         return
     try:
         import ray
-        from ray.exceptions import GetTimeoutError, RayActorError, RayTaskError
     except ImportError as exc:
         raise BatchError("the ray engine needs Ray: pip install 'facet[ray]'") from exc
     started = _connect(ray, address, workers)
-    remote: Any = ray.remote(num_cpus=1, num_gpus=gpus_per_actor, max_restarts=-1, max_task_retries=0)(
-        ThumbActor
-    )
-    count = _actor_count(ray, min(workers, len(jobs)), gpus_per_actor)
-    actors: list[Any] = [remote.remote(scenes, backend, max_triangles) for _ in range(count)]
-    mode: int | None = None
-    pending: deque[Job] = deque(jobs)
-    suspects: deque[Job] = deque()
-    inflight: dict[Any, tuple[int, list[Job], float]] = {}  # ref -> actor, jobs, deadline
-    load = [0] * len(actors)
-    isolated = [False] * len(actors)
-    timed_out: set[Any] = set()
-
-    def submit(actor: int, chunk: list[Job], alone: bool) -> None:
-        payload = []
-        for job in chunk:
-            try:
-                with open(job.source, "rb") as handle:
-                    payload.append((job, handle.read()))
-            except OSError as exc:
-                on_result(job, failed(job, f"cannot read the file: {exc.strerror or exc}"))
-        if payload:
-            ahead = sum(len(c) for a, c, _ in inflight.values() if a == actor)  # queued before it
-            ref = actors[actor].render.remote(payload)
-            deadline = time.monotonic() + timeout * (len(payload) + ahead)
-            inflight[ref] = (actor, [job for job, _ in payload], deadline)
-            load[actor] += 1
-            isolated[actor] = alone
-
-    def take_chunk() -> list[Job]:
-        chunk: list[Job] = []
-        size = 0
-        while pending and len(chunk) < chunk_files and size < CHUNK_BYTES:
-            chunk.append(pending.popleft())
-            try:
-                size += os.path.getsize(chunk[-1].source)
-            except OSError:
-                pass
-        return chunk
-
-    def store(results: list[Result]) -> None:
-        for result in results:
-            if result.status == "ok" and result.data is not None:
-                t0 = time.perf_counter()
-                try:
-                    write_png(result.output.path, result.data, mode)
-                    result.timings["write"] = time.perf_counter() - t0
-                except OSError as exc:
-                    result.status, result.reason = "failed", f"cannot write {result.output.rel}: {exc}"
-                result.data = None
-
+    actors: list[Any] = []
     try:
-        from .batch_worker import _file_mode
-
-        mode = _file_mode()
-        while pending or suspects or inflight:
-            for actor in range(len(actors)):
-                if load[actor] == 0 and suspects:
-                    submit(actor, [suspects.popleft()], True)
-                while not isolated[actor] and pending and load[actor] < TASKS_PER_ACTOR:
-                    submit(actor, take_chunk(), False)
-            if not inflight:
-                continue
-            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
-            for ref in ready:
-                actor, chunk, _ = inflight.pop(ref)
-                load[actor] -= 1
-                isolated[actor] = False
-                try:
-                    for index, results in ray.get(ref):
-                        store(results)
-                        on_result(next(job for job in chunk if job.index == index), results)
-                except GLUnavailable as exc:  # no actor can render: stop, as the local engine does
-                    lines = [line for line in str(exc).splitlines() if line.strip()]
-                    raise GLUnavailable(lines[-1].removeprefix("app.gl.GLUnavailable: ")) from None
-                except RayActorError:
-                    reason = f"timed out: no result within {timeout:g} s" if ref in timed_out else (
-                        "the render actor died")
-                    if len(chunk) == 1:
-                        on_result(chunk[0], failed(chunk[0], reason))
-                    else:
-                        suspects.extend(chunk)
-                except (RayTaskError, GetTimeoutError) as exc:
-                    for job in chunk:
-                        on_result(job, failed(job, f"Ray task failed: {str(exc).splitlines()[0][:200]}"))
-            now = time.monotonic()
-            for ref, (actor, _chunk, deadline) in inflight.items():
-                if now > deadline and ref not in timed_out:
-                    timed_out.add(ref)
-                    ray.kill(actors[actor], no_restart=False)
+        remote: Any = ray.remote(num_cpus=1, num_gpus=gpus_per_actor, max_restarts=-1, max_task_retries=0)(
+            ThumbActor
+        )
+        count = _actor_count(ray, min(workers, len(jobs)), gpus_per_actor)
+        actors = [remote.remote(scenes, backend, max_triangles) for _ in range(count)]
+        _Driver(ray, actors, jobs, on_result, timeout, chunk_files).run()
     finally:
         for handle in actors:
             ray.kill(handle)
         if started:
             ray.shutdown()
-

@@ -69,7 +69,7 @@ def read_file(job: Job) -> bytes:
     return Path(job.source).read_bytes()
 
 
-def _file_mode() -> int:
+def file_mode() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return 0o666 & ~mask
@@ -80,7 +80,7 @@ def write_png(path: str, data: bytes, mode: int | None = None) -> None:
     from .files import write_atomic
 
     write_atomic(path, data)
-    os.chmod(path, _file_mode() if mode is None else mode)
+    os.chmod(path, file_mode() if mode is None else mode)
 
 
 def run_pipeline(
@@ -237,7 +237,7 @@ def worker_main(
                 return
             yield job
 
-    mode = _file_mode()
+    mode = file_mode()
 
     def store(output: Output, png: bytes) -> None:
         write_png(output.path, png, mode)

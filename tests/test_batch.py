@@ -236,6 +236,15 @@ def _alive_in_group(pgid: int) -> list[int]:
     return alive
 
 
+def _wait_for_records(process: subprocess.Popen, manifest: Path, count: int) -> None:
+    """Until the manifest has ``count`` complete lines or the run has ended (at most 60 s)."""
+    deadline = time.monotonic() + 60
+    while process.poll() is None and time.monotonic() < deadline:
+        if manifest.exists() and manifest.read_bytes().count(b"\n") >= count:
+            return
+        time.sleep(0.005)
+
+
 def _check_folder(out: Path, size: int) -> None:
     """What a reader sees after a kill: complete PNGs, the manifest, hidden temp files only."""
     for path in out.rglob("*"):
@@ -266,17 +275,22 @@ def test_sigkill_at_random_points_never_leaves_a_partial_png(tmp_path: Path) -> 
     rng = random.Random(20261213)
     log = open(tmp_path / "runs.log", "ab")
     kills = mid_batch = 0
-    for _ in range(20):
-        lines = len(manifest_lines(out / "manifest.jsonl")) if (out / "manifest.jsonl").exists() else 0
+    manifest = out / "manifest.jsonl"
+    for attempt in range(20):
+        lines = len(manifest_lines(manifest)) if manifest.exists() else 0
         process = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=log, start_new_session=True)
         try:
-            returncode: int | None = process.wait(timeout=rng.uniform(0.3, 2.0))
+            if attempt % 2:  # at a random moment (start-up included)
+                returncode: int | None = process.wait(timeout=rng.uniform(0.2, 2.0))
+            else:  # at a random point of the work, whatever the machine's speed
+                _wait_for_records(process, manifest, lines + rng.randint(1, 40))
+                returncode = process.wait(timeout=rng.uniform(0.0, 0.05))
         except subprocess.TimeoutExpired:
             process.send_signal(signal.SIGKILL)
             process.wait()
             returncode, kills = None, kills + 1
-            if (out / "manifest.jsonl").exists():  # did it die with thumbnails done and to do?
-                mid_batch += lines < len(manifest_lines(out / "manifest.jsonl")) < lines + outputs
+            if manifest.exists():  # did it die with thumbnails done and to do?
+                mid_batch += lines < len(manifest_lines(manifest)) < lines + outputs
         deadline = time.monotonic() + 10
         while _alive_in_group(process.pid) and time.monotonic() < deadline:
             time.sleep(0.02)
