@@ -141,6 +141,7 @@ def _nested(path: str, value: Any) -> dict[str, Any]:
 
 
 def _etag(*parts: str) -> str:
+    """Strong validator: mesh hash, canonical scene(s), PNG settings and app.RENDERER_VERSION."""
     digest = hashlib.sha256("\n".join((*parts, RENDERER_VERSION)).encode()).hexdigest()
     return f'"{digest[:32]}"'
 
@@ -170,24 +171,26 @@ ALIASES = {
     "background": "output.background",
     **{k: k for k in ("ambient", "shading", "specular_model", "viewer", "error_budget", "coordinates")},
 }
-QUERY_DOC = [
-    {"name": k, "in": "query", "required": False, "schema": {"type": "string"}, "description": f"scene.{v}"}
-    for k, v in ALIASES.items()
-] + [
-    {
-        "name": "light",
+
+
+def _param(name: str, description: str, schema: dict[str, Any] | None = None) -> dict[str, Any]:
+    return {
+        "name": name,
         "in": "query",
         "required": False,
-        "schema": {"type": "array", "items": {"type": "string"}},
-        "description": "repeatable: dir:x,y,z[:r,g,b] or point:x,y,z[:r,g,b[:c1,c2,c3]]; replaces the lights",
-    },
-    {
-        "name": "scene",
-        "in": "query",
-        "required": False,
-        "schema": {"type": "string"},
-        "description": "a whole scene as JSON; the other parameters override its fields",
-    },
+        "schema": schema or {"type": "string"},
+        "description": description,
+    }
+
+
+QUERY_DOC = [_param(k, f"scene.{v}") for k, v in ALIASES.items()] + [
+    _param(
+        "light",
+        "repeatable: dir:x,y,z[:r,g,b] or point:x,y,z[:r,g,b[:c1,c2,c3]]; replaces the lights",
+        {"type": "array", "items": {"type": "string"}},
+    ),
+    _param("scene", "a whole scene as JSON; the other parameters override its fields"),
+    _param("<path>", "any other scene field by its dotted path, e.g. depth_cue.s_back=0.3"),
 ]
 
 
@@ -392,11 +395,15 @@ async def _body_json(request: Request) -> bytes:
 
 async def _form(request: Request, service: Service) -> Any:
     try:
-        return await request.form(max_files=1, max_fields=4, max_part_size=service.settings.max_body_bytes)
+        form = await request.form(max_files=2, max_fields=4, max_part_size=service.settings.max_body_bytes)
     except _BodyTooLarge:
         raise
     except Exception as exc:
         raise ApiError(422, f"invalid multipart body: {exc}", "body") from None
+    for key in set(form.keys()):
+        if len(form.getlist(key)) > 1:
+            raise ApiError(422, f"{key[:40]}: given more than once", key[:40])
+    return form
 
 
 def _content_type(request: Request) -> str:
@@ -443,7 +450,7 @@ async def render_post(request: Request) -> Response:
 
 async def _render(request: Request, service: Service, scene: Scene, mesh: _Mesh) -> Response:
     service.check_limits(scene)
-    etag = _etag(mesh.ref.hash, scene.canonical_json())
+    etag = _etag(mesh.ref.hash, scene.canonical_json(), f"png-{service.settings.compress_level}")
     if _matches(request, etag):
         return service.not_modified(etag)
     reply = await service.run(request, "render", {"scene": scene}, mesh)
@@ -501,7 +508,8 @@ async def render_sheet(request: Request) -> Response:
             f"the sheet would be {width}x{height}, over the limit of {service.settings.max_pixels} pixels",
             "variations",
         )
-    etag = _etag(mesh.ref.hash, json.dumps([s.canonical_json() for s in scenes]), f"{columns},{sheet.gap}")
+    canonical = json.dumps([s.canonical_json() for s in scenes])
+    etag = _etag(mesh.ref.hash, canonical, f"png-{service.settings.compress_level}", f"{columns},{sheet.gap}")
     if _matches(request, etag):
         return service.not_modified(etag)
     reply = await service.run(
@@ -685,51 +693,26 @@ class Edge:
 
 # --------------------------------------------------------------------------------------- the app
 
-RENDER_BODY = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "application/json": {"schema": {"$ref": "#/components/schemas/RenderRequest"}},
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["mesh"],
-                    "properties": {
-                        "mesh": {
-                            "type": "string",
-                            "format": "binary",
-                            "description": "STL/OBJ/PLY/OFF/GLB/glTF",
-                        },
-                        "scene": {
-                            "type": "string",
-                            "description": "the Scene as JSON (default: all defaults)",
-                        },
-                        "format": {"type": "string", "enum": list(SUPPORTED_FORMATS)},
-                    },
-                }
-            },
-        },
-    }
-}
-SHEET_BODY = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "application/json": {"schema": {"$ref": "#/components/schemas/SheetRequest"}},
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["mesh", "sheet"],
-                    "properties": {
-                        "mesh": {"type": "string", "format": "binary"},
-                        "sheet": {"type": "string", "description": "the SheetRequest as JSON (without mesh)"},
-                    },
-                }
-            },
-        },
-    }
-}
 PNG_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {PNG: {}}, "description": "the PNG image"}}
+MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF file"}
+MESH_FORMAT = {
+    "type": "string",
+    "enum": list(SUPPORTED_FORMATS),
+    "description": "default: the file extension",
+}
+
+
+def _body(model: str | None, required: list[str], **parts: dict[str, Any]) -> dict[str, Any]:
+    """OpenAPI request body: the JSON model (if any) or multipart with these parts."""
+    content: dict[str, Any] = {}
+    if model:
+        content["application/json"] = {"schema": {"$ref": f"#/components/schemas/{model}"}}
+    content["multipart/form-data"] = {"schema": {"type": "object", "required": required, "properties": parts}}
+    return {"requestBody": {"required": True, "content": content}}
+
+
+def _json_text(what: str) -> dict[str, Any]:
+    return {"type": "string", "description": f"the {what} as JSON"}
 
 
 def _json_error_handlers(app: FastAPI) -> None:
@@ -744,6 +727,11 @@ def _json_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(HTTPException)
     async def http_error(request: Request, exc: HTTPException) -> JSONResponse:
         return respond(request, ApiError(exc.status_code, str(exc.detail), None, dict(exc.headers or {})))
+
+    @app.exception_handler(Exception)
+    async def internal_error(request: Request, exc: Exception) -> JSONResponse:
+        logging.getLogger("facet.api").exception("unhandled error")
+        return respond(request, ApiError(500, f"internal error: {type(exc).__name__}"))
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -775,84 +763,68 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.service = service
-    route = app.add_api_route
-    route(
-        "/v1/render",
-        render_post,
-        methods=["POST"],
-        response_class=Response,
-        responses=PNG_RESPONSE,
-        openapi_extra=RENDER_BODY,
-        summary="Render a mesh (upload or by name/hash)",
-        tags=["render"],
-    )
-    route(
-        "/v1/render/sheet",
-        render_sheet,
-        methods=["POST"],
-        response_class=Response,
-        responses=PNG_RESPONSE,
-        openapi_extra=SHEET_BODY,
-        summary="Render a contact sheet of several scenes",
-        tags=["render"],
-    )
-    route(
-        "/v1/render/{mesh}",
-        render_get,
-        methods=["GET"],
-        response_class=Response,
-        responses=PNG_RESPONSE,
-        openapi_extra={
-            "parameters": [
-                {"name": "mesh", "in": "path", "required": True, "schema": {"type": "string"}},
-                *QUERY_DOC,
-            ]
-        },
-        summary="Render a built-in mesh (cacheable GET)",
-        tags=["render"],
-    )
-    route("/v1/meshes", list_meshes, methods=["GET"], summary="Built-in and uploaded meshes", tags=["meshes"])
-    route(
-        "/v1/meshes",
-        upload_mesh,
-        methods=["POST"],
-        status_code=201,
-        summary="Upload a mesh",
-        openapi_extra={
-            "requestBody": SHEET_BODY["requestBody"]
-            | {
-                "content": {
-                    "multipart/form-data": {
-                        "schema": {
-                            "type": "object",
-                            "required": ["mesh"],
-                            "properties": {
-                                "mesh": {"type": "string", "format": "binary"},
-                                "format": {"type": "string"},
-                            },
-                        }
-                    }
-                }
-            }
-        },
-        tags=["meshes"],
-    )
-    route("/healthz", healthz, methods=["GET"], summary="The process is alive", tags=["ops"])
-    route(
-        "/readyz",
-        readyz,
-        methods=["GET"],
-        summary="A worker rendered a non-blank probe recently",
-        tags=["ops"],
-    )
-    route(
-        "/metrics",
-        metrics,
-        methods=["GET"],
-        response_class=Response,
-        summary="Prometheus metrics",
-        tags=["ops"],
-    )
+    get_params = {
+        "parameters": [
+            {"name": "mesh", "in": "path", "required": True, "schema": {"type": "string"}},
+            *QUERY_DOC,
+        ]
+    }
+    routes: list[tuple[str, Any, str, str, str, dict[str, Any] | None]] = [
+        (
+            "/v1/render",
+            render_post,
+            "POST",
+            "render",
+            "Render a mesh: an upload, a built-in or a hash",
+            _body("RenderRequest", ["mesh"], mesh=MESH_FILE, scene=_json_text("Scene"), format=MESH_FORMAT),
+        ),
+        (
+            "/v1/render/sheet",
+            render_sheet,
+            "POST",
+            "render",
+            "A contact sheet of several scenes of one mesh",
+            _body(
+                "SheetRequest",
+                ["mesh", "sheet"],
+                mesh=MESH_FILE,
+                sheet=_json_text("SheetRequest, without mesh"),
+            ),
+        ),
+        (
+            "/v1/render/{mesh}",
+            render_get,
+            "GET",
+            "render",
+            "Render a built-in mesh (cacheable GET)",
+            get_params,
+        ),
+        ("/v1/meshes", list_meshes, "GET", "meshes", "Built-in and uploaded meshes", None),
+        (
+            "/v1/meshes",
+            upload_mesh,
+            "POST",
+            "meshes",
+            "Upload a mesh; answers its hash",
+            _body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT),
+        ),
+        ("/healthz", healthz, "GET", "ops", "The process is alive (no auth)", None),
+        ("/readyz", readyz, "GET", "ops", "A worker rendered a non-blank probe image recently", None),
+        ("/metrics", metrics, "GET", "ops", "Prometheus metrics", None),
+    ]
+    for path, endpoint, method, tag, summary, extra in routes:
+        image = path.startswith("/v1/render")
+        app.add_api_route(
+            path,
+            endpoint,
+            methods=[method],
+            summary=summary,
+            tags=[tag],
+            openapi_extra=extra,
+            response_class=Response if image or path == "/metrics" else JSONResponse,
+            responses=PNG_RESPONSE if image else None,
+            status_code=201 if endpoint is upload_mesh else 200,
+        )
     _json_error_handlers(app)
     app.add_middleware(Edge, service=service)
 

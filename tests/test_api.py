@@ -183,6 +183,11 @@ def test_sheet_tiles_match_in_process(client, renderer):
     }
     r = client.post("/v1/render/sheet", json=turntable)
     assert_png(r, 2 * 64 + 4, 2 * 48 + 4)
+    stl = trimesh.creation.box().export(file_type="stl")  # multipart: an uploaded mesh, the sheet as a part
+    sheet_part = json.dumps({k: v for k, v in turntable.items() if k != "mesh"} | {"columns": 4, "gap": 0})
+    r = client.post("/v1/render/sheet", files={"mesh": ("box.stl", stl)}, data={"sheet": sheet_part})
+    assert_png(r, 4 * 64, 48)
+    assert r.headers["x-sheet"] == "4 tiles, 4 columns"
 
 
 # ------------------------------------------------------------------------------------- caching
@@ -266,6 +271,8 @@ def test_bad_input(client):
     assert_error(
         client.post("/v1/render", files={"mesh": ("m.xyz", b"1 2 3")}), 415, "mesh", "unsupported format"
     )
+    two = [("mesh", ("a.stl", bytes(90))), ("mesh", ("b.stl", bytes(90)))]
+    assert_error(client.post("/v1/render", files=two), 422, "mesh", "more than once")
     assert_error(client.post("/v1/render", files={"mesh": ("m.stl", bytes(90))}), 422, "mesh", "STL")
     assert_error(
         client.post("/v1/render", content=b"{not json", headers={"content-type": "application/json"}),

@@ -77,7 +77,7 @@ def test_sigkill_during_render_then_next_request_succeeds(server):
 
 def test_full_queue_gives_503_with_retry_after(server):
     with server.client() as client, ThreadPoolExecutor(4) as pool:
-        body = {"mesh": "cube", "scene": SLOW}
+        body = {"mesh": "cube", "scene": many_lights(256)}  # long enough for 3 more requests to arrive
         futures = [pool.submit(client.post, "/v1/render", json=body)]
         wait_for(lambda: any(w["state"] == "busy" for w in server.workers()), what="busy")
         futures += [pool.submit(client.post, "/v1/render", json=body) for _ in range(3)]
