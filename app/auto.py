@@ -3,9 +3,11 @@ measured table, stays within ``scene.error_budget`` (RMSE in 8-bit levels).
 
 The table (``app/auto_table.json``, made by ``scripts/make_auto_table.py``) holds the RMSE of each
 mode against the analytic sphere, over the pixels inside the silhouette, for icospheres of growing
-normal spread θ: a diffuse part per unit Kd·Od·Ip and a specular part per unit Ks·Os·Ip for a grid of
-exponents m. The error of a mode is linear in those amplitudes (before clamping), so a scene's
-error is predicted per face from its features and aggregated as an RMS weighted by on-screen area:
+normal spread θ and lights at growing angles from the view direction: a diffuse part per unit
+Kd·Od·Ip and a specular part per unit Ks·Os·Ip for a grid of exponents m. The error of a mode is
+linear in those amplitudes (before clamping; summing the lights' errors bounds the RMSE of their
+sum), so a scene's error is predicted per face and light from these features and aggregated as an
+RMS weighted by on-screen area:
 
 - θ_geo, how much the true surface normal turns across a face: the largest angle between its
   vertex normals and its face normal, but at most K times the largest angle to a neighbouring face
@@ -42,7 +44,7 @@ from .scene import Normals, Scene
 from .shaders import Shading
 
 MODES: tuple[Shading, ...] = ("flat", "gouraud", "phong")
-SAFETY = 1.25  # a mode qualifies when SAFETY * predicted RMSE <= budget
+DEFAULT_SAFETY = 1.25  # without a validated factor in the table
 FEATURE_ANGLE = 60.0  # degrees: sharper edges are creases (unless normals.crease_angle says otherwise)
 EXCESS = 1.5  # vertex normals turning up to EXCESS * theta_geo are explained by the surface's curvature
 MAX_FACES = 20_000  # faces sampled for the per-scene part of the prediction
@@ -51,9 +53,29 @@ SRGB_SLOPE = 1.7  # slope of the sRGB curve at I = 0.1, applied to predictions w
 _CACHE_SIZE = 16
 
 
+_override: dict[str, Any] | None = None
+
+
 @functools.cache
-def load_table() -> dict[str, Any]:
+def _shipped_table() -> dict[str, Any]:
     return json.loads(resources.files("app").joinpath("auto_table.json").read_text())
+
+
+def load_table() -> dict[str, Any]:
+    return _override if _override is not None else _shipped_table()
+
+
+def use_table(table: dict[str, Any] | None) -> None:
+    """Predict from ``table`` instead of the shipped one (None: back to it); for the table script."""
+    global _override
+    _override = table
+    _features.clear()
+
+
+def safety(mode: str) -> float:
+    """A mode qualifies when safety(mode) * its predicted RMSE <= the budget. The factors are
+    measured by ``scripts/make_auto_table.py`` on meshes neither in the table nor in the tests."""
+    return float(load_table().get("safety", {}).get(mode, DEFAULT_SAFETY))
 
 
 # -- mesh features (cached per mesh content and normal options) -----------------------------
@@ -131,18 +153,41 @@ def _extrapolated(theta: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np
     return np.where(theta > grid[-1], beyond, inside)
 
 
-def diffuse_error(mode: str, theta: np.ndarray) -> np.ndarray:
-    t = load_table()
-    return _extrapolated(theta, np.asarray(t["theta"]), np.asarray(t["diffuse"][mode]))
+def angle_weights(angles: np.ndarray, amplitudes: np.ndarray) -> np.ndarray:
+    """Summed amplitude of the lights at each of the table's light angles (linear interpolation
+    between neighbouring angles, clamped at the ends), so that Σ_lights amp·E(angle) = Σ_k w_k E_k."""
+    grid = np.asarray(load_table()["light_angle"], dtype=np.float64)
+    weights = np.zeros(len(grid))
+    for angle, amp in zip(np.clip(angles, grid[0], grid[-1]), amplitudes, strict=True):
+        k = min(int(np.searchsorted(grid, angle, side="right")) - 1, len(grid) - 2)
+        t = (angle - grid[k]) / (grid[k + 1] - grid[k])
+        weights[k] += amp * (1.0 - t)
+        weights[k + 1] += amp * t
+    return weights
 
 
-def specular_error(mode: str, theta: np.ndarray, m: float) -> np.ndarray:
+def diffuse_error(mode: str, theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Σ_k weights[k] · (RMSE per unit Kd·Od·Ip of ``mode`` at normal turn θ, light angle k)."""
     t = load_table()
-    grid_m = np.log1p(np.asarray(t["m"], dtype=np.float64))
-    table = np.asarray(t["specular"][mode])  # (theta, m)
+    grid = np.asarray(t["theta"])
+    rows = np.asarray(t["diffuse"][mode])  # (angle, theta)
+    return sum(
+        (w * _extrapolated(theta, grid, row) for w, row in zip(weights, rows, strict=True) if w),
+        np.zeros_like(theta),
+    )
+
+
+def specular_error(mode: str, theta: np.ndarray, m: float, weights: np.ndarray) -> np.ndarray:
+    """Like diffuse_error, per unit Ks·Os·Ip, for specular exponent m (interpolated in log(1 + m))."""
+    t = load_table()
+    grid, grid_m = np.asarray(t["theta"]), np.log1p(np.asarray(t["m"], dtype=np.float64))
     x = math.log1p(min(max(m, 0.0), float(t["m"][-1])))
-    at_m = np.array([np.interp(x, grid_m, row) for row in table])
-    return _extrapolated(theta, np.asarray(t["theta"]), at_m)
+    out = np.zeros_like(theta)
+    for w, table in zip(weights, np.asarray(t["specular"][mode]), strict=True):  # table: (theta, m)
+        if w:
+            at_m = np.array([np.interp(x, grid_m, row) for row in table])
+            out += w * _extrapolated(theta, grid, at_m)
+    return out
 
 
 # -- prediction -----------------------------------------------------------------------------
@@ -204,8 +249,15 @@ def predict(scene: Scene, mesh: Mesh) -> Prediction:
     kd = mat.kd * max(mat.diffuse_color)
     ks = mat.ks * max(mat.specular_color) if has_spec else 0.0
     m_eff = mat.m * (BLINN_EXPONENT_SCALE if scene.specular_model == "blinn" else 1.0)
-    dir_amp = float(lighting.directional_colors.max(axis=1).sum()) if len(lighting.directions) else 0.0
-    pt_amp = float(lighting.point_colors.max(axis=1).sum()) if len(lighting.positions) else 0.0
+    v = lighting.view_dir
+
+    def angles(directions: np.ndarray) -> np.ndarray:
+        unit = directions / np.maximum(np.linalg.norm(directions, axis=1, keepdims=True), 1e-300)
+        return np.degrees(np.arccos(np.clip(unit @ v, -1.0, 1.0)))
+
+    w_dir = angle_weights(angles(lighting.directions), lighting.directional_colors.max(axis=1, initial=0.0))
+    w_pt = angle_weights(angles(lighting.positions), lighting.point_colors.max(axis=1, initial=0.0))
+    w_all = w_dir + w_pt
 
     centroids, radius = feats.centroids[idx], feats.circumradius[idx]
     theta, theta_err = feats.theta_geo[idx], feats.theta_err[idx]
@@ -218,21 +270,19 @@ def predict(scene: Scene, mesh: Mesh) -> Prediction:
     if scene.viewer == "local" and has_spec:
         turn_v = np.degrees(np.arctan2(radius, np.linalg.norm(lighting.eye[None, :] - centroids, axis=1)))
 
-    peak = float(lighting.ambient_term.max()) + (dir_amp + pt_amp) * (kd + ks)
+    peak = float(lighting.ambient_term.max()) + float(w_all.sum()) * (kd + ks)
     factor = _tone_factor(scene, peak)
     rmse: dict[str, float] = {}
     for mode in MODES:
-        err = dir_amp * (
-            kd * diffuse_error(mode, theta) + ks * specular_error(mode, theta + turn_v / 2, m_eff)
+        err = kd * diffuse_error(mode, theta, w_dir) + ks * specular_error(
+            mode, theta + turn_v / 2, m_eff, w_dir
         )
-        if pt_amp:
-            err += pt_amp * (
-                kd * diffuse_error(mode, theta + turn_l)
-                + ks * specular_error(mode, theta + (turn_l + turn_v) / 2, m_eff)
-            )
-        if mode != "flat":
-            err += (dir_amp + pt_amp) * (
-                kd * diffuse_error("flat", theta_err) + ks * specular_error("flat", theta_err, m_eff)
+        if w_pt.any():
+            err += kd * diffuse_error(mode, theta + turn_l, w_pt)
+            err += ks * specular_error(mode, theta + (turn_l + turn_v) / 2, m_eff, w_pt)
+        if mode != "flat":  # vertex normals smoothed beyond the surface's curvature
+            err += kd * diffuse_error("flat", theta_err, w_all) + ks * specular_error(
+                "flat", theta_err, m_eff, w_all
             )
         err = err * factor
         rmse[mode] = float(np.sqrt(np.sum(weight * err * err) / np.sum(weight)))
@@ -263,7 +313,7 @@ def choose_shading(scene: Scene, mesh: Mesh) -> tuple[Shading, str]:
         features += f", vertex normals smoothed across creases by {pred.theta_err:.2g} deg"
     detail = f"(predicted {summary}; {features})"
     for mode in MODES:
-        if SAFETY * pred.rmse[mode] <= budget:
+        if safety(mode) * pred.rmse[mode] <= budget:
             return mode, f"auto: {mode}, the cheapest mode predicted within RMSE {budget:g} {detail}"
     best: Shading = min(MODES, key=lambda m: pred.rmse[m])
     return best, f"auto: {best}, no mode predicted within RMSE {budget:g}, the least error {detail}"

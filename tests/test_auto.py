@@ -14,7 +14,7 @@ import functools
 import numpy as np
 import pytest
 
-from app.auto import MODES, SAFETY, choose_shading, load_table, predict
+from app.auto import MODES, choose_shading, load_table, predict, safety
 from app.bench._common import interior_mask, shading_errors
 from app.meshes import Mesh, load_builtin, mesh_from_arrays
 from app.pipeline import render_png
@@ -108,9 +108,9 @@ def test_shiny_coarse_sphere_is_phong(renderer, budget: float) -> None:
     ref = analytic_sphere(scene)
     errors = {m: actual_error(renderer, scene, mesh, m, ref) for m in MODES}
     assert errors["phong"] == min(errors.values())
+    assert min(errors["flat"], errors["gouraud"]) > 5 * errors["phong"]  # the highlight needs Phong
     if budget == 8.0:
-        assert "cheapest mode predicted within" in reason
-        assert errors["phong"] <= budget < errors["gouraud"]
+        assert "cheapest mode predicted within" in reason and errors["phong"] <= budget
     else:
         assert "no mode predicted within" in reason
 
@@ -147,7 +147,7 @@ def test_auto_meets_its_budget_against_the_truth(renderer, mesh_name: str, scene
         predicted = predict(scene, mesh).rmse[mode]
         if mode not in errors:
             errors[mode] = actual_error(renderer, scene, mesh, mode, ref)
-        if SAFETY * predicted <= budget:  # auto claims the budget: it must hold
+        if safety(mode) * predicted <= budget:  # auto claims the budget: it must hold
             assert errors[mode] <= budget, f"{mesh_name}/{scene_name}: {reason}; actual {errors[mode]:.2f}"
             if mode != "phong":
                 _cheap_picks.append(f"{mesh_name}/{scene_name}/{budget}:{mode}")
@@ -196,12 +196,14 @@ def test_pipeline_reports_the_choice(renderer) -> None:
 
 def test_shipped_table_is_consistent() -> None:
     table = load_table()
-    theta = np.asarray(table["theta"])
-    assert theta[0] == 0.0 and np.all(np.diff(theta) > 0)
+    theta, angles = np.asarray(table["theta"]), np.asarray(table["light_angle"])
+    assert theta[0] == 0.0 and np.all(np.diff(theta) > 0) and np.all(np.diff(angles) > 0)
     for mode in MODES:
-        assert len(table["diffuse"][mode]) == len(theta)
-        assert np.asarray(table["specular"][mode]).shape == (len(theta), len(table["m"]))
-    assert np.all(np.diff(table["diffuse"]["flat"]) > 0)  # flat shading error grows with the turn
+        assert np.asarray(table["diffuse"][mode]).shape == (len(angles), len(theta))
+        assert np.asarray(table["specular"][mode]).shape == (len(angles), len(theta), len(table["m"]))
+        assert table["safety"][mode] >= 1.25
+    front = np.asarray(table["diffuse"]["flat"])[0]
+    assert np.all(np.diff(front) > 0)  # flat shading error grows with the normal turn
     # the error depends on the normal turn, not on the image size (so triangle px is not a key)
     by = {(r["size"], r["term"], r["level"], r["mode"]): r["rmse"] for r in table["size_check"]}
     for (size, term, level, mode), value in by.items():

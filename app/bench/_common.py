@@ -77,27 +77,53 @@ class Timing:
     p90: float
     frames: int
     result: Any  # what the last call returned (e.g. the Frame)
+    gl_median: float = math.nan  # median of the GL part (Frame.timings: setup+upload+draw+readback)
 
     @property
     def ms(self) -> float:
         return self.median * 1e3
 
 
+GL_STAGES = ("setup", "upload", "draw", "readback")
+
+
+def _summary(samples: list[float], gl: list[float], result: Any) -> Timing:
+    ordered = sorted(samples)
+    n = len(ordered)
+    gl_median = statistics.median(gl) if gl else math.nan
+    return Timing(
+        statistics.median(ordered),
+        ordered[int(0.1 * (n - 1))],
+        ordered[int(0.9 * (n - 1))],
+        n,
+        result,
+        gl_median,
+    )
+
+
+def time_interleaved(fns: Sequence[Callable[[], Any]], frames: int, warmup: int = 2) -> list[Timing]:
+    """Median wall time per call of each of ``fns`` after ``warmup`` untimed rounds. The calls
+    alternate (a, b, c, a, b, c, ...), so load from other processes spreads evenly over them."""
+    results: list[Any] = [None] * len(fns)
+    for _ in range(warmup):
+        for i, fn in enumerate(fns):
+            results[i] = fn()
+    samples: list[list[float]] = [[] for _ in fns]
+    gl: list[list[float]] = [[] for _ in fns]
+    for _ in range(max(1, frames)):
+        for i, fn in enumerate(fns):
+            start = time.perf_counter()
+            results[i] = fn()
+            samples[i].append(time.perf_counter() - start)
+            stages = getattr(results[i], "timings", None)
+            if isinstance(stages, dict) and all(k in stages for k in GL_STAGES):
+                gl[i].append(sum(stages[k] for k in GL_STAGES))
+    return [_summary(s, g, r) for s, g, r in zip(samples, gl, results, strict=True)]
+
+
 def time_frames(fn: Callable[[], Any], frames: int, warmup: int = 2) -> Timing:
     """Median wall time of ``frames`` calls of ``fn`` after ``warmup`` untimed calls."""
-    result = None
-    for _ in range(warmup):
-        result = fn()
-    samples = []
-    for _ in range(max(1, frames)):
-        start = time.perf_counter()
-        result = fn()
-        samples.append(time.perf_counter() - start)
-    samples.sort()
-    n = len(samples)
-    return Timing(
-        statistics.median(samples), samples[int(0.1 * (n - 1))], samples[int(0.9 * (n - 1))], n, result
-    )
+    return time_interleaved([fn], frames, warmup)[0]
 
 
 # -- error metrics --------------------------------------------------------------------------
@@ -153,19 +179,24 @@ def shading_errors(rgb: np.ndarray, ref_rgb: np.ndarray, mask: np.ndarray) -> tu
     return float(np.sqrt(np.mean(diff * diff))), float(np.abs(diff).max())
 
 
-def peak(rgb: np.ndarray, mask: np.ndarray) -> tuple[float, float, float]:
-    """(brightest level, row, column) over ``mask``. The position is the centroid of the pixels
-    within 0.5 level of the brightest near it (a flat-shaded highlight is a whole face): within
-    twice the radius of a disc of their count around the brightest pixel."""
+def peak(
+    rgb: np.ndarray, mask: np.ndarray, near: tuple[float, float] | None = None, radius: float = 0.0
+) -> tuple[float, float, float]:
+    """(brightest level, row, column) over ``mask`` (or within ``radius`` px of ``near``). The
+    position is the centroid of the pixels within 0.5 level of the brightest around it (a flat-shaded
+    highlight is a whole face): within twice the radius of a disc of their count."""
+    if near is not None:
+        grid_r, grid_c = np.indices(mask.shape)
+        mask = mask & ((grid_r - near[0]) ** 2 + (grid_c - near[1]) ** 2 <= radius * radius)
     if not mask.any():
         return math.nan, math.nan, math.nan
     lum = np.where(mask, to_levels(rgb).mean(axis=2), -1.0)
     r0, c0 = np.unravel_index(int(np.argmax(lum)), lum.shape)
     top = float(lum[r0, c0])
     rows, cols = np.nonzero(lum >= top - 0.5)
-    radius = 2.0 * math.sqrt(len(rows) / math.pi) + 1.0
-    near = (rows - r0) ** 2 + (cols - c0) ** 2 <= radius * radius
-    return top, float(rows[near].mean()), float(cols[near].mean())
+    spread = 2.0 * math.sqrt(len(rows) / math.pi) + 1.0
+    close = (rows - r0) ** 2 + (cols - c0) ** 2 <= spread * spread
+    return top, float(rows[close].mean()), float(cols[close].mean())
 
 
 # -- output ---------------------------------------------------------------------------------
@@ -236,6 +267,51 @@ def fit_power(xs: Sequence[float], ys: Sequence[float]) -> tuple[float, float]:
     ly = np.log([p[1] for p in pairs])
     a, b = np.polyfit(lx, ly, 1)
     return float(a), float(math.exp(b))
+
+
+def pareto_plot(rows: list[dict[str, Any]], path: Path, title: str) -> str:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return "matplotlib is not installed (pip install 'facet[bench]'): no plot"
+    sizes = sorted({r["size"] for r in rows})
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
+    colors = {"flat": "tab:blue", "gouraud": "tab:orange", "phong": "tab:green"}
+    markers = {1: "o", 4: "s", 8: "^"}
+    for ax, size in zip(axes[0], sizes, strict=True):
+        spheres = [
+            r for r in rows if r["size"] == size and r["mesh"].startswith("icosphere") and r["rmse"] > 0
+        ]
+        for r in spheres:
+            ax.scatter(
+                r["ms"], r["rmse"], c=colors[r["mode"]], marker=markers.get(r["msaa"], "x"), s=18, alpha=0.8
+            )
+        front, best = [], math.inf
+        for r in sorted(spheres, key=lambda r: r["ms"]):
+            if r["rmse"] < best:
+                best = r["rmse"]
+                front.append(r)
+        ax.step([r["ms"] for r in front], [r["rmse"] for r in front], where="post", c="k", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("median ms / frame")
+        ax.set_ylabel("RMSE (8-bit levels)")
+        ax.set_title(f"icospheres 0-6, {size}x{size}", fontsize=9)
+        ax.grid(True, which="both", lw=0.3)
+    handles = [plt.Line2D([], [], ls="", marker="o", c=c, label=m) for m, c in colors.items()]
+    handles += [
+        plt.Line2D([], [], ls="", marker=mk, c="grey", label=f"MSAA {s}") for s, mk in markers.items()
+    ]
+    axes[0][-1].legend(handles=handles, fontsize=7, loc="upper right")
+    fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=72)
+    plt.close(fig)
+    return f"plot: {path}"
 
 
 # -- command line ---------------------------------------------------------------------------

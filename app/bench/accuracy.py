@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,9 +39,10 @@ from ._common import (
     frames_for,
     interior_mask,
     machine_info,
+    pareto_plot,
     peak,
     shading_errors,
-    time_frames,
+    time_interleaved,
     to_levels,
     write_results,
 )
@@ -58,6 +60,7 @@ COLUMNS = [
     ("msaa", "msaa", "d"),
     ("samples", "used", "d"),
     ("ms", "ms", ".2f"),
+    ("gl_ms", "gl ms", ".2f"),
     ("rmse", "rmse", ".2f"),
     ("max", "max", ".1f"),
     ("peak_err", "peak", "+.1f"),
@@ -164,28 +167,18 @@ def teapot_truth(renderer: Renderer, scene: Scene, fine: Mesh, coarse: Mesh, k: 
     return Truth(straight, coverage, composite, _band(coverage >= 0.5), depth)
 
 
-def measure(
-    renderer: Renderer, scene: Scene, mesh: Mesh, mode: str, truth: Truth, frames: int
-) -> dict[str, Any]:
-    timing = time_frames(lambda: renderer.render(scene, mesh, shading=mode), frames)  # type: ignore[arg-type]
-    frame = timing.result
+def errors(frame: Any, truth: Truth, local_peak: bool) -> dict[str, float]:
+    """The error columns of one frame against ``truth``."""
     inside = interior_mask(frame.alpha, truth.coverage, truth.depth)
     rmse, max_err = shading_errors(frame.rgb, truth.rgb, inside)
     true_peak, ty, tx = peak(truth.rgb, inside)
-    got_peak, gy, gx = peak(frame.rgb, inside)
+    # several similar highlights (the teapot): look for the frame's near the true one
+    radius = 0.1 * frame.alpha.shape[0]
+    got_peak, gy, gx = peak(frame.rgb, inside, (ty, tx) if local_peak else None, radius)
     band = truth.band
     cov = frame.alpha[band].astype(np.float64) - truth.coverage[band]
     edge = to_levels(frame.rgb[band]) * frame.alpha[band][:, None] - truth.composite[band]
     return {
-        "mesh": mesh.name,
-        "triangles": mesh.triangle_count,
-        "mode": mode,
-        "size": scene.output.width,
-        "msaa": scene.output.samples,
-        "samples": frame.samples,
-        "ms": timing.ms,
-        "ms_p90": timing.p90 * 1e3,
-        "frames": timing.frames,
         "rmse": rmse,
         "max": max_err,
         "peak_true": true_peak,
@@ -195,6 +188,30 @@ def measure(
         "cov_bias": 100 * float(np.mean(cov)),
         "edge_rmse": float(np.sqrt(np.mean(edge * edge))),
     }
+
+
+def measure(renderer: Renderer, scene: Scene, mesh: Mesh, truth: Truth, frames: int) -> list[dict[str, Any]]:
+    """One row per shading mode; the modes' frames are timed interleaved."""
+    fns = [lambda m=mode: renderer.render(scene, mesh, shading=m) for mode in MODES]
+    rows = []
+    for mode, timing in zip(MODES, time_interleaved(fns, frames), strict=True):
+        frame = timing.result
+        rows.append(
+            {
+                "mesh": mesh.name,
+                "triangles": mesh.triangle_count,
+                "mode": mode,
+                "size": scene.output.width,
+                "msaa": scene.output.samples,
+                "samples": frame.samples,
+                "ms": timing.ms,
+                "ms_p90": timing.p90 * 1e3,
+                "gl_ms": timing.gl_median * 1e3,
+                "frames": timing.frames,
+                **errors(frame, truth, local_peak=not mesh.name.startswith("icosphere")),
+            }
+        )
+    return rows
 
 
 def best_configs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -220,51 +237,6 @@ def best_configs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def pareto_plot(rows: list[dict[str, Any]], path: Path, title: str) -> str:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return "matplotlib is not installed (pip install 'facet[bench]'): no plot"
-    sizes = sorted({r["size"] for r in rows})
-    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
-    colors = {"flat": "tab:blue", "gouraud": "tab:orange", "phong": "tab:green"}
-    markers = {1: "o", 4: "s", 8: "^"}
-    for ax, size in zip(axes[0], sizes, strict=True):
-        spheres = [
-            r for r in rows if r["size"] == size and r["mesh"].startswith("icosphere") and r["rmse"] > 0
-        ]
-        for r in spheres:
-            ax.scatter(
-                r["ms"], r["rmse"], c=colors[r["mode"]], marker=markers.get(r["msaa"], "x"), s=18, alpha=0.8
-            )
-        front, best = [], math.inf
-        for r in sorted(spheres, key=lambda r: r["ms"]):
-            if r["rmse"] < best:
-                best = r["rmse"]
-                front.append(r)
-        ax.step([r["ms"] for r in front], [r["rmse"] for r in front], where="post", c="k", lw=0.8)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("median ms / frame")
-        ax.set_ylabel("RMSE (8-bit levels)")
-        ax.set_title(f"icospheres 0-6, {size}x{size}", fontsize=9)
-        ax.grid(True, which="both", lw=0.3)
-    handles = [plt.Line2D([], [], ls="", marker="o", c=c, label=m) for m, c in colors.items()]
-    handles += [
-        plt.Line2D([], [], ls="", marker=mk, c="grey", label=f"MSAA {s}") for s, mk in markers.items()
-    ]
-    axes[0][-1].legend(handles=handles, fontsize=7, loc="upper right")
-    fig.suptitle(title, fontsize=8)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
-    return f"plot: {path}"
-
-
 def run(args: argparse.Namespace) -> int:
     quick = args.quick
     levels = [0, 2, 4] if quick else list(range(7))
@@ -283,13 +255,12 @@ def run(args: argparse.Namespace) -> int:
         truth = sphere_truth(base)
         tea_truth = teapot_truth(renderer, base, fine, teapot)
         for samples in msaa:
+            print(f"... {size}x{size} MSAA {samples}", file=sys.stderr, flush=True)
             scene = base.model_copy(update={"output": base.output.model_copy(update={"samples": samples})})
             for level in levels:
                 mesh = load_builtin(f"icosphere{level}")
-                for mode in MODES:
-                    rows.append(measure(renderer, scene, mesh, mode, truth, frames))
-            for mode in MODES:
-                rows.append(measure(renderer, scene, teapot, mode, tea_truth, frames))
+                rows += measure(renderer, scene, mesh, truth, frames)
+            rows += measure(renderer, scene, teapot, tea_truth, frames)
     print(format_table(rows, COLUMNS))
     best = best_configs(rows)
     print("\nfastest sphere configuration within an RMSE budget:")
