@@ -177,14 +177,14 @@ def thumbnails(
         raise BatchError("jobs must be at least 1")
     sources_given = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
     out = Path(outdir).absolute()
-    out.mkdir(parents=True, exist_ok=True)
     base = base_scene(scene, size, shading)
     scenes = {view: view_scene(base, view) for view in parse_views(views)}
+    sources = discover(sources_given, include, exclude, skip=out.resolve())
     manifest_path = Path(manifest).absolute() if manifest else out / MANIFEST_NAME
     summary = Summary(manifest=str(manifest_path), engine=engine)
+    out.mkdir(parents=True, exist_ok=True)
     with _locked(out):
         remove_stale_temps(out)
-        sources = discover(sources_given, include, exclude, skip=out.resolve())
         todo, current = plan(sources, scenes, out, read_records(manifest_path))
         summary.files, summary.skipped = len(sources), len(current)
         show = sys.stderr.isatty() if progress is None else progress

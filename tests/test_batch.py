@@ -136,6 +136,22 @@ def test_manifest_survives_a_torn_line_and_stale_temps_are_removed(tmp_path: Pat
     assert not temp.exists() and all(k.exists() for k in keep)
 
 
+def test_cli_usage_errors_exit_2_and_render_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    good = make_good(tmp_path / "src")[0]
+    out = tmp_path / "out"
+    for extra, message in [
+        (["--views", "sideways"], "unknown view 'sideways'"),
+        (["--size", "0"], "output.width"),
+        (["--jobs", "0"], "--jobs must be at least 1"),
+        ([str(tmp_path / "nothing")], "no such file or folder"),
+    ]:
+        assert main(["thumbs", str(good), *extra, "-o", str(out), "--no-progress"]) == 2
+        assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
 # ---------------------------------------------------------------------------- rendering runs
 
 
