@@ -794,7 +794,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         (
             "/v1/render/{mesh}",
             render_get,
-            "GET",
+            "GET,HEAD",
             "render",
             "Render a built-in mesh (cacheable GET)",
             get_params,
@@ -817,7 +817,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.add_api_route(
             path,
             endpoint,
-            methods=[method],
+            methods=method.split(","),
             summary=summary,
             tags=[tag],
             openapi_extra=extra,

@@ -36,6 +36,7 @@ from .settings import Settings
 log = logging.getLogger("facet.pool")
 V = TypeVar("V")
 PROBE_MESH = "icosphere2"
+WARM_MESH = "teapot"
 
 
 class ByteLRU(Generic[V]):
@@ -205,7 +206,7 @@ class _Slot:
             self._discard()
             self.state = "failed"
             raise _WorkerDied("start", detail)
-        rss_mb = _rss_bytes(proc.pid) / 1048576
+        rss_mb = _rss_bytes(proc.pid or 0) / 1048576
         if rss_mb > s.worker_rss_limit_mb:
             self._discard()
             self.state = "failed"
@@ -570,6 +571,18 @@ class _Worker:
         self.renderer = Renderer(config["backend"], mesh_cache_bytes=config["gpu_bytes"])
         self.meshes: ByteLRU[Any] = ByteLRU(config["mesh_bytes"])
         self.builtins_seen: set[str] = set()
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile the program and allocate the target of the default request (GET /v1/render/teapot)."""
+        from .meshes import load_builtin
+        from .pipeline import render_png
+        from .scene import Scene
+
+        try:
+            render_png(self.renderer, Scene(), load_builtin(WARM_MESH), self.config["compress_level"])
+        except Exception:  # a missing built-in must not stop the worker; the probe reports real trouble
+            log.exception("warm-up render failed")
 
     def _mesh(self, ref: MeshRef, data: bytes | None) -> tuple[Any, bool]:
         from .meshes import load_builtin, load_mesh
