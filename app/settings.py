@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from typing import Literal
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from .png import DEFAULT_COMPRESS_LEVEL
@@ -60,6 +60,11 @@ class Settings(BaseSettings):
     readiness_interval_s: float = Field(10.0, gt=0, description="a probe image is rendered this often")
     api_token: SecretStr | None = Field(None, description="bearer token required on all but /healthz")
     access_log: bool = True
+
+    @field_validator("gl_backend", "api_token", mode="before")
+    @classmethod
+    def _empty_is_unset(cls, value: object) -> object:
+        return None if isinstance(value, str) and not value.strip() else value
 
     @property
     def readiness_max_age_s(self) -> float:
