@@ -1,0 +1,808 @@
+// Facet playground: edits a Scene, asks POST /v1/render for the PNG, shows it.
+// Plain browser JavaScript, no build step, no dependencies.
+"use strict";
+
+(() => {
+  const DEBOUNCE_MS = 150; // wait for a pause in the changes...
+  const MAX_WAIT_MS = 450; // ...but not longer than this while dragging
+  const COMPARE = ["flat", "gouraud", "phong"];
+  const LIGHT_PRESETS = [
+    { direction: [0.7, 0.3, 0.6], color: [1.0, 0.55, 0.35] },
+    { direction: [-0.6, 0.2, 0.5], color: [0.35, 0.55, 1.0] },
+    { direction: [0.0, -0.7, 0.6], color: [0.4, 1.0, 0.5] },
+    { direction: [0.2, 0.9, -0.4], color: [1.0, 1.0, 0.6] },
+  ];
+
+  const $ = (sel, root = document) => root.querySelector(sel);
+  const $$ = (sel, root = document) => [...root.querySelectorAll(sel)];
+  const root = document.documentElement;
+
+  const state = { mesh: null, scene: null, compare: false };
+  let defaults = null; // GET /playground/defaults.json: the server's default scene and limits
+  const uploads = new Map(); // hash -> {file, name, info}
+  let bindings = []; // {path, refresh} of the fixed controls
+  let lightBindings = [];
+  let seq = 0; // the newest render request
+  let inflight = null; // its AbortController
+  let timer = null;
+  let firstChange = 0;
+  let shownUrls = [];
+  let uid = 0;
+
+  // ------------------------------------------------------------------ small helpers
+
+  function el(tag, attrs = {}, ...children) {
+    const e = document.createElement(tag);
+    for (const [k, v] of Object.entries(attrs)) {
+      if (v === false || v == null) continue;
+      if (k.startsWith("on")) e.addEventListener(k.slice(2), v);
+      else e.setAttribute(k, v === true ? "" : String(v));
+    }
+    e.append(...children);
+    return e;
+  }
+  const isObj = (v) => v !== null && typeof v === "object" && !Array.isArray(v);
+  const round4 = (x) => Math.round(x * 1e4) / 1e4;
+  const clamp = (x, lo, hi) => Math.min(hi, Math.max(lo, x));
+
+  function getPath(obj, path) {
+    return path.split(".").reduce((o, k) => (o == null ? undefined : o[k]), obj);
+  }
+  function setPath(obj, path, value) {
+    const keys = path.split(".");
+    let o = obj;
+    for (const k of keys.slice(0, -1)) {
+      if (!isObj(o[k])) o[k] = {};
+      o = o[k];
+    }
+    o[keys[keys.length - 1]] = value;
+  }
+  function deepEqual(a, b) {
+    return JSON.stringify(a) === JSON.stringify(b);
+  }
+  // The parts of `value` that differ from `base` (the server fills in the rest, so the request
+  // stays short and renders the very same scene).
+  function diff(value, base) {
+    if (isObj(value) && isObj(base)) {
+      const out = {};
+      for (const k of Object.keys(value)) {
+        const d = diff(value[k], base[k]);
+        if (d !== undefined) out[k] = d;
+      }
+      return Object.keys(out).length ? out : undefined;
+    }
+    return deepEqual(value, base) ? undefined : value;
+  }
+  function merge(base, extra) {
+    const out = structuredClone(base);
+    for (const [k, v] of Object.entries(extra || {})) {
+      out[k] = isObj(v) && isObj(out[k]) ? merge(out[k], v) : v;
+    }
+    return out;
+  }
+  function parseNumber(text) {
+    const t = String(text).trim();
+    return t === "" ? null : Number(t); // null / NaN reach the server, which names the field
+  }
+  function toHex(rgb) {
+    return "#" + rgb.map((c) => Math.round(clamp(Number(c) || 0, 0, 1) * 255).toString(16).padStart(2, "0")).join("");
+  }
+  function fromHex(hex) {
+    return [1, 3, 5].map((i) => round4(parseInt(hex.slice(i, i + 2), 16) / 255));
+  }
+  function shellQuote(s) {
+    return "'" + String(s).replace(/'/g, "'\\''") + "'";
+  }
+
+  function authHeaders() {
+    const token = $("#api-token").value.trim();
+    return token ? { Authorization: `Bearer ${token}` } : {};
+  }
+  async function getJSON(url) {
+    const res = await fetch(url, { headers: authHeaders() });
+    if (!res.ok) throw await errorOf(res);
+    return res.json();
+  }
+  async function errorOf(res) {
+    try {
+      const body = await res.json();
+      if (body && typeof body.message === "string") return body;
+    } catch (_) {
+      /* not JSON */
+    }
+    return { status: res.status, message: `${res.status} ${res.statusText}`, field: null };
+  }
+
+  // An API error body as it is, anything else (a network failure) as one without a field.
+  function asError(err) {
+    if (err && typeof err.message === "string" && "status" in err) return err;
+    return { status: 0, message: `network error: ${err && err.message ? err.message : err}`, field: null };
+  }
+
+  // ------------------------------------------------------------------ controls
+
+  // A labelled row. `path` names the scene field (as the API's error `field` does).
+  function field(path, label, controls, id) {
+    return el(
+      "div",
+      { class: "field", "data-path": path },
+      el("label", { for: id }, label),
+      el("span", { class: "ctl" }, ...controls),
+      el("div", { class: "err", role: "alert" }),
+    );
+  }
+
+  function numberBox(id, opts, value, onInput) {
+    const box = el("input", {
+      type: "number",
+      id,
+      min: opts.min,
+      max: opts.boxMax ?? opts.max,
+      step: opts.step ?? "any",
+      "data-path": opts.path,
+      "aria-label": opts.label,
+    });
+    box.value = value;
+    if (onInput) box.addEventListener("input", () => onInput(parseNumber(box.value)));
+    return box;
+  }
+
+  // kinds: range (slider + box), log (log slider + box), num, int, select, check, color,
+  // intensity (colour + multiplier), text, vec3
+  function control(spec, get, set, path) {
+    const id = `c${++uid}`;
+    const opts = { ...spec, path };
+    const kind = spec.kind;
+    let refresh;
+    let controls;
+    if (kind === "range" || kind === "log") {
+      const toSlider = kind === "log" ? (v) => Math.log1p(v) / Math.log1p(spec.max) : (v) => v;
+      const fromSlider = kind === "log" ? (t) => Math.round(Math.expm1(t * Math.log1p(spec.max)) * 1000) / 1000 : (t) => t;
+      const slider = el("input", {
+        type: "range",
+        min: kind === "log" ? 0 : spec.min,
+        max: kind === "log" ? 1 : spec.max,
+        step: kind === "log" ? 0.001 : spec.step ?? 0.01,
+        "aria-label": `${spec.label} slider`,
+        "data-path": path,
+      });
+      const box = numberBox(id, opts, "", (v) => {
+        if (Number.isFinite(v)) slider.value = toSlider(clamp(v, spec.min, spec.max));
+        set(v);
+      });
+      slider.addEventListener("input", () => {
+        const v = fromSlider(Number(slider.value));
+        box.value = v;
+        set(v);
+      });
+      refresh = () => {
+        const v = get();
+        box.value = v ?? "";
+        if (Number.isFinite(v)) slider.value = toSlider(clamp(v, spec.min, spec.max));
+      };
+      controls = [slider, box];
+    } else if (kind === "num" || kind === "int") {
+      const box = numberBox(id, { ...opts, step: kind === "int" ? 1 : spec.step }, "", (v) => set(v));
+      if (spec.placeholder) box.placeholder = spec.placeholder;
+      refresh = () => {
+        const v = get();
+        box.value = v ?? "";
+      };
+      controls = [box];
+    } else if (kind === "select") {
+      const select = el("select", { id, "data-path": path, "aria-label": spec.label });
+      for (const o of spec.options) select.append(el("option", { value: o }, String(o)));
+      select.addEventListener("change", () => {
+        const v = select.value;
+        set(typeof spec.options[0] === "number" ? Number(v) : v);
+      });
+      refresh = () => {
+        select.value = String(get());
+      };
+      controls = [select];
+    } else if (kind === "check") {
+      const box = el("input", { type: "checkbox", id, "data-path": path, "aria-label": spec.label });
+      box.addEventListener("change", () => set(box.checked));
+      refresh = () => {
+        box.checked = !!get();
+      };
+      controls = [box];
+    } else if (kind === "color") {
+      const pick = el("input", { type: "color", id, "data-path": path, "aria-label": spec.label });
+      pick.addEventListener("input", () => set(fromHex(pick.value)));
+      refresh = () => {
+        pick.value = toHex(get());
+      };
+      controls = [pick];
+    } else if (kind === "intensity") {
+      // A light colour may exceed 1: a colour (its hue) times an intensity (its largest channel).
+      const pick = el("input", { type: "color", id, "data-path": path, "aria-label": spec.label });
+      const box = numberBox(`${id}i`, { min: 0, step: 0.05, path, label: `${spec.label} intensity` }, "", null);
+      const update = () => {
+        const k = parseNumber(box.value);
+        set(fromHex(pick.value).map((c) => (Number.isFinite(k) ? round4(c * k) : k)));
+      };
+      pick.addEventListener("input", update);
+      box.addEventListener("input", update);
+      box.title = "intensity (the largest channel); values over 1 are allowed";
+      refresh = () => {
+        const c = get();
+        const k = Math.max(...c);
+        pick.value = k > 0 ? toHex(c.map((x) => x / k)) : "#ffffff";
+        box.value = round4(k);
+      };
+      controls = [pick, box];
+    } else if (kind === "text") {
+      const box = el("input", { type: "text", id, "data-path": path, "aria-label": spec.label });
+      box.addEventListener("input", () => set(spec.parse ? spec.parse(box.value) : box.value));
+      refresh = () => {
+        box.value = get() ?? "";
+      };
+      controls = [box];
+    } else if (kind === "vec3") {
+      const boxes = [0, 1, 2].map((i) =>
+        numberBox(i ? `${id}_${i}` : id, { step: spec.step ?? 0.1, min: spec.min, path, label: `${spec.label} ${spec.names[i]}` }, "", null),
+      );
+      boxes.forEach((b, i) => {
+        b.placeholder = spec.names[i];
+        b.title = spec.names[i];
+        b.addEventListener("input", () => set(boxes.map((x) => parseNumber(x.value))));
+      });
+      refresh = () => {
+        const v = get();
+        boxes.forEach((b, i) => (b.value = v[i]));
+      };
+      controls = boxes;
+    } else {
+      throw new Error(`unknown control kind ${kind}`);
+    }
+    const row = field(path, spec.label, controls, id);
+    if (spec.hint) row.title = spec.hint;
+    return { row, refresh, path };
+  }
+
+  const sceneControl = (spec) =>
+    control(
+      spec,
+      () => getPath(state.scene, spec.path),
+      (v) => {
+        setPath(state.scene, spec.path, v);
+        changed(spec.path);
+      },
+      spec.path,
+    );
+
+  const unit = (path, label, hint) => ({ path, label, kind: "range", min: 0, max: 1, step: 0.01, hint });
+  const SECTIONS = {
+    "rows-material": [
+      unit("material.ka", "Ka ambient", "ambient reflection coefficient"),
+      unit("material.kd", "Kd diffuse", "diffuse reflection coefficient"),
+      unit("material.ks", "Ks specular", "specular reflection coefficient"),
+      { path: "material.m", label: "m exponent", kind: "log", min: 0, max: 1e4, boxMax: 1e9, hint: "slider: 0 to 10^4 (log scale); box: up to 10^9" },
+      { path: "material.diffuse_color", label: "Od diffuse", kind: "color" },
+      { path: "material.specular_color", label: "Os specular", kind: "color" },
+    ],
+    "rows-lighting": [
+      { path: "ambient", label: "Ia ambient", kind: "intensity" },
+      { path: "specular_model", label: "Specular", kind: "select", options: ["phong", "blinn"], hint: "phong: (R·V)^m; blinn: (N·H)^m" },
+      { path: "viewer", label: "Viewer", kind: "select", options: ["local", "infinite"] },
+    ],
+    "rows-shading": [
+      { path: "shading", label: "Mode", kind: "select", options: ["flat", "gouraud", "phong", "auto"] },
+      { path: "error_budget", label: "Error budget", kind: "num", min: 0, hint: "auto: allowed RMSE in 8-bit levels" },
+      { path: "normals.weighting", label: "Normals", kind: "select", options: ["mean", "area", "angle"] },
+      { path: "normals.crease_angle", label: "Crease angle", kind: "num", min: 0, max: 180, placeholder: "none" },
+      { path: "normals.recompute", label: "Recompute", kind: "check", hint: "ignore the normals stored in the file" },
+    ],
+    "rows-camera": [
+      { path: "camera.azimuth", label: "Azimuth", kind: "range", min: -180, max: 180, step: 1 },
+      { path: "camera.elevation", label: "Elevation", kind: "range", min: -89, max: 89, step: 1 },
+      { path: "camera.zoom", label: "Zoom", kind: "log", min: 0, max: 20 },
+      { path: "camera.fov", label: "FOV", kind: "range", min: 5, max: 120, step: 1 },
+      { path: "camera.projection", label: "Projection", kind: "select", options: ["perspective", "orthographic"] },
+    ],
+    "rows-output": [
+      { path: "output.width", label: "Width", kind: "int", min: 1 },
+      { path: "output.height", label: "Height", kind: "int", min: 1 },
+      { path: "output.samples", label: "Samples", kind: "range", min: 1, max: 8, step: 1, hint: "MSAA samples per pixel" },
+      { path: "output.tone", label: "Tone", kind: "select", options: ["clamp", "normalize", "log"] },
+      { path: "output.log_k", label: "Log k", kind: "num", min: 0 },
+      {
+        path: "output.log_white",
+        label: "Log white",
+        kind: "text",
+        parse: (t) => (t.trim() === "max" ? "max" : parseNumber(t)),
+        hint: "a number > 0, or max",
+      },
+      { path: "output.bits", label: "Bits", kind: "select", options: [8, 16] },
+      { path: "output.srgb", label: "sRGB", kind: "check" },
+      { path: "output.transparent", label: "Transparent", kind: "check" },
+      { path: "output.background", label: "Background", kind: "color" },
+    ],
+  };
+  const DEPTH_ROWS = [
+    { path: "depth_cue.color", label: "Fade to", kind: "intensity" },
+    unit("depth_cue.s_front", "s front"),
+    unit("depth_cue.s_back", "s back"),
+    { path: "depth_cue.front", label: "Front", kind: "num", step: 0.05 },
+    { path: "depth_cue.back", label: "Back", kind: "num", step: 0.05 },
+  ];
+
+  function buildControls() {
+    bindings = [];
+    for (const [id, specs] of Object.entries(SECTIONS)) {
+      const box = document.getElementById(id);
+      box.replaceChildren();
+      for (const spec of specs) {
+        const b = sceneControl(spec);
+        box.append(b.row);
+        bindings.push(b);
+      }
+    }
+    const depth = $("#rows-depth");
+    const on = control(
+      { label: "Enabled", kind: "check" },
+      () => state.scene.depth_cue != null,
+      (v) => {
+        state.scene.depth_cue = v ? structuredClone(state.scene.depth_cue || defaults.depth_cue) : null;
+        if (v) depthRows.forEach((b) => b.refresh());
+        syncVisibility();
+        changed("depth_cue");
+      },
+      "depth_cue",
+    );
+    const depthRows = DEPTH_ROWS.map(sceneControl);
+    depth.replaceChildren(on.row, ...depthRows.map((b) => b.row));
+    bindings.push(on, ...depthRows.map((b) => ({ ...b, refresh: () => state.scene.depth_cue && b.refresh() })));
+    buildLights();
+  }
+
+  function syncVisibility() {
+    const s = state.scene;
+    const show = (path, visible) => $$(`.field[data-path="${path}"]`).forEach((r) => (r.hidden = !visible));
+    show("error_budget", s.shading === "auto");
+    show("output.log_k", s.output.tone === "log");
+    show("output.log_white", s.output.tone === "log");
+    for (const spec of DEPTH_ROWS) show(spec.path, s.depth_cue != null);
+    $("#rows-shading .field[data-path='shading']").classList.toggle("disabled", state.compare);
+  }
+
+  // ------------------------------------------------------------------ lights
+
+  function buildLights() {
+    const list = $("#lights");
+    list.replaceChildren();
+    lightBindings = [];
+    state.scene.lights.forEach((light, i) => {
+      const at = (key) => `lights[${i}].${key}`;
+      const bind = (spec, key) => {
+        const b = control(
+          spec,
+          () => state.scene.lights[i][key],
+          (v) => {
+            state.scene.lights[i][key] = v;
+            changed(at(key));
+          },
+          at(key),
+        );
+        lightBindings.push(b);
+        return b.row;
+      };
+      const type = bind({ label: "Type", kind: "select", options: ["directional", "point"] }, "type");
+      type.querySelector("select").addEventListener("change", (e) => {
+        const next = structuredClone(defaults.lights[e.target.value]);
+        next.color = light.color;
+        state.scene.lights[i] = next;
+        buildLights();
+        changed(at("type"));
+      });
+      const rows = [type];
+      if (light.type === "point") {
+        rows.push(bind({ label: "Position", kind: "vec3", names: ["x", "y", "z"] }, "position"));
+        rows.push(bind({ label: "Attenuation", kind: "vec3", names: ["c1", "c2", "c3"], min: 0, step: 0.05, hint: "f_att = min(1, 1/(c1 + c2 d + c3 d²))" }, "attenuation"));
+      } else {
+        rows.push(bind({ label: "Direction", kind: "vec3", names: ["x", "y", "z"], hint: "from the surface towards the light" }, "direction"));
+      }
+      rows.push(bind({ label: "Colour", kind: "intensity" }, "color"));
+      const remove = el("button", { type: "button", class: "remove", "aria-label": `remove light ${i + 1}` }, "Remove");
+      remove.addEventListener("click", () => {
+        state.scene.lights.splice(i, 1);
+        buildLights();
+        changed("lights");
+      });
+      const card = el(
+        "div",
+        { class: "light", "data-path": `lights[${i}]` },
+        el("div", { class: "light-head" }, el("strong", {}, `Light ${i + 1}`), remove),
+        ...rows,
+        el("div", { class: "err", role: "alert" }),
+      );
+      list.append(card);
+    });
+    if (!state.scene.lights.length) list.append(el("p", { class: "hint" }, "No lights: ambient only."));
+    lightBindings.forEach((b) => b.refresh());
+  }
+
+  function addLight() {
+    const n = state.scene.lights.length;
+    const preset = LIGHT_PRESETS[n % LIGHT_PRESETS.length];
+    state.scene.lights.push({ ...structuredClone(defaults.lights.directional), ...structuredClone(preset) });
+    buildLights();
+    changed("lights");
+  }
+
+  // ------------------------------------------------------------------ meshes
+
+  async function loadMeshes() {
+    const select = $("#mesh-select");
+    const list = await getJSON("/v1/meshes");
+    select.replaceChildren();
+    const group = el("optgroup", { label: "Built-in" });
+    for (const m of list.builtin) {
+      group.append(el("option", { value: `builtin:${m.name}`, title: m.description }, `${m.name} (${m.triangles.toLocaleString("en")} triangles)`));
+    }
+    select.append(group, el("optgroup", { label: "Uploaded", id: "uploaded-group" }));
+    const names = list.builtin.map((m) => m.name);
+    const wanted = state.mesh && names.includes(state.mesh.name) ? state.mesh.name : names.includes("teapot") ? "teapot" : names[0];
+    state.mesh = { kind: "builtin", name: wanted };
+    select.value = `builtin:${wanted}`;
+    $("#mesh-file").accept = list.formats.map((f) => `.${f}`).join(",");
+  }
+
+  function selectMesh(value) {
+    const [kind, id] = [value.slice(0, value.indexOf(":")), value.slice(value.indexOf(":") + 1)];
+    if (kind === "builtin") {
+      state.mesh = { kind, name: id };
+      $("#mesh-info").textContent = "";
+    } else {
+      const u = uploads.get(id);
+      state.mesh = { kind: "upload", hash: id, name: u.name, file: u.file };
+      showMeshInfo(u.info);
+    }
+    changed("mesh");
+  }
+
+  function showMeshInfo(info) {
+    $("#mesh-info").textContent = `${info.name}: ${info.triangles.toLocaleString("en")} triangles, ${info.vertices.toLocaleString("en")} vertices${info.closed ? ", closed" : ""}`;
+  }
+
+  async function uploadFile(file, signal) {
+    const form = new FormData();
+    form.append("mesh", file, file.name);
+    const res = await fetch("/v1/meshes", { method: "POST", body: form, headers: authHeaders(), signal });
+    if (!res.ok) throw await errorOf(res);
+    const info = await res.json();
+    uploads.set(info.hash, { file, name: file.name, info });
+    return info;
+  }
+
+  async function onFileChosen(input) {
+    const file = input.files && input.files[0];
+    if (!file) return;
+    clearErrors();
+    $("#mesh-info").textContent = `uploading ${file.name}…`;
+    try {
+      const info = await uploadFile(file);
+      const value = `upload:${info.hash}`;
+      if (!$(`option[value="${value}"]`)) {
+        $("#uploaded-group").append(el("option", { value }, `${file.name} (${info.triangles.toLocaleString("en")} triangles)`));
+      }
+      $("#mesh-select").value = value;
+      selectMesh(value);
+    } catch (err) {
+      $("#mesh-info").textContent = "";
+      showError({ ...asError(err), field: err.field || "mesh" });
+    } finally {
+      input.value = "";
+    }
+  }
+
+  // ------------------------------------------------------------------ the request
+
+  function requestScene(shading) {
+    const scene = diff(state.scene, defaults.scene) || {};
+    if (shading) scene.shading = shading === defaults.scene.shading ? undefined : shading;
+    return JSON.parse(JSON.stringify(scene));
+  }
+
+  function renderRequest(scene) {
+    // an uploaded mesh is named by its hash (POST /v1/meshes stored it on the server)
+    const mesh = state.mesh.kind === "builtin" ? state.mesh.name : state.mesh.hash;
+    return { headers: { "Content-Type": "application/json" }, body: JSON.stringify({ mesh, scene }) };
+  }
+
+  async function fetchPng(scene, signal) {
+    const post = () => {
+      const { headers, body } = renderRequest(scene);
+      return fetch("/v1/render", { method: "POST", headers: { ...headers, ...authHeaders() }, body, signal });
+    };
+    let res = await post();
+    if (res.status === 404 && state.mesh.kind === "upload") {
+      // the server forgot the upload (restart or cache eviction): send the file again
+      await uploadFile(state.mesh.file, signal);
+      res = await post();
+    }
+    if (!res.ok) return { error: await errorOf(res) };
+    const h = (k) => res.headers.get(k);
+    return {
+      blob: await res.blob(),
+      time: Number(h("X-Render-Time")),
+      shading: h("X-Shading"),
+      variant: h("X-Variant"),
+      samples: h("X-Samples"),
+      etag: h("ETag"),
+    };
+  }
+
+  function curlCommand() {
+    const url = `${location.origin}/v1/render`;
+    const scene = JSON.stringify(requestScene());
+    const auth = $("#api-token").value.trim() ? ` \\\n  -H "Authorization: Bearer $FACET_API_TOKEN"` : "";
+    if (state.mesh.kind === "builtin") {
+      const body = JSON.stringify({ mesh: state.mesh.name, scene: requestScene() });
+      return `curl -sS -o facet.png${auth} \\\n  -H 'Content-Type: application/json' \\\n  --data-binary ${shellQuote(body)} \\\n  ${shellQuote(url)}`;
+    }
+    const name = /[;,"]/.test(state.mesh.name) ? `"${state.mesh.name.replace(/["\\]/g, "\\$&")}"` : state.mesh.name;
+    return `curl -sS -o facet.png${auth} \\\n  -F ${shellQuote(`mesh=@${name}`)} \\\n  --form-string ${shellQuote(`scene=${scene}`)} \\\n  ${shellQuote(url)}`;
+  }
+
+  function sceneJSON() {
+    return JSON.stringify(requestScene(), null, 2) + "\n";
+  }
+
+  // ------------------------------------------------------------------ rendering
+
+  function changed(path) {
+    if (path === "shading" || path === "output.tone" || path === "depth_cue") syncVisibility();
+    $("#request-text").textContent = curlCommand();
+    saveHash();
+    const now = performance.now();
+    if (!firstChange) firstChange = now;
+    clearTimeout(timer);
+    root.dataset.pending = "1";
+    if (now - firstChange >= MAX_WAIT_MS) renderNow();
+    else timer = setTimeout(renderNow, DEBOUNCE_MS);
+  }
+
+  async function renderNow() {
+    clearTimeout(timer);
+    timer = null;
+    firstChange = 0;
+    delete root.dataset.pending;
+    if (!state.mesh || !defaults) return;
+    const mine = ++seq;
+    root.dataset.requestSeq = String(mine); // the page's state for tests: requestSeq, renderSeq, renderState
+    if (inflight) inflight.abort(); // newest request wins
+    const ctl = new AbortController();
+    inflight = ctl;
+    root.dataset.renderState = "busy";
+    $("#status").textContent = "rendering…";
+    const shadings = state.compare ? COMPARE : [null];
+    let results;
+    try {
+      results = await Promise.all(shadings.map((s) => fetchPng(requestScene(s), ctl.signal)));
+    } catch (err) {
+      if (err && err.name === "AbortError") return; // a newer request took over
+      results = [{ error: asError(err) }];
+    }
+    if (mine !== seq) return; // stale: only the newest answer is shown
+    inflight = null;
+    await show(results, shadings, mine);
+  }
+
+  async function show(results, shadings, mine) {
+    const failed = results.find((r) => r.error);
+    clearErrors();
+    if (failed) {
+      showError(failed.error);
+      $("#views").classList.add("stale");
+      $("#status").textContent = `error ${failed.error.status}`;
+      root.dataset.renderState = "error";
+      root.dataset.renderSeq = String(mine);
+      return;
+    }
+    const views = $("#views");
+    const urls = results.map((r) => URL.createObjectURL(r.blob));
+    const tiles = results.map((r, i) => {
+      const img = el("img", { src: urls[i], alt: `${r.shading} shading`, draggable: "false", "data-shading": r.shading, "data-etag": r.etag });
+      const caption = el("figcaption", {}, el("strong", {}, r.shading), ` ${(r.time * 1000).toFixed(1)} ms`, el("span", { class: "variant", title: r.variant }, r.variant));
+      return el("figure", { class: "tile" }, img, caption);
+    });
+    await Promise.all(tiles.map((t) => t.querySelector("img").decode().catch(() => undefined)));
+    if (mine !== seq) {
+      urls.forEach((u) => URL.revokeObjectURL(u));
+      return;
+    }
+    views.replaceChildren(...tiles);
+    views.className = `views ${shadings.length > 1 ? "compare" : "single"}`;
+    shownUrls.forEach((u) => URL.revokeObjectURL(u));
+    shownUrls = urls;
+    const total = results.reduce((s, r) => s + r.time, 0);
+    const r = results[results.length - 1];
+    $("#status").replaceChildren(
+      el("span", { id: "render-time" }, `${(total * 1000).toFixed(1)} ms`),
+      " · ",
+      el("span", { id: "render-shading" }, results.map((x) => x.shading).join(" / ")),
+      " · ",
+      el("span", { id: "render-variant", title: "shader variant" }, r.variant),
+    );
+    root.dataset.renderState = "ok";
+    root.dataset.renderSeq = String(mine);
+  }
+
+  // ------------------------------------------------------------------ errors
+
+  function normField(f) {
+    if (!f) return "";
+    return f.replace(/^scene(\.|$)/, "").replace(/(lights\[\d+\])\.(point|directional)\b/, "$1");
+  }
+  function fieldElement(path) {
+    if (!path) return null;
+    let best = null;
+    for (const node of $$("[data-path]")) {
+      if (!node.querySelector(":scope > .err")) continue;
+      const p = node.dataset.path;
+      const hit = path === p || path.startsWith(`${p}.`) || path.startsWith(`${p}[`);
+      if (hit && (!best || p.length > best.dataset.path.length)) best = node;
+    }
+    return best;
+  }
+  function showError(err) {
+    const target = fieldElement(normField(err.field));
+    if (target) {
+      const box = target.querySelector(":scope > .err");
+      box.textContent = err.message;
+      target.classList.add("invalid");
+      for (let d = target.closest("details"); d; d = d.parentElement.closest("details")) d.open = true;
+    } else {
+      const banner = $("#general-error");
+      banner.textContent = `${err.status ? err.status + ": " : ""}${err.message}`;
+      banner.hidden = false;
+    }
+  }
+  function clearErrors() {
+    $$(".invalid").forEach((n) => n.classList.remove("invalid"));
+    $$(".err").forEach((n) => (n.textContent = ""));
+    $("#general-error").hidden = true;
+    $("#views").classList.remove("stale");
+  }
+
+  // ------------------------------------------------------------------ camera by mouse
+
+  function orbit() {
+    const views = $("#views");
+    let drag = null;
+    views.addEventListener("pointerdown", (e) => {
+      if (e.button !== 0) return;
+      drag = { x: e.clientX, y: e.clientY };
+      views.setPointerCapture(e.pointerId);
+      views.classList.add("dragging");
+    });
+    views.addEventListener("pointermove", (e) => {
+      if (!drag) return;
+      const cam = state.scene.camera;
+      const dx = e.clientX - drag.x;
+      const dy = e.clientY - drag.y;
+      if (!dx && !dy) return;
+      drag = { x: e.clientX, y: e.clientY };
+      let az = (Number(cam.azimuth) || 0) - dx * 0.5;
+      az = ((((az + 180) % 360) + 360) % 360) - 180;
+      cam.azimuth = Math.round(az * 10) / 10;
+      cam.elevation = Math.round(clamp((Number(cam.elevation) || 0) + dy * 0.5, -89, 89) * 10) / 10;
+      refresh("camera.");
+      changed("camera");
+    });
+    const end = () => {
+      drag = null;
+      views.classList.remove("dragging");
+    };
+    views.addEventListener("pointerup", end);
+    views.addEventListener("pointercancel", end);
+    views.addEventListener(
+      "wheel",
+      (e) => {
+        e.preventDefault();
+        const cam = state.scene.camera;
+        const z = (Number(cam.zoom) || 1) * Math.exp(-e.deltaY * 0.0015);
+        cam.zoom = Math.round(clamp(z, 0.05, 50) * 1000) / 1000;
+        refresh("camera.");
+        changed("camera");
+      },
+      { passive: false },
+    );
+  }
+
+  function refresh(prefix = "") {
+    bindings.filter((b) => b.path.startsWith(prefix)).forEach((b) => b.refresh());
+  }
+
+  // ------------------------------------------------------------------ copy, link, start
+
+  async function copy(text, what) {
+    let ok = false;
+    try {
+      await navigator.clipboard.writeText(text);
+      ok = true;
+    } catch (_) {
+      const ta = el("textarea", { class: "offscreen" });
+      ta.value = text;
+      document.body.append(ta);
+      ta.select();
+      try {
+        ok = document.execCommand("copy");
+      } catch (_) {
+        ok = false;
+      }
+      ta.remove();
+    }
+    $("#request-text").textContent = text;
+    $("#copy-note").textContent = ok ? `${what} copied` : "copy failed: select the text below";
+    root.dataset.copied = what;
+  }
+
+  function saveHash() {
+    if (state.mesh && state.mesh.kind === "builtin") {
+      const data = { mesh: state.mesh.name, scene: requestScene(), compare: state.compare || undefined };
+      history.replaceState(null, "", `#${encodeURIComponent(JSON.stringify(data))}`);
+    }
+  }
+  function loadHash() {
+    if (location.hash.length < 2) return;
+    try {
+      const data = JSON.parse(decodeURIComponent(location.hash.slice(1)));
+      if (isObj(data.scene)) state.scene = merge(defaults.scene, data.scene);
+      if (data.scene && data.scene.lights) state.scene.lights = structuredClone(data.scene.lights);
+      if (typeof data.mesh === "string") state.mesh = { kind: "builtin", name: data.mesh };
+      state.compare = !!data.compare;
+    } catch (_) {
+      /* a hand-edited link: start from the defaults */
+    }
+  }
+
+  async function main() {
+    const token = $("#api-token");
+    token.value = sessionStorage.getItem("facet-token") || "";
+    try {
+      defaults = await getJSON("/playground/defaults.json");
+      state.scene = structuredClone(defaults.scene);
+      state.scene.output.width = 480;
+      state.scene.output.height = 480;
+      loadHash();
+      $("#compare").checked = state.compare;
+      buildControls();
+      refresh();
+      syncVisibility();
+      await loadMeshes();
+    } catch (err) {
+      showError(asError(err));
+      $("#status").textContent = "not connected";
+      root.dataset.renderState = "error";
+      return;
+    }
+    $("#mesh-select").addEventListener("change", (e) => selectMesh(e.target.value));
+    $("#mesh-file").addEventListener("change", (e) => onFileChosen(e.target));
+    $("#add-light").addEventListener("click", addLight);
+    $("#reset-camera").addEventListener("click", () => {
+      state.scene.camera = structuredClone(defaults.scene.camera);
+      refresh("camera.");
+      changed("camera");
+    });
+    $("#compare").addEventListener("change", (e) => {
+      state.compare = e.target.checked;
+      syncVisibility();
+      changed("compare");
+    });
+    $("#connection").addEventListener("submit", (e) => e.preventDefault());
+    token.addEventListener("change", () => {
+      sessionStorage.setItem("facet-token", token.value.trim());
+      changed("authorization");
+    });
+    $("#copy-curl").addEventListener("click", () => copy(curlCommand(), "curl command"));
+    $("#copy-json").addEventListener("click", () => copy(sceneJSON(), "JSON scene"));
+    orbit();
+    $("#request-text").textContent = curlCommand();
+    renderNow();
+  }
+
+  document.addEventListener("DOMContentLoaded", main);
+})();
