@@ -5,10 +5,14 @@ BIN := $(VENV)/bin
 GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libosmesa6
 STAMP := $(VENV)/.installed
 
-.PHONY: serve test setup system-deps lint clean
+.PHONY: serve test setup system-deps browser-deps lint clean
 
 system-deps:
 	@bash scripts/system-deps $(GL_PACKAGES)
+
+# Debian's Chromium for the playground's browser tests (Playwright drives /usr/bin/chromium).
+browser-deps:
+	@bash scripts/system-deps chromium fonts-dejavu-core
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -16,7 +20,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	@touch $(STAMP)
 
-setup: system-deps $(STAMP)
+setup: system-deps browser-deps $(STAMP)
 
 serve: setup
 	$(BIN)/facet serve --host 127.0.0.1 --port $${PORT:-8000}
