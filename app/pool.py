@@ -323,6 +323,14 @@ class _Slot:
                 if self.state == "busy":
                     self.state = "idle"
             self.renders += 1
+            if reply.get("fault"):  # an unexpected exception in the worker: do not trust its GL state
+                try:
+                    self.replace("fault")
+                except _WorkerDied:
+                    pass
+                if self.pool.settings.retry_crashed and not retried:
+                    retried = True
+                    continue
             reply["retried"] = retried
             return reply
 
@@ -620,7 +628,8 @@ class _Worker:
             return {"id": message["id"], **_reply_error(exc.status, exc.message, "mesh")}
         except Exception as exc:
             log.exception("render failed")
-            return {"id": message["id"], **_reply_error(500, f"render failed: {type(exc).__name__}: {exc}")}
+            error = _reply_error(500, f"render failed: {type(exc).__name__}: {exc}")
+            return {"id": message["id"], **error, "fault": True}  # GL state may be broken: replace me
         info = {
             "hash": mesh.content_hash,
             "name": mesh.name,

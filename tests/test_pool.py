@@ -90,6 +90,17 @@ def test_full_queue_gives_503_with_retry_after(server):
             assert "queue is full" in r.json()["message"]
 
 
+def test_many_output_sizes_on_one_worker_all_render(server):
+    # a worker keeps render targets per (size, samples); past its cache's bound every size must still
+    # render (an unexpected worker exception replaces the worker and retries the job once)
+    with server.client() as client:
+        for i in range(12):
+            params = {"width": 20 + i, "height": 16, "samples": 1 + i % 2}
+            r = client.get("/v1/render/cube", params=params)
+            assert r.status_code == 200, r.text
+            assert decode_png(r.content).shape == (16, 20 + i, 3)
+
+
 def test_graceful_shutdown_finishes_the_job_in_flight(server):
     with server.client() as client, ThreadPoolExecutor(1) as pool:
         pending = pool.submit(client.post, "/v1/render", json={"mesh": "cube", "scene": SLOW})
