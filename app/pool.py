@@ -285,7 +285,7 @@ class _Slot:
             message["data"] = job.data
             reply = self._exchange(message, deadline)
             reply["mesh_resent"] = True
-        if upload and job.mesh is not None:
+        if upload and job.mesh is not None and reply.get("ok"):
             self.sent.add(job.mesh.hash)
         return reply
 
@@ -414,6 +414,8 @@ class _Slot:
             ok, error = bool(reply.get("ok") and not reply.get("blank")), reply.get("message")
             if reply.get("blank"):
                 error = "the probe image was blank"
+            if reply.get("fault"):
+                self.replace("fault")
         except _WorkerDied as died:
             error = died.detail
             try:
