@@ -70,17 +70,16 @@ def read_file(job: Job) -> bytes:
 
 
 def file_mode() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
+    from .files import DEFAULT_MODE
+
+    return DEFAULT_MODE
 
 
 def write_png(path: str, data: bytes, mode: int | None = None) -> None:
-    """Atomically; then the usual permissions (the temp file was created private, 0600)."""
+    """Atomically, with the usual permissions (0666 less the umask)."""
     from .files import write_atomic
 
-    write_atomic(path, data)
-    os.chmod(path, file_mode() if mode is None else mode)
+    write_atomic(path, data, file_mode() if mode is None else mode)
 
 
 def run_pipeline(

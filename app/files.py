@@ -1,5 +1,6 @@
 """Writing files so that a reader never sees a partial one: temp file in the target folder,
-fsync, rename (atomic on POSIX), fsync of the folder."""
+fsync, rename (atomic on POSIX), fsync of the folder. The file gets the usual permissions
+(0666 less the umask) before it appears, not the private 0600 of a temp file."""
 
 from __future__ import annotations
 
@@ -8,7 +9,16 @@ import tempfile
 from pathlib import Path
 
 
-def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+DEFAULT_MODE = 0o666 & ~_umask()  # read once: os.umask can only be read by setting it
+
+
+def write_atomic(path: str | os.PathLike, data: bytes, mode: int = DEFAULT_MODE) -> Path:
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)
@@ -16,6 +26,7 @@ def write_atomic(path: str | os.PathLike, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+            os.fchmod(handle.fileno(), mode)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, target)
