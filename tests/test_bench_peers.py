@@ -74,8 +74,8 @@ def test_table_has_a_ratio_column_per_peer(quick: tuple[dict, str, str]) -> None
 
 def test_stages_compare_the_floor_with_facet(quick: tuple[dict, str, str]) -> None:
     stages = quick[0]["stages"]
-    assert stages is not None
-    floor, facet = stages["floor"]["stages"], stages["facet"]["stages"]
+    assert list(stages) == ["facet"]
+    floor, facet = stages["facet"]["floor"]["stages"], stages["facet"]["facet"]["stages"]
     assert [(r["mesh"], r["size"]) for r in floor] == [("ico300", 64)]
     assert [(r["mesh"], r["size"]) for r in facet] == [("ico300", 64)]
     for name in ("parse", "prepare", "upload", "draw", "readback", "encode"):

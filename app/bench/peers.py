@@ -51,13 +51,21 @@ def run(args: argparse.Namespace) -> int:
     def log(text: str) -> None:
         print(f"facet bench peers: {text}", file=sys.stderr, flush=True)
 
-    document: dict[str, Any] = runner.run_all(plan, names, Path(args.out), bench_python, log)
+    if args.patched_tree and "facet-patched" not in names:
+        names.insert(1, "facet-patched")
+    document: dict[str, Any] = runner.run_all(plan, names, Path(args.out), bench_python, log,
+                                              patched_tree=args.patched_tree)
     machine = document["machine"]
-    print(f"machine: {machine.get('cpu')} ({machine.get('cores')} cores), GL {machine.get('gl_renderer')}"
-          f" via {machine.get('gl_backend')}; load average at start {machine.get('load_average')}")
+    print(
+        f"machine: {machine.get('cpu')} ({machine.get('cores')} cores), GL {machine.get('gl_renderer')}"
+        f" via {machine.get('gl_backend')}; load average at start {machine.get('load_average')}"
+    )
     for name in document["skipped"]:
         print(f"skipped: {name}")
     print(document["table"])
+    if "table_patched" in document:
+        print("with bench/patches applied:")
+        print(document["table_patched"])
     for note in document["notes"]:
         print(f"note: {note}")
     print(f"wrote {Path(args.out) / 'peers.json'} and {Path(args.out) / 'peers.txt'}")
@@ -71,12 +79,15 @@ def register(kinds: Any) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--quick", action="store_true",
-                        help="tiny sizes, one mesh, few frames (a smoke test, about a minute)")
+    parser.add_argument(
+        "--quick", action="store_true", help="tiny sizes, one mesh, few frames (a smoke test, about a minute)"
+    )
     parser.add_argument("--peers", default=DEFAULT_PEERS, help="comma-separated (default %(default)s)")
     parser.add_argument("--out", default="bench/results", help="folder for peers.json/peers.txt")
     parser.add_argument("--sizes", help="comma-separated image sides (default 256,1024)")
     parser.add_argument("--meshes", help="comma-separated generated meshes (default: all six)")
     parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
     parser.add_argument("--bench-python", help="the peers' interpreter (default bench/.venv/bin/python)")
+    parser.add_argument("--patched-tree", metavar="DIR",
+                        help="a worktree with bench/patches applied: adds a facet-patched runner")
     parser.set_defaults(func=run)

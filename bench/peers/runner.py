@@ -33,7 +33,8 @@ REPO = HERE.parent.parent
 sys.path.insert(0, str(HERE))
 import _common as common  # noqa: E402
 
-RUNNERS = ("facet", "floor", "pyrender", "vtk", "f3d", "stl-thumb")
+RUNNERS = ("facet", "facet-patched", "floor", "pyrender", "vtk", "f3d", "stl-thumb")
+LEADS = ("facet", "facet-patched")  # the rows each table compares with the others
 SCRIPT_PEERS = {"pyrender": "pyrender_peer.py", "vtk": "vtk_peer.py", "f3d": "f3d_peer.py"}
 IMPORTS = {"pyrender": "import pyrender, trimesh", "vtk": "import vtkmodules.vtkRenderingOpenGL2",
            "f3d": "import f3d"}
@@ -52,6 +53,7 @@ class Plan:
     batch_jobs: list[int] = field(default_factory=lambda: [1, os.cpu_count() or 1])
     stage_repeat: int = 5
     timeout: float = 600.0  # seconds per process
+    heavy_triangles: int = 1_000_000  # meshes above: cold thumbnails at the first size only
 
     @classmethod
     def quick(cls) -> Plan:
@@ -181,9 +183,10 @@ class Runner:
                  binary: str | None = None):
         self.name, self.python, self.env = name, python, env
         self.facet_cli, self.binary = facet_cli, binary
+        self.kind = "facet" if name in LEADS else name
 
     def script(self) -> str:
-        if self.name == "facet":
+        if self.kind == "facet":
             return str(HERE / "facet_peer.py")
         if self.name == "floor":
             return str(REPO / "bench" / "floor.py")
@@ -196,7 +199,7 @@ class Runner:
                 "--frames", str(frames), *[a for m in meshes for a in ("--mesh", m)]]
 
     def thumb_cmd(self, mesh: str, size: int, out: str) -> list[str]:
-        if self.name == "facet":
+        if self.kind == "facet":
             assert self.facet_cli is not None
             return [*self.facet_cli, "render", mesh, "-o", out, "--size", str(size),
                     "--azimuth", str(common.AZIMUTH), "--elevation", str(common.ELEVATION)]
@@ -212,7 +215,7 @@ class Runner:
             shutil.rmtree(outdir)
         outdir.mkdir(parents=True)
         start = time.perf_counter()
-        if self.name == "facet":
+        if self.kind == "facet":
             assert self.facet_cli is not None
             runs = [run_process([*self.facet_cli, "thumbs", folder, "-o", str(outdir), "--size", str(size),
                                  "-j", str(jobs), "--no-progress"], timeout, self.env)]
@@ -261,7 +264,8 @@ class Runner:
         return row
 
 
-def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]) -> dict[str, Runner]:
+def find_runners(names: list[str], bench_python: str, log: Callable[[str], None],
+                 patched_tree: str | None = None) -> dict[str, Runner]:
     env = dict(os.environ)
     env.setdefault("PYOPENGL_PLATFORM", "egl")
     env.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -271,6 +275,11 @@ def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]
     for name in names:
         if name in ("facet", "floor"):
             found[name] = Runner(name, sys.executable, env, facet_cli=facet_cli)
+        elif name == "facet-patched":
+            if not patched_tree:
+                continue  # only with a patched worktree (bench/patches/README.md)
+            patched_env = dict(env, PYTHONPATH=str(Path(patched_tree).resolve()))
+            found[name] = Runner(name, sys.executable, patched_env, facet_cli=facet_cli)
         elif name == "stl-thumb":
             local = REPO / "bench" / ".tools" / "stl-thumb" / "bin" / "stl-thumb"
             binary = str(local) if local.exists() else shutil.which("stl-thumb")
@@ -322,7 +331,8 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
             rows.append({"metric": "warm_ms", "runner": name, "mesh": r["mesh"], "size": r["size"],
                          "value": r["ms"], "p90": r["ms_p90"], "frames": r["frames"], **extra})
     for mesh_name, mesh in meshes.items():  # cold: a process per thumbnail
-        for size in plan.sizes:
+        heavy = mesh["triangles"] > plan.heavy_triangles
+        for size in plan.sizes[:1] if heavy else plan.sizes:
             for name, runner in runners.items():
                 log(f"cold: {name} {mesh_name} {size}")
                 out = str(workdir / f"cold-{name}-{mesh_name}-{size}.png")
@@ -358,15 +368,16 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
                     rows.append({"metric": f"batch_j{jobs}_per_s", "runner": name, "mesh": "mixed",
                                  "size": size, "value": row["thumbs_per_s"], **row})
     stages = None
-    if "floor" in runners and "facet" in runners:  # the floor's stages against Facet's
-        log("stages: floor vs facet")
+    stages: dict[str, Any] = {}
+    for lead in [n for n in LEADS if n in runners and "floor" in runners]:  # floor vs Facet per stage
+        log(f"stages: floor vs {lead}")
         cmd = [sys.executable, runners["floor"].script(), "stages", "--facet",
                "--repeat", str(plan.stage_repeat), "--sizes", ",".join(map(str, plan.sizes)),
                *[a for m in meshes.values() for a in ("--mesh", m["path"])]]
-        run = run_process(cmd, plan.timeout * 2, runners["floor"].env)
-        stages = run.result()
-        if run.rc != 0 or stages is None:
-            note(f"stages failed: {run.error()}")
+        run = run_process(cmd, plan.timeout * 2, runners[lead].env)
+        stages[lead] = run.result()
+        if run.rc != 0 or stages[lead] is None:
+            note(f"stages ({lead}) failed: {run.error()}")
     return {"rows": rows, "notes": notes, "stages": stages,
             "meshes": {k: v["triangles"] for k, v in meshes.items()}, "batch_files": len(batch_files)}
 
@@ -395,24 +406,25 @@ def machine(facet_cli: list[str], env: dict[str, str]) -> dict[str, Any]:
 LABELS = {"warm_ms": "warm frame ms", "cold_ms": "cold thumb ms", "cold_rss_mb": "cold peak RSS MB"}
 
 
-def table(document: dict[str, Any]) -> str:
-    """One row per (metric, mesh, size): each runner's value, then Facet/peer for each peer."""
-    rows = document["rows"]
+def table(document: dict[str, Any], lead: str = "facet") -> str:
+    """One row per (metric, mesh, size): the lead's value and each peer's (the floor included),
+    then lead/peer for each peer."""
+    rows = [r for r in document["rows"] if r["runner"] == lead or r["runner"] not in LEADS]
     names = [n for n in RUNNERS if any(r["runner"] == n for r in rows)]
-    peers = [n for n in names if n != "facet"]
+    peers = [n for n in names if n != lead]
     keys: list[tuple[str, str, int]] = []
     for r in rows:
         key = (r["metric"], r["mesh"], r["size"])
         if key not in keys:
             keys.append(key)
     value = {(r["metric"], r["mesh"], r["size"], r["runner"]): r["value"] for r in rows}
-    header = ["metric", "mesh", "size", *names, *[f"facet/{p}" for p in peers]]
+    header = ["metric", "mesh", "size", *names, *[f"{lead}/{p}" for p in peers]]
     cells = [header]
     for metric, mesh, size in keys:
         line = [LABELS.get(metric, metric.replace("batch_j", "batch thumbs/s -j").replace("_per_s", "")),
                 mesh, str(size)]
         line += [_fmt(value.get((metric, mesh, size, n))) for n in names]
-        facet = value.get((metric, mesh, size, "facet"))
+        facet = value.get((metric, mesh, size, lead))
         for p in peers:
             other = value.get((metric, mesh, size, p))
             line.append(f"{facet / other:.2f}" if facet is not None and other else "-")
@@ -421,7 +433,7 @@ def table(document: dict[str, Any]) -> str:
     out = ["  ".join(c.ljust(w) if i < 2 else c.rjust(w)
                      for i, (c, w) in enumerate(zip(line, widths, strict=True))) for line in cells]
     out.insert(1, "  ".join("-" * w for w in widths))
-    out.append("facet/peer: < 1 means Facet is faster for ms (and lighter for MB); > 1 means Facet "
+    out.append(f"{lead}/peer: < 1 means Facet is faster for ms (and lighter for MB); > 1 means Facet "
                "is faster for thumbs/s.")
     return "\n".join(out)
 
@@ -433,9 +445,10 @@ def _fmt(v: float | None) -> str:
 
 
 def run_all(plan: Plan, names: list[str], out_dir: Path, bench_python: str,
-            log: Callable[[str], None] = print, keep: bool = False) -> dict[str, Any]:
-    runners = find_runners(names, bench_python, log)
-    skipped = [n for n in names if n not in runners]
+            log: Callable[[str], None] = print, keep: bool = False,
+            patched_tree: str | None = None) -> dict[str, Any]:
+    runners = find_runners(names, bench_python, log, patched_tree)
+    skipped = [n for n in names if n not in runners and not (n == "facet-patched" and not patched_tree)]
     facet_cli = runners["facet"].facet_cli if "facet" in runners else [sys.executable, "-m", "app.cli"]
     env = next(iter(runners.values())).env if runners else dict(os.environ)
     workdir = Path(tempfile.mkdtemp(prefix="facet-peers-"))
@@ -446,10 +459,15 @@ def run_all(plan: Plan, names: list[str], out_dir: Path, bench_python: str,
     finally:
         if not keep:
             shutil.rmtree(workdir, ignore_errors=True)
+    document["machine"]["load_average_end"] = list(os.getloadavg())
     out_dir.mkdir(parents=True, exist_ok=True)
     document["table"] = table(document)
+    text = document["table"] + "\n"
+    if "facet-patched" in runners:
+        document["table_patched"] = table(document, "facet-patched")
+        text += "\nwith bench/patches applied:\n" + document["table_patched"] + "\n"
     (out_dir / "peers.json").write_text(json.dumps(document, indent=1))
-    (out_dir / "peers.txt").write_text(document["table"] + "\n")
+    (out_dir / "peers.txt").write_text(text)
     return document
 
 
@@ -461,6 +479,10 @@ if __name__ == "__main__":
     p.add_argument("--peers", default=",".join(RUNNERS))
     p.add_argument("--out", default="bench/results")
     p.add_argument("--bench-python", default=str(REPO / "bench" / ".venv" / "bin" / "python"))
+    p.add_argument("--patched-tree", help="a worktree with bench/patches applied: adds facet-patched")
     a = p.parse_args()
-    doc = run_all(Plan.quick() if a.quick else Plan(), a.peers.split(","), Path(a.out), a.bench_python)
+    doc = run_all(Plan.quick() if a.quick else Plan(), a.peers.split(","), Path(a.out), a.bench_python,
+                  patched_tree=a.patched_tree)
     print(doc["table"])
+    if "table_patched" in doc:
+        print(doc["table_patched"])
