@@ -834,6 +834,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             status_code=201 if endpoint is upload_mesh else 200,
         )
     _json_error_handlers(app)
+    from .playground import mount_playground  # the static page at / that drives this API
+
+    mount_playground(app)
     app.add_middleware(Edge, service=service)
 
     def openapi() -> dict[str, Any]:
