@@ -369,6 +369,8 @@ def test_screenshot(page: Any) -> None:
         },
     }
     open_page(page, "#" + json.dumps(state))
+    page.reload()  # the second time on a warm worker: the render time shown is a typical one
+    assert settle(page, 0) == "ok"
     assert page.locator("#lights .light").count() == 2
     assert page.locator('input[type="number"][data-path="material.m"]').input_value() == "30"
     SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
