@@ -1,9 +1,12 @@
 """The playground page end to end: Debian's headless Chromium, driven by Playwright (no downloaded
-browser), against a real server on 127.0.0.1 on a free port.
+browser), against a real ``facet serve`` on 127.0.0.1 on a free port (api.create_app mounts the page at /).
 
 The page tells the test where it is through attributes on <html>: ``data-request-seq`` (the newest
 render request), ``data-render-seq`` (the request whose answer is shown), ``data-render-state``
 (busy / ok / error) and ``data-pending`` (a debounced change not yet sent).
+
+The last test saves a screenshot to tests/_failures/playground.png; with FACET_UPDATE_SCREENSHOT=1
+(or when it is missing) also to docs/img/playground.png, the committed picture of the docs.
 """
 
 from __future__ import annotations
@@ -13,14 +16,13 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.server import ROOT, Server, free_port
+from tests.server import ROOT, Server
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="pip install -e '.[dev]' (playwright)")
 
@@ -39,43 +41,6 @@ SCREENSHOT = ROOT / "tests" / "_failures" / "playground.png"
 DOCS_SCREENSHOT = ROOT / "docs" / "img" / "playground.png"
 TIMEOUT_MS = 30_000
 
-# Until api.create_app mounts the playground itself, the server is create_app + mount_playground
-# under uvicorn (``facet serve`` otherwise). A spawn-safe main: the render workers re-import nothing.
-LAUNCH = """
-import sys
-import uvicorn
-from app.api import create_app
-from app.playground import mount_playground
-from app.settings import Settings
-
-if __name__ == "__main__":
-    app = create_app(Settings())
-    mount_playground(app)
-    uvicorn.run(app, host="127.0.0.1", port=int(sys.argv[1]), access_log=False, log_level="warning")
-"""
-
-
-def _create_app_mounts_playground() -> bool:
-    from app.api import create_app
-    from app.settings import Settings
-
-    return bool(getattr(create_app(Settings(workers=1)).state, "playground", False))
-
-
-class PlaygroundServer(Server):
-    def start(self) -> PlaygroundServer:
-        if _create_app_mounts_playground():
-            super().start()
-            return self
-        for _ in range(3):
-            self.port = free_port()
-            command = [sys.executable, "-c", LAUNCH, str(self.port)]
-            self.proc = subprocess.Popen(command, env=self.env, cwd=ROOT, stdout=self._log, stderr=self._log)
-            if self._wait_ready():
-                return self
-            self.stop()
-        raise RuntimeError(f"the playground server did not become ready; its log:\n{self.log()[-4000:]}")
-
 
 def _ensure_chromium() -> None:
     if CHROMIUM.exists():
@@ -87,7 +52,7 @@ def _ensure_chromium() -> None:
 
 @pytest.fixture(scope="module")
 def server() -> Iterator[Server]:
-    with PlaygroundServer({"FACET_WORKERS": "1", "FACET_ACCESS_LOG": "false"}) as srv:
+    with Server({"FACET_WORKERS": "1", "FACET_ACCESS_LOG": "false"}) as srv:  # facet serve
         yield srv
 
 
