@@ -24,6 +24,7 @@ from .scene import Scene
 from .shaders import ProgramCache, Shading, VariantKey, variant_for
 
 DEFAULT_MESH_CACHE_BYTES = 512 * 1024 * 1024
+MAX_TARGETS = 8  # render targets kept per (width, height, samples); all are dropped past this
 
 
 @dataclass
@@ -111,14 +112,8 @@ class Renderer:
         key = (width, height, samples)
         target = self._targets.get(key)
         if target is None:
-            if len(self._targets) >= 8:
-                for fbo_pair in self._targets.values():
-                    for fbo in fbo_pair:
-                        if fbo is not None:
-                            for attachment in (*fbo.color_attachments, fbo.depth_attachment):
-                                attachment.release()
-                            fbo.release()
-                self._targets.clear()
+            if len(self._targets) >= MAX_TARGETS:
+                self._release_targets()
             gl_samples = samples if samples > 1 else 0  # 0: a single-sample renderbuffer
             color = self.ctx.renderbuffer((width, height), 4, samples=gl_samples, dtype="f4")
             depth = self.ctx.depth_renderbuffer((width, height), samples=gl_samples)
@@ -130,6 +125,17 @@ class Renderer:
             target = (draw, resolve)
             self._targets[key] = target
         return target
+
+    def _release_targets(self) -> None:
+        for fbos in self._targets.values():
+            for fbo in fbos:
+                if fbo is None:
+                    continue
+                for attachment in (*fbo.color_attachments, fbo.depth_attachment):
+                    if attachment is not None:
+                        attachment.release()
+                fbo.release()
+        self._targets.clear()
 
     # -- drawing ------------------------------------------------------------------------------
     def _set_uniforms(self, program: Any, lighting: Lighting, mvp: np.ndarray, view: np.ndarray) -> None:
@@ -267,4 +273,5 @@ class Renderer:
         for gpu in self._meshes.values():
             gpu.release()
         self._meshes.clear()
+        self._release_targets()
         self.ctx.release()

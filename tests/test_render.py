@@ -93,3 +93,12 @@ def test_all_pixels_finite(renderer) -> None:
     frame = renderer.render(RICH, load_builtin("teapot"))
     assert np.isfinite(frame.rgb).all()
     assert np.isfinite(frame.alpha).all()
+
+
+def test_many_output_sizes_reuse_and_drop_targets(renderer) -> None:
+    """More sizes than the target cache holds: old targets are released, every size renders."""
+    mesh = load_builtin("icosphere1")
+    for i in range(12):
+        out = Output(width=16 + i, height=20 + i, samples=1 + i % 2)
+        frame = renderer.render(Scene(output=out), mesh)
+        assert frame.rgb.shape == (20 + i, 16 + i, 3) and frame.alpha.max() > 0
