@@ -78,6 +78,7 @@ class Timing:
     frames: int
     result: Any  # what the last call returned (e.g. the Frame)
     gl_median: float = math.nan  # median of the GL part (Frame.timings: setup+upload+draw+readback)
+    fastest: float = math.nan  # the quickest frame (least disturbed by other processes)
 
     @property
     def ms(self) -> float:
@@ -98,6 +99,7 @@ def _summary(samples: list[float], gl: list[float], result: Any) -> Timing:
         n,
         result,
         gl_median,
+        ordered[0],
     )
 
 

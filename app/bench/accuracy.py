@@ -246,6 +246,7 @@ def run(args: argparse.Namespace) -> int:
     frames = frames_for(args)
     renderer = Renderer(backend=args.backend)
     machine = machine_info(renderer)
+    max_samples = int(machine.get("max_samples") or 1)
     print(f"machine: {describe_machine(machine)}")
     rows = []
     teapot = load_builtin("teapot")
@@ -254,13 +255,20 @@ def run(args: argparse.Namespace) -> int:
         base = Scene(output=Output(width=size, height=size, samples=1))
         truth = sphere_truth(base)
         tea_truth = teapot_truth(renderer, base, fine, teapot)
+        measured: dict[int, list[dict[str, Any]]] = {}  # by the sample count the context uses
         for samples in msaa:
+            used = max(1, min(samples, max_samples))
+            if used in measured:  # clamped to a level already measured: the same frames
+                rows += [{**row, "msaa": samples, "copied_from_msaa": row["msaa"]} for row in measured[used]]
+                continue
             print(f"... {size}x{size} MSAA {samples}", file=sys.stderr, flush=True)
             scene = base.model_copy(update={"output": base.output.model_copy(update={"samples": samples})})
+            group: list[dict[str, Any]] = []
             for level in levels:
-                mesh = load_builtin(f"icosphere{level}")
-                rows += measure(renderer, scene, mesh, truth, frames)
-            rows += measure(renderer, scene, teapot, tea_truth, frames)
+                group += measure(renderer, scene, load_builtin(f"icosphere{level}"), truth, frames)
+            group += measure(renderer, scene, teapot, tea_truth, frames)
+            measured[used] = group
+            rows += group
     print(format_table(rows, COLUMNS))
     best = best_configs(rows)
     print("\nfastest sphere configuration within an RMSE budget:")
@@ -278,9 +286,11 @@ def run(args: argparse.Namespace) -> int:
             ],
         )
     )
-    used = sorted({(r["msaa"], r["samples"]) for r in rows})
+    pairs = sorted({(r["msaa"], r["samples"]) for r in rows})
     notes = [
-        f"MSAA {a} ran with {b} samples (GL_MAX_SAMPLES {machine['max_samples']})" for a, b in used if a != b
+        f"MSAA {a} runs with {b} samples here (GL_MAX_SAMPLES {max_samples}): rows copied from MSAA {b}"
+        for a, b in pairs
+        if a != b
     ]
     notes.append(f"teapot reference: {fine.name}, {fine.triangle_count} triangles, Phong, 4x4 supersampled")
     for note in notes:

@@ -126,6 +126,7 @@ def _sweep(
                 "lights": len(scene.lights),
                 "ms": median * 1e3,
                 "ms_p90": timing.p90 * 1e3,
+                "ms_min": timing.fastest * 1e3,
                 "frames": timing.frames,
             }
         )
@@ -158,7 +159,7 @@ def fits(rows: list[dict]) -> list[dict]:
 def run(args: argparse.Namespace) -> int:
     quick = args.quick
     frames = frames_for(args)
-    budget = args.budget or (8.0 if quick else 150.0)
+    budget = args.budget or (8.0 if quick else 180.0)
     cap = args.max_triangles or (100_000 if quick else 10_000_000)
     tri_points = (
         [int(round(10 ** (k / 2))) for k in range(4, 15)] if not quick else [100, 1000, 10_000, 100_000]
@@ -235,5 +236,5 @@ def register(kinds: Any) -> None:
     )
     add_common_args(parser)
     parser.add_argument("--max-triangles", type=int, help="largest mesh (default 1e7; quick 1e5)")
-    parser.add_argument("--budget", type=float, help="seconds per variable (default 150; quick 8)")
+    parser.add_argument("--budget", type=float, help="seconds per variable (default 180; quick 8)")
     parser.set_defaults(func=run)

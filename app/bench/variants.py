@@ -3,7 +3,8 @@ uber program (every term evaluated at runtime, switched by uniforms) on the same
 
 Scenes: one directional light with Ks = 0; one point light; 8 lights; 64 lights; depth cue on
 (lights mixed directional/point where there are several). Mesh: the teapot, each shading mode.
-Reported: median ms per warm frame of both, their ratio (uber / specialised), the compile time of
+Reported: median ms per warm frame of both (their frames alternate, so load from other processes
+hits both alike), their ratio (uber / specialised), the compile time of
 each program (``compile``: the program cache's time in glCreateProgram/link; ``cold``: the first
 render's time beyond a warm one, which includes the driver's deferred JIT and the mesh upload)
 and the program cache's hit rate.
@@ -26,7 +27,7 @@ from ._common import (
     format_table,
     frames_for,
     machine_info,
-    time_frames,
+    time_interleaved,
     write_results,
 )
 
@@ -101,8 +102,7 @@ def run(args: argparse.Namespace) -> int:
             uber = lambda s=scene, m=mode: renderer.render(s, mesh, shading=m, uber=True)  # noqa: E731
             first_spec, compile_spec = _first_and_compile(renderer, spec)
             first_uber, compile_uber = _first_and_compile(renderer, uber)
-            t_spec = time_frames(spec, frames)
-            t_uber = time_frames(uber, frames)
+            t_spec, t_uber = time_interleaved([spec, uber], frames)
             rows.append(
                 {
                     "scene": name,
