@@ -4,8 +4,9 @@ VENV := .venv
 BIN := $(VENV)/bin
 GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libosmesa6
 STAMP := $(VENV)/.installed
+DEV_STAMP := $(VENV)/.installed-dev
 
-.PHONY: serve test setup system-deps browser-deps lint clean
+.PHONY: serve test setup setup-dev system-deps browser-deps lint clean
 
 system-deps:
 	@bash scripts/system-deps $(GL_PACKAGES)
@@ -14,13 +15,22 @@ system-deps:
 browser-deps:
 	@bash scripts/system-deps chromium fonts-dejavu-core
 
-$(STAMP): pyproject.toml
-	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
+$(VENV)/bin/python:
+	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+
+# The service needs only the package; the tests add the dev extra (pytest, Ray, Playwright, ...).
+$(STAMP): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -e .
 	@touch $(STAMP)
 
-setup: system-deps browser-deps $(STAMP)
+$(DEV_STAMP): pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP) $(DEV_STAMP)
+
+setup: system-deps $(STAMP)
+
+setup-dev: system-deps browser-deps $(DEV_STAMP)
 
 serve: setup
 	$(BIN)/facet serve --host 127.0.0.1 --port $${PORT:-8000}
@@ -28,13 +38,13 @@ serve: setup
 # The GL suites run twice: on EGL (the whole suite), then on OSMesa.
 GL_SUITES := tests/test_render.py tests/test_model.py tests/test_golden.py tests/test_extremes.py tests/test_glsl.py
 
-test: setup
+test: setup-dev
 	$(BIN)/ruff check app tests scripts
 	$(BIN)/mypy app
 	FACET_GL_BACKEND=egl $(BIN)/python -m pytest -q
 	FACET_GL_BACKEND=osmesa $(BIN)/python -m pytest -q $(wildcard $(GL_SUITES))
 
-lint: setup
+lint: setup-dev
 	$(BIN)/ruff check app tests scripts
 	$(BIN)/mypy app
 
