@@ -2,7 +2,7 @@
 # See docs/docker.md. Build:   docker build -t facet .
 # Without a Docker engine:     scripts/container-check   (buildah, --isolation chroot)
 #
-# BASE is any Debian bookworm image with python3 (3.10+) and its venv module: the official
+# BASE is any Debian bookworm image with python3 (3.11+: tomllib) and its venv module: the official
 # python:3.12-slim-bookworm (Python in /usr/local) or a plain Debian base with python3 and
 # python3-venv (Python in /usr/bin). Both stages must use the same BASE: the virtual
 # environment made in the build stage is copied into the runtime stage as it is.
