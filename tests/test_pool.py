@@ -19,9 +19,10 @@ from typing import Any
 import pytest
 import trimesh
 
+from app.lru import ByteLRU
 from app.meshes import load_builtin
 from app.png import decode_png
-from app.pool import ByteLRU, JobError, MeshRef, RenderPool
+from app.pool import JobError, MeshRef, RenderPool
 from app.scene import Scene
 from app.settings import Settings
 from tests.server import Server

@@ -1,0 +1,70 @@
+"""Errors of the HTTP API: ``ApiError`` (status, one-line message, the field at fault, headers),
+pydantic errors turned into one, and the handlers that answer every error as JSON
+``{"status", "message", "field", "request_id"}``."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+from starlette.exceptions import HTTPException
+
+
+class ApiError(Exception):
+    def __init__(
+        self, status: int, message: str, field: str | None = None, headers: dict[str, str] | None = None
+    ):
+        super().__init__(message)
+        self.status, self.message, self.field, self.headers = status, message, field, headers or {}
+
+
+def loc_text(loc: tuple[Any, ...]) -> str:
+    """A pydantic error location as a dotted path: ``("lights", 0, "color")`` -> ``lights[0].color``."""
+    text = ""
+    for part in loc:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text
+
+
+def validation_error(exc: ValidationError, prefix: str = "") -> ApiError:
+    errors = []
+    for err in exc.errors():
+        where = loc_text(tuple(err["loc"]))
+        errors.append((f"{prefix}.{where}" if prefix and where else prefix or where or "body", err["msg"]))
+    message = "; ".join(f"{f}: {m}" for f, m in errors[:5])
+    return ApiError(422, message, errors[0][0] if errors else None)
+
+
+def error_body(error: ApiError, request_id: str | None) -> dict[str, Any]:
+    return {"status": error.status, "message": error.message, "field": error.field, "request_id": request_id}
+
+
+def error_response(error: ApiError, request_id: str | None) -> JSONResponse:
+    return JSONResponse(error_body(error, request_id), error.status, headers=error.headers)
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    def respond(request: Request, error: ApiError) -> JSONResponse:
+        return error_response(error, getattr(request.state, "request_id", None))
+
+    @app.exception_handler(ApiError)
+    async def api_error(request: Request, exc: ApiError) -> JSONResponse:
+        return respond(request, exc)
+
+    @app.exception_handler(HTTPException)
+    async def http_error(request: Request, exc: HTTPException) -> JSONResponse:
+        return respond(request, ApiError(exc.status_code, str(exc.detail), None, dict(exc.headers or {})))
+
+    @app.exception_handler(Exception)
+    async def internal_error(request: Request, exc: Exception) -> JSONResponse:
+        logging.getLogger("facet.api").exception("unhandled error")
+        return respond(request, ApiError(500, f"internal error: {type(exc).__name__}"))
+
+    @app.exception_handler(RequestValidationError)
+    async def request_validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+        first = exc.errors()[0] if exc.errors() else {"loc": (), "msg": "invalid request"}
+        return respond(request, ApiError(422, str(first["msg"]), loc_text(tuple(first["loc"])) or None))
