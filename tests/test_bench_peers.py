@@ -47,7 +47,8 @@ def test_only_facet_and_floor_rows_when_no_peer_is_installed(quick: tuple[dict, 
 def test_every_metric_for_both_runners(quick: tuple[dict, str, str]) -> None:
     document, _, _ = quick
     plan = runner.Plan.quick()
-    metrics = {"warm_ms", "cold_ms", "cold_rss_mb", *[f"batch_j{j}_per_s" for j in plan.batch_jobs]}
+    metrics = {"warm_ms", "cold_ms", "cold_cpu_ms", "cold_rss_mb",
+               *[f"batch_j{j}_per_s" for j in plan.batch_jobs]}
     for name in ("facet", "floor"):
         got = {r["metric"] for r in document["rows"] if r["runner"] == name}
         assert got == metrics, name
@@ -63,7 +64,7 @@ def test_table_has_a_ratio_column_per_peer(quick: tuple[dict, str, str]) -> None
     document, stdout, _ = quick
     lines = document["table"].splitlines()
     assert lines[0].split() == ["metric", "mesh", "size", "facet", "floor", "facet/floor"]
-    assert len(lines) == 2 + 4 + 1  # header, rule, 4 rows, the legend
+    assert len(lines) == 2 + 5 + 1  # header, rule, 5 rows, the legend
     assert document["table"] in stdout
     by_key = {(r["metric"], r["runner"]): r["value"] for r in document["rows"]}
     cold = next(line for line in lines if line.startswith("cold thumb ms"))

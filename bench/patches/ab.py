@@ -7,7 +7,8 @@ one with the patch applied (``git apply``), so that a busy machine slows both al
 ``{python}`` is Facet's interpreter, ``{tmp}`` a scratch folder per side. Each side runs in its
 worktree (the current directory and PYTHONPATH: both win over the editable install), so
 relative paths such as bench/peers/facet_peer.py are the worktree's. Reported: median wall time and peak RSS
-(wait4) of the command, and the median of every ``*ms`` field of the rows in a ``RESULT`` line it
+(wait4) of the command, its CPU time (user + sys, children included: steadier than wall time on a
+shared machine), and the median of every ``*ms`` field of the rows in a ``RESULT`` line it
 prints (bench/peers/facet_peer.py warm and stages). Give data files as absolute paths.
 """
 
@@ -34,7 +35,7 @@ def worktree(repo: Path, where: Path, patches: list[Path]) -> None:
         subprocess.run(["git", "-C", str(where), "apply", str(patch.resolve())], check=True)
 
 
-def once(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, dict[str, float]]:
+def once(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, dict[str, float], float]:
     start = time.perf_counter()
     with tempfile.TemporaryFile() as out:
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.DEVNULL, env=env, cwd=cwd)
@@ -56,7 +57,7 @@ def once(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, 
                 for key, value in row.items():
                     if key.endswith("ms") and key != "ms_p90":
                         ms[f"{row['mesh']} {row['size']} {key}"] = value
-    return wall, usage.ru_maxrss / 1024.0, ms
+    return wall, usage.ru_maxrss / 1024.0, ms, usage.ru_utime + usage.ru_stime
 
 
 def main() -> None:
@@ -75,7 +76,7 @@ def main() -> None:
     patches = [p for p in args.patch if str(p) != "none"]
     sides: dict[str, tuple[Path, list[Path]]] = {"before": (scratch / "before", []),
                                                  "after": (scratch / "after", patches)}
-    results: dict[str, list[tuple[float, float, dict[str, float]]]] = {"before": [], "after": []}
+    results: dict[str, list[tuple[float, float, dict[str, float], float]]] = {"before": [], "after": []}
     try:
         for name, (tree, side_patch) in sides.items():
             worktree(repo, tree, side_patch)
@@ -101,6 +102,7 @@ def main() -> None:
     for name, runs in results.items():
         summary[name] = {"wall_ms": statistics.median(r[0] for r in runs) * 1e3,
                          "rss_mb": statistics.median(r[1] for r in runs),
+                         "cpu_ms": statistics.median(r[3] for r in runs) * 1e3,
                          "ms": {k: statistics.median(r[2][k] for r in runs) for k in runs[0][2]}}
     b, a = summary["before"], summary["after"]
     names = " + ".join(p.name for p in patches) or "none"
@@ -108,6 +110,8 @@ def main() -> None:
           f"load {os.getloadavg()[0]:.1f}")
     print(f"  command: {' '.join(cmd)}")
     print(f"  wall  {b['wall_ms']:8.1f} ms -> {a['wall_ms']:8.1f} ms  ({a['wall_ms'] / b['wall_ms']:.2f}x)")
+    print(f"  cpu   {b['cpu_ms']:8.1f} ms -> {a['cpu_ms']:8.1f} ms  ({a['cpu_ms'] / b['cpu_ms']:.2f}x)"
+          "  (user + sys of the process and its children)")
     print(f"  rss   {b['rss_mb']:8.1f} MB -> {a['rss_mb']:8.1f} MB")
     for key, x in b["ms"].items():
         y = a["ms"][key]

@@ -163,14 +163,16 @@ def _warm(make: Callable[[int], Peer], meshes: list[str], sizes: list[int], fram
             peer.resize(size)
             for _ in range(WARMUP):
                 peer.frame()
-            samples = []
+            samples, cpu = [], []
             for _ in range(frames):
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 peer.frame()
                 samples.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
             rows.append({"mesh": Path(mesh).stem, "size": size, "ms": median_ms(samples),
                          "ms_p90": sorted(samples)[int(0.9 * (len(samples) - 1))] * 1e3,
-                         "frames": frames, "load_s": load_s, **getattr(peer, "extra", {})})
+                         "cpu_ms": median_ms(cpu), "frames": frames, "load_s": load_s,
+                         **getattr(peer, "extra", {})})
     return {"warm": rows}
 
 

@@ -118,6 +118,7 @@ class Run:
     rss_mb: float
     stdout: str
     stderr: str
+    cpu_s: float = 0.0  # user + sys, reaped children included
 
     def result(self) -> Any:
         lines = [x for x in self.stdout.splitlines() if x.startswith(common.RESULT_MARK)]
@@ -143,8 +144,8 @@ def run_process(cmd: list[str], timeout: float, env: dict[str, str] | None = Non
         proc.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         err.seek(0)
-        return Run(proc.returncode, wall, usage.ru_maxrss / 1024.0,
-                   out.read().decode(errors="replace"), err.read().decode(errors="replace"))
+        return Run(proc.returncode, wall, usage.ru_maxrss / 1024.0, out.read().decode(errors="replace"),
+                   err.read().decode(errors="replace"), usage.ru_utime + usage.ru_stime)
 
 
 def run_parallel(cmds: list[list[str]], timeout: float, env: dict[str, str] | None = None) -> list[Run]:
@@ -255,7 +256,8 @@ class Runner:
         failed = [r for r in runs if r.rc != 0]
         row: dict[str, Any] = {"jobs": jobs, "files": len(files), "written": written, "wall_s": wall,
                                "thumbs_per_s": written / wall if wall > 0 else None,
-                               "peak_rss_mb": max((r.rss_mb for r in runs), default=None)}
+                               "peak_rss_mb": max((r.rss_mb for r in runs), default=None),
+                               "cpu_s": sum(r.cpu_s for r in runs)}
         if failed:
             row["error"] = failed[0].error()
         if written < len(files):
@@ -354,6 +356,8 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
                 base = {"runner": name, "mesh": mesh_name, "size": size, "repeat": len(ok), "blank": blank}
                 wall = statistics.median(r.wall_s for r in ok) * 1e3
                 rows.append({"metric": "cold_ms", **base, "value": wall})
+                cpu = statistics.median(r.cpu_s for r in ok) * 1e3
+                rows.append({"metric": "cold_cpu_ms", **base, "value": cpu})
                 rss = statistics.median(r.rss_mb for r in ok)
                 rows.append({"metric": "cold_rss_mb", **base, "value": rss})
     for size in plan.sizes:  # batch
@@ -403,7 +407,8 @@ def machine(facet_cli: list[str], env: dict[str, str]) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------- output
 
-LABELS = {"warm_ms": "warm frame ms", "cold_ms": "cold thumb ms", "cold_rss_mb": "cold peak RSS MB"}
+LABELS = {"warm_ms": "warm frame ms", "cold_ms": "cold thumb ms", "cold_cpu_ms": "cold thumb CPU ms",
+          "cold_rss_mb": "cold peak RSS MB"}
 
 
 def table(document: dict[str, Any], lead: str = "facet") -> str:
