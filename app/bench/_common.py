@@ -277,16 +277,20 @@ def pareto_plot(rows: list[dict[str, Any]], path: Path, title: str) -> str:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
     except ImportError:
         return "matplotlib is not installed (pip install 'facet[bench]'): no plot"
     sizes = sorted({r["size"] for r in rows})
     fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
     colors = {"flat": "tab:blue", "gouraud": "tab:orange", "phong": "tab:green"}
-    markers = {1: "o", 4: "s", 8: "^"}
+    markers = {1: "o", 2: "v", 4: "s", 8: "^"}
+    shown = [
+        r
+        for r in rows
+        if r["mesh"].startswith("icosphere") and r["rmse"] > 0 and not r.get("copied_from_msaa")
+    ]
     for ax, size in zip(axes[0], sizes, strict=True):
-        spheres = [
-            r for r in rows if r["size"] == size and r["mesh"].startswith("icosphere") and r["rmse"] > 0
-        ]
+        spheres = [r for r in shown if r["size"] == size]
         for r in spheres:
             ax.scatter(
                 r["ms"], r["rmse"], c=colors[r["mode"]], marker=markers.get(r["msaa"], "x"), s=18, alpha=0.8
@@ -299,13 +303,18 @@ def pareto_plot(rows: list[dict[str, Any]], path: Path, title: str) -> str:
         ax.step([r["ms"] for r in front], [r["rmse"] for r in front], where="post", c="k", lw=0.8)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("median ms / frame")
         ax.set_ylabel("RMSE (8-bit levels)")
         ax.set_title(f"icospheres 0-6, {size}x{size}", fontsize=9)
         ax.grid(True, which="both", lw=0.3)
     handles = [plt.Line2D([], [], ls="", marker="o", c=c, label=m) for m, c in colors.items()]
     handles += [
-        plt.Line2D([], [], ls="", marker=mk, c="grey", label=f"MSAA {s}") for s, mk in markers.items()
+        plt.Line2D([], [], ls="", marker=mk, c="grey", label=f"MSAA {s}")
+        for s, mk in markers.items()
+        if any(r["msaa"] == s for r in shown)
     ]
     axes[0][-1].legend(handles=handles, fontsize=7, loc="upper right")
     fig.suptitle(title, fontsize=8)

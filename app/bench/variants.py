@@ -4,7 +4,8 @@ uber program (every term evaluated at runtime, switched by uniforms) on the same
 Scenes: one directional light with Ks = 0; one point light; 8 lights; 64 lights; depth cue on
 (lights mixed directional/point where there are several). Mesh: the teapot, each shading mode.
 Reported: median ms per warm frame of both (their frames alternate, so load from other processes
-hits both alike), their ratio (uber / specialised), the compile time of
+hits both alike), their ratio (uber / specialised) in total and in the GL part alone (draw and
+read-back, without the host's post-processing of the read-back image), the compile time of
 each program (``compile``: the program cache's time in glCreateProgram/link; ``cold``: the first
 render's time beyond a warm one, which includes the driver's deferred JIT and the mesh upload)
 and the program cache's hit rate.
@@ -40,6 +41,7 @@ COLUMNS = [
     ("ms_specialised", "spec ms", ".2f"),
     ("ms_uber", "uber ms", ".2f"),
     ("ratio", "uber/spec", ".2f"),
+    ("gl_ratio", "gl uber/spec", ".2f"),
     ("compile_ms_specialised", "compile spec", ".1f"),
     ("compile_ms_uber", "compile uber", ".1f"),
     ("cold_ms_specialised", "cold spec", ".1f"),
@@ -114,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
                     "ms_specialised": t_spec.ms,
                     "ms_uber": t_uber.ms,
                     "ratio": t_uber.median / t_spec.median,
+                    "gl_ms_specialised": t_spec.gl_median * 1e3,
+                    "gl_ms_uber": t_uber.gl_median * 1e3,
+                    "gl_ratio": t_uber.gl_median / t_spec.gl_median,
                     "compile_ms_specialised": compile_spec * 1e3,
                     "compile_ms_uber": compile_uber * 1e3,
                     "cold_ms_specialised": (first_spec - t_spec.median) * 1e3,
