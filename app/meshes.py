@@ -22,6 +22,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from app.mesh_checks import MeshError, binary_stl_count, precheck
 from app.normals import WEIGHTINGS, face_normals, group_rows, vertex_normals
 
 __all__ = ["SUPPORTED_FORMATS", "WEIGHTINGS", "Mesh", "MeshError", "builtin_info", "builtin_names",
@@ -30,17 +31,6 @@ __all__ = ["SUPPORTED_FORMATS", "WEIGHTINGS", "Mesh", "MeshError", "builtin_info
 SUPPORTED_FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf")
 _TEXT_FORMATS = ("obj", "off", "gltf")
 _DATA_PACKAGES = ("app.mesh_data",)  # pyproject maps this package to meshes/ (built-in PLY files)
-
-
-class MeshError(ValueError):
-    """Bad mesh input. str(e) is one clear line for users; .status is an HTTP status
-    (422 invalid content, 415 unsupported format, 413 over a limit, 404 unknown built-in)."""
-
-    def __init__(self, message: str, status: int = 422):
-        message = " ".join(str(message).split())
-        super().__init__(message)
-        self.message = message
-        self.status = status
 
 
 @dataclass(frozen=True, eq=False)
@@ -199,19 +189,10 @@ def _file_type(value: str) -> str:
     return t
 
 
-def _binary_stl_count(data: bytes) -> int | None:
-    """Triangle count of a well-formed binary STL, else None."""
-    if len(data) >= 84:
-        n = int.from_bytes(data[80:84], "little")
-        if len(data) == 84 + 50 * n:
-            return n
-    return None
-
-
 def _sniff(data: bytes) -> str:
     if data[:4] == b"glTF":
         return "glb"
-    if _binary_stl_count(data) is not None:
+    if binary_stl_count(data) is not None:
         return "stl"
     head = data[:1024].lstrip(b"\xef\xbb\xbf \t\r\n")
     if head[:5].lower() == b"solid":
@@ -228,40 +209,17 @@ def _sniff(data: bytes) -> str:
     raise MeshError(f"could not recognise the mesh format; name the file type ({names})", 415)
 
 
-_OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t][^\n#]*?(?<![^ \t])-?0+(?=[/ \t\r\n]|$)")
-
-
-def _precheck(data: bytes, ftype: str, max_triangles: int) -> None:
-    """Refuse malformed or over-limit files from what their headers say, before parsing them."""
-    count = None
-    if ftype == "stl":
-        count = _binary_stl_count(data)
-        if count is None and data.lstrip()[:5].lower() != b"solid":
-            raise MeshError("not a valid STL file: a binary STL must be 84 + 50 x (triangle count) bytes "
-                            "long (truncated?), an ASCII STL starts with 'solid'")
-    elif ftype == "gltf":
-        try:
-            json.loads(data)
-        except ValueError as exc:
-            raise MeshError("could not read the GLTF data: it is not valid JSON") from exc
-    elif ftype == "obj" and _OBJ_ZERO_INDEX.search(data):
-        raise MeshError("a face refers to vertex index 0; OBJ indices start at 1")
-    elif ftype == "ply":
-        m = re.search(rb"\belement[ \t]+face[ \t]+(\d{1,18})", data[: data.find(b"end_header") + 1 or 4096])
-        count = int(m.group(1)) if m else None
-    elif ftype == "off":
-        m = re.match(rb"\s*[A-Z]*OFF\s+(?:#[^\n]*\s+)*\d+\s+(\d{1,18})", data[:4096])
-        count = int(m.group(1)) if m else None
-    if count is not None and count > max_triangles:
-        raise MeshError(f"the mesh has {count} faces, more than the limit of {max_triangles} triangles", 413)
-
-
-def _collect(scene: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def _collect(scene: Any, max_triangles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """All triangle geometry of a trimesh Scene as one mesh, scene-graph transforms applied.
     Normals only if every part had normals from the file (read from trimesh's cache, where the
     loaders put them; the property itself would compute them)."""
     vs, fs, ns = [], [], []
     offset, all_normals = 0, True
+    nodes = scene.graph.nodes_geometry
+    placed = [getattr(scene.geometry.get(scene.graph[node][1]), "faces", None) for node in nodes]
+    total = sum(0 if faces is None else len(faces) for faces in placed)
+    if total > max_triangles:
+        raise MeshError(f"the mesh has {total} triangles, more than the limit of {max_triangles}", 413)
     for node in scene.graph.nodes_geometry:
         transform, geom_name = scene.graph[node]
         geom = scene.geometry.get(geom_name)
@@ -296,9 +254,9 @@ def _collect(scene: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
 def _load_bytes(data: bytes, ftype: str, name: str, max_triangles: int) -> Mesh:
     if not data:
         raise MeshError("the mesh file is empty")
-    _precheck(data, ftype, max_triangles)
+    precheck(data, ftype, max_triangles)
     payload = data
-    if ftype in _TEXT_FORMATS or (ftype == "stl" and _binary_stl_count(data) is None):
+    if ftype in _TEXT_FORMATS or (ftype == "stl" and binary_stl_count(data) is None):
         try:
             data.decode("utf-8")
         except UnicodeDecodeError:  # trimesh would need charset_normalizer for this
@@ -310,7 +268,7 @@ def _load_bytes(data: bytes, ftype: str, name: str, max_triangles: int) -> Mesh:
         scene = trimesh.load_scene(
             io.BytesIO(payload), file_type=ftype, resolver=resolver, process=False, skip_materials=True
         )
-        v, f, n = _collect(scene)
+        v, f, n = _collect(scene, max_triangles)
     except MeshError:
         raise
     except Exception as exc:  # any parser failure (truncated, garbage, hostile) is bad input
