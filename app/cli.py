@@ -140,6 +140,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         times = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
         size = f"{result.width}x{result.height}"
         print(f"{args.output}: {size} {result.variant} samples={result.samples}; {times}")
+        print(f"shading: {result.shading} ({result.reason})")
     return 0
 
 
