@@ -23,7 +23,7 @@ from .api_docs import MESH_FILE, MESH_FORMAT, PNG_RESPONSE, install_openapi, jso
 from .api_errors import ApiError, install_error_handlers, validation_error
 from .api_query import QUERY_DOC, query_field, scene_from_query
 from .meshes import SUPPORTED_FORMATS
-from .middleware import BodyTooLarge, Edge, configure_access_log
+from .middleware import BodyAborted, Edge, configure_access_log
 from .scene import Scene
 from .service import ResolvedMesh, Service, etag, if_none_match
 from .settings import Settings
@@ -51,7 +51,7 @@ async def _body_json(request: Request) -> bytes:
 async def _form(request: Request, service: Service) -> Any:
     try:
         form = await request.form(max_files=2, max_fields=4, max_part_size=service.settings.max_body_bytes)
-    except BodyTooLarge:
+    except BodyAborted:
         raise
     except Exception as exc:
         raise ApiError(422, f"invalid multipart body: {exc}", "body") from None

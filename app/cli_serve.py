@@ -47,11 +47,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from .api import create_app
+    from .http_guard import guarded_protocol
 
+    app = create_app(settings)
     uvicorn.run(
-        create_app(settings),
+        app,
         host=args.host,
         port=args.port,
+        http=guarded_protocol(app.state.service),  # h11 with a deadline on request heads
         access_log=False,  # the app writes one JSON line per request
         log_level=args.log_level,
         timeout_graceful_shutdown=int(settings.shutdown_timeout_s) or None,

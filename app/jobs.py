@@ -38,6 +38,7 @@ class Job:
     data: bytes | None  # an uploaded file's bytes (sent to a worker that has not seen its hash)
     future: asyncio.Future
     loop: asyncio.AbstractEventLoop
+    request_id: str | None = None  # shown in /readyz while a worker renders it
     enqueued: float = field(default_factory=time.monotonic)
 
     def resolve(self, result: dict[str, Any] | JobError) -> None:

@@ -193,8 +193,9 @@ def _check_accessors(document: dict[str, Any], buffers: list[int]) -> None:
         if stride is not None and (_natural(stride, "byteStride") < 1 or stride > 252):
             raise MeshError(f"glTF buffer view {i} has a byteStride of {stride}")
     for i, accessor in enumerate(_items(document, "accessors")):
-        item = _COMPONENT_BYTES.get(accessor.get("componentType"), 0) * _TYPE_COMPONENTS.get(
-            accessor.get("type"), 0)
+        component, kind = accessor.get("componentType"), accessor.get("type")
+        item = (_COMPONENT_BYTES.get(component, 0) if isinstance(component, int) else 0) * (
+            _TYPE_COMPONENTS.get(kind, 0) if isinstance(kind, str) else 0)
         if item == 0:
             raise MeshError(f"glTF accessor {i} has an unknown componentType or type")
         count = _natural(accessor.get("count"), "accessor count")
@@ -227,9 +228,9 @@ def _check_nodes(document: dict[str, Any], max_triangles: int) -> None:
         if "mesh" in node:
             _index(node["mesh"], len(meshes), "mesh")
     for start in range(len(nodes)):  # with one parent each, a cycle is a walk up that never ends
-        node, steps = start, 0
-        while node in parent:
-            node, steps = parent[node], steps + 1
+        at, steps = start, 0
+        while at in parent:
+            at, steps = parent[at], steps + 1
             if steps > len(nodes):
                 raise MeshError("the glTF nodes form a cycle")
     triangles = []
@@ -270,6 +271,16 @@ def _check_gltf(data: bytes, binary: bool, max_triangles: int) -> None:
 
 def precheck(data: bytes, ftype: str, max_triangles: int) -> None:
     """Refuse malformed, over-limit or outward-pointing files from what they claim, before parsing."""
+    try:
+        _precheck(data, ftype, max_triangles)
+    except MeshError:
+        raise
+    except (TypeError, KeyError, ValueError, AttributeError, IndexError, struct.error) as exc:
+        # a document of the wrong shape somewhere the checks did not expect it
+        raise MeshError(f"could not read the {ftype.upper()} data: malformed ({type(exc).__name__})") from exc
+
+
+def _precheck(data: bytes, ftype: str, max_triangles: int) -> None:
     if ftype == "stl":
         _check_stl(data, max_triangles)
     elif ftype in ("gltf", "glb"):

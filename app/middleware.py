@@ -1,9 +1,12 @@
 """The edge of the HTTP service, as pure ASGI middleware: the request id, bearer-token auth
 (constant-time), the body-size limit enforced on the byte stream (a chunked upload without
-Content-Length is cut off too), the JSON access-log line and the request metrics."""
+Content-Length is cut off too), the body deadline (a client trickling its body is cut off), the JSON
+access-log line and the request metrics. A body refused mid-stream is answered with
+``Connection: close``, so the server stops reading the rest."""
 
 from __future__ import annotations
 
+import asyncio
 import hmac
 import json
 import logging
@@ -34,8 +37,16 @@ def configure_access_log() -> None:
     access_log.propagate = False
 
 
-class BodyTooLarge(Exception):
-    """Raised from ``receive`` once the body passed the limit; answered 413 here."""
+class BodyAborted(Exception):
+    """Raised from ``receive`` when the body is refused mid-stream; answered here."""
+
+
+class BodyTooLarge(BodyAborted):
+    """The body passed the size limit (413)."""
+
+
+class BodyTimeout(BodyAborted):
+    """The body did not arrive in time (408)."""
 
 
 class Edge:
@@ -67,6 +78,13 @@ class Edge:
             )
         return None
 
+    def _aborted(self, aborted: BodyAborted, limit: int) -> ApiError:
+        close = {"Connection": "close"}  # the rest of the body is not read
+        if isinstance(aborted, BodyTooLarge):
+            return ApiError(413, f"the request body is over the limit of {limit} bytes", "body", close)
+        seconds = self.service.settings.body_timeout_s
+        return ApiError(408, f"the request body did not arrive within {seconds:g} s", "body", close)
+
     async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
@@ -79,7 +97,8 @@ class Edge:
         state = scope.setdefault("state", {})
         state["request_id"] = request_id
         sent = {"status": 500, "bytes": 0, "started": False}
-        limit, received = self.service.settings.max_body_bytes, 0
+        limit, received, body_done = self.service.settings.max_body_bytes, 0, False
+        body_deadline = time.monotonic() + self.service.settings.body_timeout_s
 
         async def send_logged(message: MutableMapping[str, Any]) -> None:
             if message["type"] == "http.response.start":
@@ -93,13 +112,21 @@ class Edge:
             await send(message)
 
         async def receive_limited() -> dict[str, Any]:
-            nonlocal received
-            message = await receive()
+            nonlocal received, body_done
+            if body_done:  # later calls wait for a disconnect: no deadline
+                return dict(await receive())
+            try:
+                message = await asyncio.wait_for(receive(), max(0.0, body_deadline - time.monotonic()))
+            except asyncio.TimeoutError:
+                raise BodyTimeout from None
             if message["type"] == "http.request":
-                received += len(message.get("body", b""))
+                chunk = len(message.get("body", b""))
+                received += chunk
+                self.service.body_bytes.inc(chunk)
+                body_done = not message.get("more_body", False)
                 if received > limit:
                     raise BodyTooLarge
-            return message
+            return dict(message)
 
         async def answer(error: ApiError) -> None:
             response = error_response(error, request_id)
@@ -111,9 +138,9 @@ class Edge:
                 await answer(error)
             else:
                 await self.app(scope, receive_limited, send_logged)
-        except BodyTooLarge:
+        except BodyAborted as aborted:
             if not sent["started"]:
-                await answer(ApiError(413, f"the request body is over the limit of {limit} bytes", "body"))
+                await answer(self._aborted(aborted, limit))
         finally:
             self._record(scope, state, sent, request_id, time.perf_counter() - start)
 

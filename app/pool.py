@@ -14,9 +14,12 @@ import asyncio
 import queue
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+from prometheus_client.core import GaugeMetricFamily, Metric
+from prometheus_client.registry import Collector
 
 from .jobs import Job, JobError, MeshRef
 from .settings import Settings
@@ -46,6 +49,36 @@ class PoolMetrics:
         self.queue_depth = Gauge("facet_queue_depth", "jobs waiting for a worker", **kw)
         self.in_flight = Gauge("facet_jobs_in_flight", "jobs being rendered", **kw)
         self.workers_alive = Gauge("facet_workers_alive", "render worker processes alive", **kw)
+        self.sandbox_blocked = Counter(
+            "facet_sandbox_blocked", "file opens, connections, processes refused while parsing uploads",
+            ["event"], **kw,
+        )
+
+
+class WorkerCollector(Collector):
+    """Per-worker gauges read when /metrics is scraped: resident memory, open file descriptors,
+    renders since start, and the GL objects its renderer holds (from the worker's last reply)."""
+
+    def __init__(self, slots: list[Slot]):
+        self.slots = slots
+
+    def collect(self) -> Iterator[Metric]:
+        rss = GaugeMetricFamily("facet_worker_rss_bytes", "resident memory of each worker", labels=["slot"])
+        fds = GaugeMetricFamily("facet_worker_open_fds", "open file descriptors per worker", labels=["slot"])
+        renders = GaugeMetricFamily("facet_worker_renders", "jobs since the worker started", labels=["slot"])
+        gl = GaugeMetricFamily(
+            "facet_worker_gl_objects", "GL objects held by each worker's renderer", labels=["slot", "kind"]
+        )
+        for slot in self.slots:
+            worker, label = slot.worker, str(slot.index)
+            if worker is None:
+                continue
+            rss.add_metric([label], worker.rss())
+            fds.add_metric([label], worker.open_fds())
+            renders.add_metric([label], slot.renders)
+            for kind, count in sorted(slot.gl.items()):
+                gl.add_metric([label, kind], count)
+        yield from (rss, fds, renders, gl)
 
 
 class RenderPool:
@@ -60,6 +93,8 @@ class RenderPool:
         self.stopping = threading.Event()
         self.closing = False
         self.slots = [Slot(self, i) for i in range(settings.workers)]
+        if registry is not None:
+            registry.register(WorkerCollector(self.slots))
         self._probe_lock = threading.Lock()
         self._probing = False
         self.last_probe_ok: float | None = None
@@ -75,14 +110,19 @@ class RenderPool:
         return {"Retry-After": str(self.settings.retry_after_s)}
 
     async def submit(
-        self, kind: str, payload: dict[str, Any], mesh: MeshRef | None = None, data: bytes | None = None
+        self,
+        kind: str,
+        payload: dict[str, Any],
+        mesh: MeshRef | None = None,
+        data: bytes | None = None,
+        request_id: str | None = None,
     ) -> dict[str, Any]:
         """Run one job on a worker; returns its reply (``ok`` true) or raises JobError."""
         if self.closing:
             self.metrics.rejected.labels("shutting_down").inc()
             raise JobError(503, "the server is shutting down", headers=self.retry_headers())
         loop = asyncio.get_running_loop()
-        job = Job(kind, payload, mesh, data, loop.create_future(), loop)
+        job = Job(kind, payload, mesh, data, loop.create_future(), loop, request_id)
         if self.outstanding >= self.settings.queue_size + len(self.slots):
             self.metrics.rejected.labels("queue_full").inc()
             raise JobError(503, "the render queue is full; retry later", headers=self.retry_headers())

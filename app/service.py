@@ -76,6 +76,15 @@ class Service:
         self.latency = Histogram(
             "facet_http_request_seconds", "HTTP request time by route", ["route"], registry=self.registry
         )
+        self.body_bytes = Counter(
+            "facet_http_body_bytes", "request body bytes the app received", registry=self.registry
+        )
+        self.bytes_read = Counter(  # counted by app.http_guard's protocol, when it serves
+            "facet_http_bytes_read", "bytes read from client connections", registry=self.registry
+        )
+        self.connections_cut = Counter(
+            "facet_http_connections_cut", "connections closed as too slow", ["reason"], registry=self.registry
+        )
 
     def load_builtins(self) -> None:
         for item in builtin_info():
@@ -151,7 +160,8 @@ class Service:
         self, request: Request, kind: str, payload: dict[str, Any], mesh: ResolvedMesh
     ) -> dict[str, Any]:
         try:
-            reply = await self.pool.submit(kind, payload, mesh.ref, mesh.data)
+            request_id = getattr(request.state, "request_id", None)
+            reply = await self.pool.submit(kind, payload, mesh.ref, mesh.data, request_id)
         except JobError as exc:
             raise ApiError(exc.status, exc.message, exc.field, exc.headers) from None
         if mesh.fresh_upload and mesh.data is not None:

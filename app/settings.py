@@ -40,6 +40,9 @@ class Settings(BaseSettings):
     worker_rss_limit_mb: float = Field(2048.0, gt=0, description="a worker above this RSS is killed/recycled")
     worker_max_renders: int = Field(1000, ge=1, description="a worker is recycled after this many renders")
     worker_start_timeout_s: float = Field(60.0, gt=0)
+    worker_start_method: Literal["forkserver", "spawn"] = Field(
+        "forkserver", description="forkserver: workers fork from a process that imported the renderer"
+    )
     retry_crashed: bool = Field(
         True, description="retry a job once on a fresh worker when its worker crashed"
     )
@@ -49,6 +52,14 @@ class Settings(BaseSettings):
     )
     gl_backend: Literal["egl", "osmesa"] | None = Field(None, description="FACET_GL_BACKEND, as for the CLI")
     compress_level: int = Field(DEFAULT_COMPRESS_LEVEL, ge=0, le=9, description="PNG zlib level")
+
+    # -- slow clients (a connection that holds the server without sending is cut off)
+    header_timeout_s: float = Field(
+        10.0, gt=0, description="the request line and headers must arrive within this (then closed)"
+    )
+    body_timeout_s: float = Field(
+        60.0, gt=0, description="the whole request body must arrive within this (408, then closed)"
+    )
 
     # -- caches
     upload_cache_bytes: int = Field(256 * MiB, ge=0, description="server: uploaded mesh files kept by hash")

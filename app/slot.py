@@ -31,6 +31,8 @@ class Slot:
         self.renders = 0
         self.state = "starting"
         self.sent: set[str] = set()  # upload hashes this worker has been sent
+        self.request_id: str | None = None  # of the job being rendered
+        self.gl: dict[str, int] = {}  # GL objects the worker's renderer holds, from its last reply
         self.thread = threading.Thread(target=self._run, name=f"facet-slot-{index}", daemon=True)
         self._ids = 0
 
@@ -66,10 +68,15 @@ class Slot:
             self.worker.stop()
         self._discard()
 
-    def replace(self, reason: str) -> None:
+    def lose_worker(self, reason: str) -> None:
+        """Kill and count a worker that crashed or cannot be trusted; its replacement starts later
+        (after the job's answer went out, or before its retry)."""
         self.pool.metrics.restarts.labels(reason).inc()
         log.warning("replacing render worker %s (pid %s): %s", self.index, self.pid, reason)
         self._discard()
+
+    def replace(self, reason: str) -> None:
+        self.lose_worker(reason)
         self.start_worker()
 
     def _replace_quietly(self, reason: str) -> None:
@@ -95,6 +102,7 @@ class Slot:
             message["data"] = job.data
             reply = self._exchange(message, deadline)
             reply["mesh_resent"] = True
+        self.note(reply)
         if upload and job.mesh is not None and reply.get("ok"):
             self.sent.add(job.mesh.hash)
         return reply
@@ -112,7 +120,15 @@ class Slot:
                 503, f"no render worker available: {exc.detail}", headers=self.pool.retry_headers()
             ) from exc
 
+    def note(self, reply: dict[str, Any]) -> None:
+        """What every reply reports besides its result: GL objects held, sandbox blocks."""
+        self.gl = dict(reply.get("gl") or {})
+        for event, _detail in reply.get("blocked") or ():
+            self.pool.metrics.sandbox_blocked.labels(event).inc()
+
     def execute(self, job: Job) -> dict[str, Any]:
+        """Run a job, retrying once on a fresh worker when configured. A lost worker is replaced
+        before a retry, else after the job's answer (so the error goes out at once)."""
         retried = False
         while True:
             self.ensure_worker()
@@ -120,7 +136,7 @@ class Slot:
             try:
                 reply = self._attempt(job)
             except WorkerDied as died:
-                self._replace_quietly(died.reason)
+                self.lose_worker(died.reason)
                 if died.reason == "crash" and self.pool.settings.retry_crashed and not retried:
                     retried = True
                     continue
@@ -131,7 +147,7 @@ class Slot:
                     self.state = "idle"
             self.renders += 1
             if reply.get("fault"):  # an unexpected exception in the worker: do not trust its GL state
-                self._replace_quietly("fault")
+                self.lose_worker("fault")
                 if self.pool.settings.retry_crashed and not retried:
                     retried = True
                     continue
@@ -150,18 +166,12 @@ class Slot:
             return
         self.stop_worker()
         self.pool.metrics.restarts.labels(reason).inc()
-        try:
-            self.start_worker()
-        except WorkerDied as exc:
-            log.error("render worker %s could not be restarted: %s", self.index, exc.detail)
+        self._start_quietly()
 
     # -- the thread ---------------------------------------------------------------------------------
     def _run(self) -> None:
         pool = self.pool
-        try:
-            self.start_worker()
-        except WorkerDied as exc:
-            log.error("render worker %s did not start: %s", self.index, exc.detail)
+        self._start_quietly()
         while True:
             if pool.probe_due() and self.worker is not None:
                 self._probe()
@@ -181,6 +191,7 @@ class Slot:
                 job.resolve(waited)
                 continue
             pool.metrics.in_flight.inc()
+            self.request_id = job.request_id
             try:
                 result: dict[str, Any] | JobError = self.execute(job)
             except JobError as exc:
@@ -190,9 +201,18 @@ class Slot:
                 result = JobError(500, f"internal error: {type(exc).__name__}")
             finally:
                 pool.metrics.in_flight.dec()
+                self.request_id = None
             job.resolve(result)
             self.maybe_recycle()
+            if self.worker is None and not pool.stopping.is_set():
+                self._start_quietly()  # the one lost during the job: capacity back now
         self.stop_worker()
+
+    def _start_quietly(self) -> None:
+        try:
+            self.start_worker()
+        except WorkerDied as exc:
+            log.error("render worker %s could not be started: %s", self.index, exc.detail)
 
     def _restart_quietly(self) -> None:
         if self.worker is None:
@@ -219,6 +239,7 @@ class Slot:
                 },
                 time.monotonic() + self.pool.settings.job_deadline_s,
             )
+            self.note(reply)
             ok, error = bool(reply.get("ok") and not reply.get("blank")), reply.get("message")
             if reply.get("blank"):
                 error = "the probe image was blank"
@@ -236,4 +257,6 @@ class Slot:
             "state": self.state,
             "renders": self.renders,
             "rss_mb": round(self.worker.rss() / MiB, 1) if self.worker is not None else None,
+            "request_id": self.request_id,
+            "gl_objects": self.gl,
         }

@@ -8,16 +8,20 @@ from __future__ import annotations
 
 import logging
 import os
+import resource
 import signal
 import time
 from multiprocessing.connection import Connection
 from typing import Any
 
+from . import sandbox
 from .jobs import MeshRef
 from .lru import ByteLRU
 
 log = logging.getLogger("facet.worker")
 WARM_MESH = "teapot"
+WARM_FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf")
+
 
 class _NeedMesh(Exception):
     pass
@@ -37,18 +41,28 @@ class _Worker:
         self.renderer = Renderer(config["backend"], mesh_cache_bytes=config["gpu_bytes"])
         self.meshes: ByteLRU[Any] = ByteLRU(config["mesh_bytes"])
         self.builtins_seen: set[str] = set()
+        self.blocked: list[tuple[str, str]] = []  # what the last upload's parser tried (app.sandbox)
         self._warm_up()
 
     def _warm_up(self) -> None:
-        """Compile the program and allocate the target of the default request (GET /v1/render/teapot)."""
-        from .meshes import load_builtin
+        """Compile the program and allocate the target of the default request (GET /v1/render/teapot);
+        run every loader once, so that their lazy imports happen before uploads are parsed under the
+        sandbox guard."""
+        import trimesh
+
+        from .meshes import load_builtin, load_mesh
         from .pipeline import render_png
         from .scene import Scene
 
         try:
             render_png(self.renderer, Scene(), load_builtin(WARM_MESH), self.config["compress_level"])
+            box = trimesh.creation.box()
+            for kind in WARM_FORMATS:
+                data = box.export(file_type=kind, **({"embed_buffers": True} if kind == "gltf" else {}))
+                data = data.get("model.gltf", b"") if isinstance(data, dict) else data
+                load_mesh(data.encode() if isinstance(data, str) else data, kind)
         except Exception:  # a missing built-in must not stop the worker; the probe reports real trouble
-            log.exception("warm-up render failed")
+            log.exception("warm-up failed")
 
     def _mesh(self, ref: MeshRef, data: bytes | None) -> tuple[Any, bool]:
         from .meshes import load_builtin, load_mesh
@@ -62,9 +76,15 @@ class _Worker:
             return mesh, True
         if data is None:
             raise _NeedMesh
-        mesh = load_mesh(
-            data, file_type=ref.file_type, name=ref.name, max_triangles=self.config["max_triangles"]
-        )
+        with sandbox.guard() as guard:  # bytes in: the parser has nothing to open, fetch or run
+            try:
+                mesh = load_mesh(
+                    data, file_type=ref.file_type, name=ref.name, max_triangles=self.config["max_triangles"]
+                )
+            finally:
+                self.blocked = guard.violations
+                for event, detail in guard.violations:
+                    log.warning("blocked %s while parsing an upload: %s", event, detail)
         size = sum(a.nbytes for a in (mesh.vertices, mesh.faces, mesh.normals) if a is not None)
         self.meshes.put(ref.hash, mesh, size)
         return mesh, False
@@ -73,21 +93,22 @@ class _Worker:
         from .meshes import MeshError
 
         kind = message["kind"]
+        self.blocked = []
         try:
             mesh, cached = self._mesh(message["mesh"], message.get("data"))
         except _NeedMesh:
             return {"id": message["id"], "need_mesh": True}
         except MeshError as exc:
-            return {"id": message["id"], **_reply_error(exc.status, exc.message, "mesh")}
+            return self._answer(message, _reply_error(exc.status, exc.message, "mesh"))
         hits = self.renderer.mesh_cache_hits
         try:
             reply = getattr(self, f"_do_{kind}")(message, mesh)
         except MeshError as exc:
-            return {"id": message["id"], **_reply_error(exc.status, exc.message, "mesh")}
+            return self._answer(message, _reply_error(exc.status, exc.message, "mesh"))
         except Exception as exc:
             log.exception("render failed")
             error = _reply_error(500, f"render failed: {type(exc).__name__}: {exc}")
-            return {"id": message["id"], **error, "fault": True}  # GL state may be broken: replace me
+            return self._answer(message, {**error, "fault": True})  # GL state may be broken: replace me
         info = {
             "hash": mesh.content_hash,
             "name": mesh.name,
@@ -96,14 +117,13 @@ class _Worker:
             "closed": mesh.closed,
         }
         gpu_cached = self.renderer.mesh_cache_hits > hits if kind != "parse" else None
-        return {
-            "id": message["id"],
-            "ok": True,
-            "mesh_cached": cached,
-            "gpu_cached": gpu_cached,
-            "mesh": info,
-            **reply,
-        }
+        return self._answer(
+            message, {"ok": True, "mesh_cached": cached, "gpu_cached": gpu_cached, "mesh": info, **reply}
+        )
+
+    def _answer(self, message: dict[str, Any], reply: dict[str, Any]) -> dict[str, Any]:
+        """Every answer carries what the sandbox blocked and the GL objects the renderer holds."""
+        return {"id": message["id"], **reply, "blocked": self.blocked, "gl": gl_objects(self.renderer)}
 
     def _do_parse(self, message: dict[str, Any], mesh: Any) -> dict[str, Any]:
         return {}
@@ -173,9 +193,23 @@ class _Worker:
         }
 
 
+def gl_objects(renderer: Any) -> dict[str, int]:
+    """The GL objects a Renderer holds in its caches: programs, uploaded meshes (each a vertex and
+    maybe an index buffer), their vertex arrays, render targets (framebuffers with renderbuffers)."""
+    meshes = list(getattr(renderer, "_meshes", {}).values())
+    return {
+        "programs": int(renderer.programs.stats()["programs"]),
+        "mesh_buffers": sum(1 + (m.ibo is not None) for m in meshes),
+        "vertex_arrays": sum(len(m.vaos) for m in meshes),
+        "render_targets": len(getattr(renderer, "_targets", {})),
+    }
+
+
 def worker_main(conn: Connection, config: dict[str, Any]) -> None:
     """The worker process: create the Renderer, then answer jobs until told to stop (or orphaned)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent decides
+    resource.setrlimit(resource.RLIMIT_CORE, (0, 0))  # a crash leaves no core file (it may hold uploads)
+    sandbox.install()
     logging.basicConfig(level=logging.INFO, format="facet worker %(process)d: %(levelname)s %(message)s")
     try:
         worker = _Worker(config)

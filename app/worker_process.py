@@ -1,6 +1,11 @@
-"""The parent's handle on one render worker process ("spawn"): start it and wait for its hello,
-exchange one message under a deadline while watching the process sentinel (a SIGSEGV, SIGABRT or
-SIGKILL is seen the moment it happens) and its resident memory, stop it."""
+"""The parent's handle on one render worker process: start it and wait for its hello, exchange one
+message under a deadline while watching the process sentinel (a SIGSEGV, SIGABRT or SIGKILL is seen
+the moment it happens) and its resident memory, stop it.
+
+Workers start from a fork server (``FACET_WORKER_START_METHOD=forkserver``, the default) that has
+imported the renderer's modules once, so a replacement worker is up in a few hundred milliseconds
+instead of re-importing numpy, trimesh and moderngl; the fork server itself holds no GL context
+(none is created before a worker's own Renderer). ``spawn`` starts each from a fresh interpreter."""
 
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from .settings import Settings
 from .worker import worker_main
 
 MiB = 1024 * 1024
+PRELOAD = ["app.worker", "app.renderer", "app.pipeline", "app.meshes", "app.scene", "trimesh"]
 
 
 class WorkerDied(Exception):
@@ -61,7 +67,9 @@ class WorkerProcess:
 
     @classmethod
     def spawn(cls, index: int, settings: Settings) -> WorkerProcess:
-        ctx = multiprocessing.get_context("spawn")
+        ctx: Any = multiprocessing.get_context(settings.worker_start_method)
+        if settings.worker_start_method == "forkserver":
+            ctx.set_forkserver_preload(PRELOAD)  # used when the fork server starts (the first worker)
         parent, child = ctx.Pipe(duplex=True)
         proc = ctx.Process(
             target=worker_main,
@@ -99,6 +107,12 @@ class WorkerProcess:
 
     def rss(self) -> int:
         return rss_bytes(self.pid)
+
+    def open_fds(self) -> int:
+        try:
+            return len(os.listdir(f"/proc/{self.pid}/fd"))
+        except OSError:
+            return 0
 
     def exchange(self, message: dict[str, Any], deadline: float, rss_limit: float) -> dict[str, Any]:
         """Send one job, wait for its reply; WorkerDied on a crash, a deadline or RSS over the limit."""

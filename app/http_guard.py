@@ -1,0 +1,71 @@
+"""The connection layer of ``facet serve``: uvicorn's h11 protocol with a header deadline and a count
+of the bytes read from each connection.
+
+uvicorn times out idle keep-alive connections, but not a client that trickles its request line and
+headers (slowloris): such a connection would be held forever. Here every request's head must
+arrive within ``FACET_HEADER_TIMEOUT_S`` of its first byte (or of the connection's opening),
+else the connection is closed. The body has its own deadline in app/middleware.py.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import TYPE_CHECKING, Any
+
+from uvicorn.protocols.http.h11_impl import H11Protocol
+
+if TYPE_CHECKING:
+    from .service import Service
+
+
+class GuardedH11Protocol(H11Protocol):
+    header_timeout_s = 10.0
+    service: Service | None = None
+
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        self._head_timer: asyncio.TimerHandle | None = None
+        super().connection_made(transport)
+        self._arm()
+
+    def _arm(self) -> None:
+        if self._head_timer is None:
+            self._head_timer = self.loop.call_later(self.header_timeout_s, self._head_too_slow)
+
+    def _disarm(self) -> None:
+        if self._head_timer is not None:
+            self._head_timer.cancel()
+            self._head_timer = None
+
+    def _head_too_slow(self) -> None:
+        self._head_timer = None
+        if not self.transport.is_closing():
+            if self.service is not None:
+                self.service.connections_cut.labels("header_timeout").inc()
+            self.transport.close()
+
+    def data_received(self, data: bytes) -> None:
+        if self.service is not None:
+            self.service.bytes_read.inc(len(data))
+        before = self.cycle
+        if before is None or before.response_complete:
+            self._arm()  # these bytes begin a request head
+        super().data_received(data)
+        if self.cycle is not before:
+            self._disarm()  # h11 parsed the whole head: a new request cycle began
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._disarm()
+        super().connection_lost(exc)
+
+    def on_response_complete(self) -> None:
+        self._disarm()  # idle until the next request: uvicorn's keep-alive timeout applies
+        super().on_response_complete()
+
+
+def guarded_protocol(service: Service) -> type[Any]:
+    """The protocol class for ``uvicorn.run(http=...)``, bound to this service's settings and metrics."""
+    return type(
+        "FacetH11Protocol",
+        (GuardedH11Protocol,),
+        {"header_timeout_s": service.settings.header_timeout_s, "service": service},
+    )
