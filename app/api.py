@@ -19,8 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.datastructures import UploadFile
 
 from . import __version__
-from .api_docs import MESH_FILE, MESH_FORMAT, PNG_RESPONSE, install_openapi, json_text, request_body
-from .api_errors import ApiError, install_error_handlers, validation_error
+from .api_docs import MESH_FILE, MESH_FORMAT, install_openapi, json_text, request_body, responses_for
+from .api_errors import ApiError, ErrorBody, install_error_handlers, validation_error
 from .api_query import QUERY_DOC, query_field, scene_from_query
 from .meshes import SUPPORTED_FORMATS
 from .middleware import BodyAborted, Edge, configure_access_log
@@ -280,7 +280,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             tags=[tag],
             openapi_extra=extra,
             response_class=Response if image or path == "/metrics" else JSONResponse,
-            responses=PNG_RESPONSE if image else None,
+            responses=responses_for(path),
             status_code=201 if endpoint is upload_mesh else 200,
         )
     install_error_handlers(app)
@@ -289,5 +289,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     mount_playground(app)
     app.add_middleware(Edge, service=service)
 
-    install_openapi(app, [RenderRequest, SheetRequest], bearer=settings.token() is not None)
+    install_openapi(app, [RenderRequest, SheetRequest, ErrorBody], bearer=settings.token() is not None)
     return app

@@ -13,7 +13,15 @@ from pydantic import BaseModel
 from .meshes import SUPPORTED_FORMATS
 from .service import PNG
 
-PNG_RESPONSE: dict[int | str, dict[str, Any]] = {200: {"content": {PNG: {}}, "description": "the PNG image"}}
+_ERROR = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    "4XX": {"description": "refused: status, message, the field at fault", "content": _ERROR},
+    "5XX": {"description": "not rendered (worker lost, deadline, queue full)", "content": _ERROR},
+}
+PNG_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {"content": {PNG: {}}, "description": "the PNG image"},
+    304: {"description": "not modified (If-None-Match matched the ETag)"},
+}
 MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF file"}
 MESH_FORMAT = {
     "type": "string",
@@ -34,6 +42,16 @@ def request_body(model: str | None, required: list[str], **parts: dict[str, Any]
 def json_text(what: str) -> dict[str, Any]:
     return {"type": "string", "description": f"the {what} as JSON"}
 
+
+
+def responses_for(path: str) -> dict[int | str, dict[str, Any]]:
+    """The documented responses of a route: its success, and JSON errors for every 4xx and 5xx."""
+    if path.startswith("/v1/render"):
+        return {**PNG_RESPONSES, **ERROR_RESPONSES}
+    if path == "/readyz":
+        status = {"application/json": {"schema": {"type": "object"}}}
+        return {**ERROR_RESPONSES, 503: {"description": "not ready (the same fields)", "content": status}}
+    return dict(ERROR_RESPONSES)
 
 
 def install_openapi(app: FastAPI, models: list[type[BaseModel]], bearer: bool) -> None:

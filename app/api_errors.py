@@ -10,7 +10,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException
 
 
@@ -20,6 +20,15 @@ class ApiError(Exception):
     ):
         super().__init__(message)
         self.status, self.message, self.field, self.headers = status, message, field, headers or {}
+
+
+class ErrorBody(BaseModel):
+    """Every error answer (JSON)."""
+
+    status: int
+    message: str
+    field: str | None
+    request_id: str | None
 
 
 def loc_text(loc: tuple[Any, ...]) -> str:
