@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Remove each numerical guard in turn and show which tests then fail (DESIGN.md section 4).
+"""Remove each numerical guard, and each term of the model, in turn and show which tests then fail.
 
-Every guard must be caught by at least one test. Mutations happen in a temporary copy of the
+Every guard (DESIGN.md section 4) and every term of the illumination model (section 2) must be
+caught by at least one test. Mutations happen in a temporary copy of the
 tree (app/, shaders/, meshes/, tests/), never in the working tree.
 Usage: .venv/bin/python scripts/check_guards.py [--tests tests/test_extremes.py ...]
 """
@@ -58,6 +59,58 @@ GUARDS = [
     ),
 ]
 
+# each term of the model removed or changed
+TERMS = [
+    ("ambient term", "shaders/lighting.glsl", "vec3 I = u_ambient_term;", "vec3 I = vec3(0.0);"),
+    ("diffuse term", "shaders/lighting.glsl", "vec3 c = u_diffuse_color * n_dot_l;", "vec3 c = vec3(0.0);"),
+    (
+        "Phong specular (R.V)",
+        "shaders/lighting.glsl",
+        "c += u_specular_color * specular_factor(N, L, V, n_dot_l, false);",
+        "c += u_specular_color * specular_factor(N, L, V, n_dot_l, true);",
+    ),
+    (
+        "Blinn specular (N.H)",
+        "shaders/lighting.glsl",
+        "c += u_specular_color * specular_factor(N, L, V, n_dot_l, true);",
+        "c += u_specular_color * specular_factor(N, L, V, n_dot_l, false);",
+    ),
+    (
+        "specular colour Os (not Od)",
+        "app/renderer.py",
+        '"u_specular_color": tuple(lighting.specular_color),',
+        '"u_specular_color": tuple(lighting.diffuse_color),',
+    ),
+    (
+        "point-light attenuation",
+        "shaders/lighting.glsl",
+        "float f = attenuation(u_lights[i].attenuation.xyz, d * u_distance_scale);",
+        "float f = 1.0;",
+    ),
+    (
+        "several lights sum",
+        "shaders/lighting.glsl",
+        "I += light_contribution(N, u_lights[i].position.xyz, V, u_lights[i].color.rgb);",
+        "I = u_ambient_term + light_contribution(N, u_lights[i].position.xyz, V, u_lights[i].color.rgb);",
+    ),
+    (
+        "local viewer",
+        "shaders/lighting.glsl",
+        "#elif defined(VIEWER_LOCAL)\n    V = safe_normalize(u_eye - P, N);",
+        "#elif defined(VIEWER_LOCAL)\n    V = u_view_dir;",
+    ),
+    ("depth cue", "shaders/mesh.frag", "I = s * I + (1.0 - s) * u_cue_color;", "I = I;"),
+    ("normalize tone", "app/tone.py", "mapped = rgb / peak if peak > 0.0 else rgb", "mapped = rgb"),
+    (
+        "log tone",
+        "app/tone.py",
+        "mapped = np.log1p(output.log_k * scaled) / np.log1p(output.log_k)",
+        "mapped = scaled",
+    ),
+    ("16-bit output", "app/tone.py", "top = 255.0 if bits == 8 else 65535.0", "top = 255.0"),
+    ("transparent background", "app/tone.py", "if output.transparent:", "if False:"),
+]
+
 
 def _copy_tree(dest: Path) -> None:
     """app/ with its data packages laid out as installed (app/glsl, app/mesh_data), and tests/."""
@@ -80,7 +133,7 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="facet-guards-"))
     _copy_tree(work)
     env = {**os.environ, "PYTHONPATH": str(work)}
-    for name, file, guarded, unguarded in GUARDS:
+    for name, file, guarded, unguarded in GUARDS + TERMS:
         for source, copied in _COPIED.items():
             file = file.replace(source, copied) if file.startswith(source) else file
         path = work / file
