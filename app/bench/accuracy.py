@@ -28,7 +28,7 @@ import numpy as np
 from ..camera import make_view
 from ..lighting import resolve_lighting
 from ..meshes import Mesh, load_builtin, mesh_from_arrays
-from ..reference import analytic_sphere, depth_cue, illuminate, render_reference
+from ..reference import analytic_sphere, depth_cue, illuminate, intersect_sphere, pixel_rays, render_reference
 from ..renderer import Renderer
 from ..scene import Output, Scene
 from ._common import (
@@ -103,18 +103,7 @@ def sphere_truth(scene: Scene, ss: int = SUPERSAMPLE) -> Truth:
     # window coordinates (y up) of every subsample of every band pixel
     wx = (cols[:, None] + ox.ravel()[None, :]).ravel()
     wy = ((out.height - 1 - rows)[:, None] + (1.0 - oy).ravel()[None, :]).ravel()
-    ndc = np.c_[wx / out.width * 2 - 1, wy / out.height * 2 - 1]
-    inverse = np.linalg.inv(view.mvp)
-    near = np.c_[ndc, -np.ones(len(ndc)), np.ones(len(ndc))] @ inverse.T
-    far = np.c_[ndc, np.ones(len(ndc)), np.ones(len(ndc))] @ inverse.T
-    origin = near[:, :3] / near[:, 3:]
-    direction = far[:, :3] / far[:, 3:] - origin
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    b = np.einsum("ij,ij->i", origin, direction)
-    disc = b * b - (np.einsum("ij,ij->i", origin, origin) - 1.0)
-    sub_hit = disc >= 0
-    t = -b[sub_hit] - np.sqrt(disc[sub_hit])
-    P = origin[sub_hit] + t[:, None] * direction[sub_hit]
+    sub_hit, P = intersect_sphere(*pixel_rays(view, wx, wy))
     intensity = illuminate(lighting, P, P, scene)
     eye_depth = -(np.c_[P, np.ones(len(P))] @ view.view.T)[:, 2]
     intensity = depth_cue(lighting, intensity, eye_depth)
