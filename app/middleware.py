@@ -57,7 +57,8 @@ class Edge:
         self.app, self.service = app, service
         self.token = service.settings.token()
 
-    def _gate(self, path: str, headers: dict[str, str]) -> ApiError | None:
+    def _gate(self, scope: dict[str, Any], headers: dict[str, str]) -> ApiError | None:
+        path = scope.get("path", "")
         if self.token is not None and path != "/healthz":
             given = headers.get("authorization", "")
             scheme, _, credential = given.partition(" ")
@@ -76,6 +77,12 @@ class Edge:
             return ApiError(
                 413, f"the request body ({declared} bytes) is over the limit of {limit} bytes", "body"
             )
+        if path.startswith("/v1/render") and self.service.pool.full():
+            # shed load before any parsing: an overloaded server spends next to nothing on refusals
+            error = self.service.pool.queue_full()
+            has_body = declared not in ("", "0") or "transfer-encoding" in headers
+            close = {"Connection": "close"} if has_body else {}  # its body is not read
+            return ApiError(error.status, error.message, None, {**error.headers, **close})
         return None
 
     def _aborted(self, aborted: BodyAborted, limit: int) -> ApiError:
@@ -133,7 +140,7 @@ class Edge:
             await response(scope, receive, send_logged)
 
         try:
-            error = self._gate(scope.get("path", ""), headers)
+            error = self._gate(scope, headers)
             if error is not None:
                 await answer(error)
             else:

@@ -123,9 +123,8 @@ class RenderPool:
             raise JobError(503, "the server is shutting down", headers=self.retry_headers())
         loop = asyncio.get_running_loop()
         job = Job(kind, payload, mesh, data, loop.create_future(), loop, request_id)
-        if self.outstanding >= self.settings.queue_size + len(self.slots):
-            self.metrics.rejected.labels("queue_full").inc()
-            raise JobError(503, "the render queue is full; retry later", headers=self.retry_headers())
+        if self.full():
+            raise self.queue_full()
         self.outstanding += 1
         try:
             self.queue.put_nowait(job)
@@ -136,6 +135,14 @@ class RenderPool:
             raise JobError(int(reply.get("status", 500)), str(reply.get("message")), reply.get("field"))
         self._count(reply)
         return reply
+
+    def full(self) -> bool:
+        """Every worker busy and the queue full: a new job would be refused."""
+        return self.outstanding >= self.settings.queue_size + len(self.slots)
+
+    def queue_full(self) -> JobError:
+        self.metrics.rejected.labels("queue_full").inc()
+        return JobError(503, "the render queue is full; retry later", headers=self.retry_headers())
 
     def _count(self, reply: dict[str, Any]) -> None:
         for cache in ("mesh", "gpu"):
