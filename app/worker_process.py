@@ -39,6 +39,13 @@ def rss_bytes(pid: int) -> int:
         return 0
 
 
+def open_fds(pid: int) -> int:
+    try:
+        return len(os.listdir(f"/proc/{pid}/fd"))
+    except OSError:
+        return 0
+
+
 def exit_text(code: int | None) -> str:
     if code is not None and code < 0:
         try:
@@ -109,10 +116,7 @@ class WorkerProcess:
         return rss_bytes(self.pid)
 
     def open_fds(self) -> int:
-        try:
-            return len(os.listdir(f"/proc/{self.pid}/fd"))
-        except OSError:
-            return 0
+        return open_fds(self.pid)
 
     def exchange(self, message: dict[str, Any], deadline: float, rss_limit: float) -> dict[str, Any]:
         """Send one job, wait for its reply; WorkerDied on a crash, a deadline or RSS over the limit."""

@@ -53,9 +53,11 @@ def wait_for(condition: Any, timeout: float, step: float = 0.005) -> Any:
 
 
 class Background:
-    """Small renders in a loop on their own connection; records every outcome."""
+    """Small renders in a loop on their own connection; records every (status, seconds).
+    Also used by tests/test_slow_clients.py."""
 
-    def __init__(self, server: Server):
+    def __init__(self, server: Server, pause: float = 0.01):
+        self.pause = pause
         self.client = server.client()
         self.results: list[tuple[int | str, float]] = []
         self.stop = threading.Event()
@@ -69,7 +71,7 @@ class Background:
             except httpx.HTTPError as exc:
                 status = type(exc).__name__
             self.results.append((status, time.monotonic() - start))
-            time.sleep(0.01)
+            time.sleep(self.pause)
 
     def __enter__(self) -> Background:
         self.thread.start()

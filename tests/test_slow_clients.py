@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import re
 import socket
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
 from tests.server import Server
+from tests.test_crash import Background
 
 HEADER_S, BODY_S, LIMIT = 1.0, 1.5, 256 * 1024
 SLACK_S = 1.5  # scheduling on a shared machine
@@ -59,42 +59,24 @@ def closed_after(sock: socket.socket, trickle: bytes, every: float, limit: float
     return time.monotonic() - start, received
 
 
-class Others:
+def others(server: Server) -> Background:
     """Small renders from another client while the slow ones hold their connections."""
+    return Background(server, pause=0.05)
 
-    def __init__(self, server: Server):
-        self.server, self.times, self.statuses = server, [], []
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, daemon=True)
 
-    def _run(self) -> None:
-        with self.server.client() as client:
-            while not self.stop.is_set():
-                start = time.monotonic()
-                r = client.get(
-                    "/v1/render/cube", params={"width": 24, "height": 24, "samples": 1}, timeout=30
-                )
-                self.times.append(time.monotonic() - start)
-                self.statuses.append(r.status_code)
-                time.sleep(0.05)
-
-    def __enter__(self) -> Others:
-        self.thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop.set()
-        self.thread.join(60)
-        assert len(self.statuses) >= 5 and set(self.statuses) == {200}
-        assert max(self.times) < 2.0
+def assert_served(background: Background) -> None:
+    assert len(background.results) >= 5
+    assert {status for status, _ in background.results} == {200}
+    assert max(seconds for _, seconds in background.results) < 2.0
 
 
 def test_trickled_heads_and_idle_connections_are_cut_off(server):
     head = b"GET /v1/render/cube HTTP/1.1\r\nHost: x\r\nX-Slow: " + b"a" * 100
-    with Others(server), ThreadPoolExecutor(12) as pool:
+    with others(server) as background, ThreadPoolExecutor(12) as pool:
         trickling = [pool.submit(closed_after, connect(server), head, 0.1, 10) for _ in range(10)]
         idle = [pool.submit(closed_after, connect(server), b"", 0.1, 10) for _ in range(2)]
         results = [f.result() for f in trickling + idle]
+    assert_served(background)
     for seconds, answer in results:
         assert HEADER_S - 0.1 <= seconds <= HEADER_S + SLACK_S
         assert answer == b""  # closed without an answer (the request never began)
@@ -105,13 +87,14 @@ def test_trickled_body_gets_408_then_is_cut_off(server):
         b"POST /v1/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
         b"Content-Length: 100000\r\n\r\n"
     )
-    with Others(server), ThreadPoolExecutor(4) as pool:
+    with others(server) as background, ThreadPoolExecutor(4) as pool:
         socks = [connect(server) for _ in range(4)]
         for sock in socks:
             sock.sendall(head)
         results = [
             f.result() for f in [pool.submit(closed_after, s, b'{"mesh": "cube"   ', 0.1, 10) for s in socks]
         ]
+    assert_served(background)
     for seconds, answer in results:
         assert BODY_S - 0.1 <= seconds <= BODY_S + SLACK_S
         assert answer.startswith(b"HTTP/1.1 408 ")

@@ -20,27 +20,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..worker_process import open_fds, rss_bytes
 from ._common import add_common_args, format_table, write_results
 from ._soak_mix import Request, build_mix, check
 from .http import _Server  # the bench package's server starter
 
 GOLDEN = ("/v1/render/teapot", {"width": 96, "height": 96, "samples": 2, "ks": 0.6, "m": 30})
 SAMPLE = re.compile(r"^(facet_worker_\w+|facet_worker_restarts_total)\{([^}]*)\} ([0-9.e+-]+)$", re.M)
-
-
-def _proc_fds(pid: int) -> int:
-    try:
-        return len(os.listdir(f"/proc/{pid}/fd"))
-    except OSError:
-        return 0
-
-
-def _proc_rss_mb(pid: int) -> float:
-    try:
-        with open(f"/proc/{pid}/statm") as handle:
-            return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1048576
-    except (OSError, ValueError, IndexError):
-        return 0.0
 
 
 def parse_metrics(text: str) -> dict[str, Any]:
@@ -107,8 +93,8 @@ class Soak:
         row: dict[str, Any] = {
             "t_s": round(time.perf_counter() - start, 1),
             "requests": self.done,
-            "server_rss_mb": round(_proc_rss_mb(self.server_pid), 1),
-            "server_fds": _proc_fds(self.server_pid),
+            "server_rss_mb": round(rss_bytes(self.server_pid) / 1048576, 1),
+            "server_fds": open_fds(self.server_pid),
             "restarts": sum(metrics["restarts"].values()),
         }
         for slot, gauges in sorted(metrics["workers"].items()):
