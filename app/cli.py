@@ -190,7 +190,12 @@ def _add_render_flags(p: argparse.ArgumentParser) -> None:
     )
 
 
-def make_parser() -> argparse.ArgumentParser:
+CORE_COMMANDS = ("render", "info", "schema", "meshes")
+
+
+def make_parser(extensions: bool = True) -> argparse.ArgumentParser:
+    """All sub-commands; ``extensions=False`` leaves out serve/thumbs/bench, whose modules import
+    much more (every benchmark, asyncio) than a single ``facet render`` needs."""
     parser = argparse.ArgumentParser(prog="facet", description="Headless Phong-model mesh renderer")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("render", help="render a mesh file or built-in to a PNG")
@@ -207,7 +212,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_schema)
     p = sub.add_parser("meshes", help="list the built-in meshes")
     p.set_defaults(func=cmd_meshes)
-    for register in _extensions():
+    for register in _extensions() if extensions else []:
         register(sub)
     return parser
 
@@ -229,7 +234,8 @@ def _extensions() -> list:
 def main(argv: list[str] | None = None) -> int:
     from .gl import GLUnavailable
 
-    args = make_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else argv
+    args = make_parser(extensions=not (words and words[0] in CORE_COMMANDS)).parse_args(words)
     try:
         return int(args.func(args))
     except CliError as exc:

@@ -14,7 +14,7 @@ from .meshes import Mesh
 from .png import DEFAULT_COMPRESS_LEVEL, encode_png
 from .renderer import Frame, Renderer
 from .scene import Scene
-from .tone import quantize, tone_map
+from .tone import clamp_to_8bit, quantize, tone_map
 
 
 @dataclass
@@ -30,8 +30,10 @@ class RenderResult:
 
 
 def encode_frame(frame: Frame, scene: Scene, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> bytes:
-    image = tone_map(frame.rgb, frame.alpha, scene.output)
-    return encode_png(quantize(image, scene.output.bits), compress_level)
+    out = scene.output
+    if out.tone == "clamp" and out.bits == 8 and not (out.srgb or out.transparent or any(out.background)):
+        return encode_png(clamp_to_8bit(frame.rgb, frame.alpha, out), compress_level)  # the default
+    return encode_png(quantize(tone_map(frame.rgb, frame.alpha, out), out.bits), compress_level)
 
 
 def render_png(

@@ -65,6 +65,7 @@ class Renderer:
         self._meshes: OrderedDict[tuple, _GpuMesh] = OrderedDict()
         self._targets: dict[tuple[int, int, int], tuple[Any, Any | None]] = {}
         self._light_buffer = self.ctx.buffer(reserve=48)
+        self._readback = bytearray()
         self.mesh_cache_hits = 0
         self.mesh_cache_misses = 0
 
@@ -213,15 +214,18 @@ class Renderer:
             self.ctx.copy_framebuffer(resolve, draw)
         source = resolve if resolve is not None else draw
         t3 = time.perf_counter()
-        raw = source.read(components=4, dtype="f4")
+        pixels = out.width * out.height
+        if len(self._readback) < 16 * pixels:  # one host buffer, reused (the frame gets copies)
+            self._readback = bytearray(16 * pixels)
+        source.read_into(self._readback, components=4, dtype="f4")
         t4 = time.perf_counter()
-        image = np.frombuffer(raw, dtype=np.float32).reshape(out.height, out.width, 4)[::-1]
-        alpha = image[..., 3]
-        covered = alpha > 0
-        rgb = np.zeros(image.shape[:2] + (3,), dtype=np.float32)
-        rgb[covered] = image[..., :3][covered] / alpha[covered, None]
+        image = np.frombuffer(self._readback, np.float32, 4 * pixels).reshape(out.height, out.width, 4)[::-1]
+        alpha = np.ascontiguousarray(image[..., 3])
+        rgb = np.zeros((out.height, out.width, 3), dtype=np.float32)
+        # unpremultiply where covered, in one pass (boolean-mask gathers copy every pixel twice)
+        np.divide(image[..., :3], alpha[..., None], out=rgb, where=alpha[..., None] > 0)
         timings.update(setup=t1 - t0, upload=t2 - t1, draw=t3 - t2, readback=t4 - t3)
-        return Frame(rgb, np.ascontiguousarray(alpha), mode, key, samples, timings)
+        return Frame(rgb, alpha, mode, key, samples, timings)
 
     def evaluate(
         self,

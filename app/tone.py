@@ -52,3 +52,32 @@ def quantize(image: np.ndarray, bits: int) -> np.ndarray:
     top = 255.0 if bits == 8 else 65535.0
     values = np.rint(np.clip(image, 0.0, 1.0) * top)
     return values.astype(np.uint8 if bits == 8 else np.uint16)
+
+
+_HALF_MARGIN = 2.0**-15  # > the float32 rounding error of x * 255 for x in [0, 1] (<= 2**-17)
+
+
+def clamp_to_8bit(rgb: np.ndarray, alpha: np.ndarray, output: Output) -> np.ndarray:
+    """``quantize(tone_map(rgb, alpha, output), 8)`` bit for bit, for tone "clamp" on a black
+    background without sRGB or an alpha channel (the default), at float32 speed.
+
+    Opaque and empty pixels: rint(clip(x) * a * 255) in float32 equals the float64 result
+    except where the product lies within float32 rounding (<= 2**-17) of a half-integer; those,
+    the partly covered pixels and NaN take the float64 path."""
+    height, width = alpha.shape
+    a = np.clip(alpha, 0.0, 1.0)
+    y = np.clip(rgb, 0.0, 1.0)
+    y *= a[..., None]  # exact where a is 0 or 1; other pixels are redone
+    y *= np.float32(255.0)
+    q = np.rint(y)
+    np.subtract(y, q, out=y)
+    np.abs(y, out=y)  # |x * 255 - nearest integer| <= 0.5; unsure next to 0.5 (or NaN)
+    unsure = ~(y < 0.5 - _HALF_MARGIN)
+    with np.errstate(invalid="ignore"):  # NaN casts to anything: those pixels are redone
+        out = q.astype(np.uint8)
+    redo = np.flatnonzero((a > 0.0) & (a < 1.0) | unsure[..., 0] | unsure[..., 1] | unsure[..., 2])
+    if redo.size:
+        flat_rgb, flat_alpha = rgb.reshape(-1, 3), alpha.reshape(-1)
+        fixed = quantize(tone_map(flat_rgb[redo][None], flat_alpha[redo][None], output), 8)[0]
+        out.reshape(-1, 3)[redo] = fixed
+    return out
