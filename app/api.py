@@ -14,6 +14,7 @@ from typing import Any
 
 from fastapi import FastAPI, Request, Response
 from fastapi.responses import JSONResponse
+from fastapi_offline import FastAPIOffline
 from prometheus_client import CONTENT_TYPE_LATEST, disable_created_metrics, generate_latest
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.datastructures import UploadFile
@@ -212,7 +213,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         yield
         await asyncio.to_thread(service.pool.close)
 
-    app = FastAPI(
+    app = FastAPIOffline(  # Swagger UI's assets from the package: /docs works offline
         title="Facet",
         version=__version__,
         description="Headless mesh renderer: Phong illumination, flat/Gouraud/Phong shading, PNG out.",
