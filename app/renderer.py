@@ -268,6 +268,17 @@ class Renderer:
         outputs.release()
         return result
 
+    def gl_objects(self) -> dict[str, int]:
+        """Counts of the GL objects held in the caches: programs, uploaded mesh buffers (a vertex and
+        maybe an index buffer each), their vertex arrays, render targets (for leak checks)."""
+        meshes = list(self._meshes.values())
+        return {
+            "programs": len(self.programs.programs),
+            "mesh_buffers": sum(1 + (m.ibo is not None) for m in meshes),
+            "vertex_arrays": sum(len(m.vaos) for m in meshes),
+            "render_targets": len(self._targets),
+        }
+
     def info(self) -> dict[str, Any]:
         self.gl.make_current()
         return {**self.gl.info(), "programs": self.programs.stats(), "meshes_cached": len(self._meshes)}

@@ -123,7 +123,7 @@ class _Worker:
 
     def _answer(self, message: dict[str, Any], reply: dict[str, Any]) -> dict[str, Any]:
         """Every answer carries what the sandbox blocked and the GL objects the renderer holds."""
-        return {"id": message["id"], **reply, "blocked": self.blocked, "gl": gl_objects(self.renderer)}
+        return {"id": message["id"], **reply, "blocked": self.blocked, "gl": self.renderer.gl_objects()}
 
     def _do_parse(self, message: dict[str, Any], mesh: Any) -> dict[str, Any]:
         return {}
@@ -191,18 +191,6 @@ class _Worker:
             "reason": "sheet",
             "timings": {"encode": end - encode_start, "total": end - start},
         }
-
-
-def gl_objects(renderer: Any) -> dict[str, int]:
-    """The GL objects a Renderer holds in its caches: programs, uploaded meshes (each a vertex and
-    maybe an index buffer), their vertex arrays, render targets (framebuffers with renderbuffers)."""
-    meshes = list(getattr(renderer, "_meshes", {}).values())
-    return {
-        "programs": int(renderer.programs.stats()["programs"]),
-        "mesh_buffers": sum(1 + (m.ibo is not None) for m in meshes),
-        "vertex_arrays": sum(len(m.vaos) for m in meshes),
-        "render_targets": len(getattr(renderer, "_targets", {})),
-    }
 
 
 def worker_main(conn: Connection, config: dict[str, Any]) -> None:
