@@ -222,8 +222,7 @@ def compare(meshes: list[str], sizes: list[int], repeat: int, facet_python: str,
     return {"floor": floor, "facet": json.loads(line[-1][len(common.RESULT_MARK):])}
 
 
-FACET_STAGE = {"parse": "parse", "prepare+upload": "upload", "draw": "draw", "readback": "readback",
-               "encode": "encode"}
+STAGE_COLUMNS = ("load", "draw", "readback", "encode", "total")
 
 
 def _pair(mine: float, theirs: float | None) -> str:
@@ -231,20 +230,22 @@ def _pair(mine: float, theirs: float | None) -> str:
 
 
 def stage_table(result: dict) -> str:
-    """Floor vs Facet per stage (ms). Facet's 'upload' includes its normals (the floor's prepare)."""
+    """Floor vs Facet per stage (ms). load = file -> buffers on the GPU: the floor's parse +
+    merge/normals + upload, Facet's load_mesh (parse, validate, merge, hash) + upload (normals,
+    buffers, program lookup); readback is the read itself (Facet unpremultiplies after it)."""
     facet = {(r["mesh"], r["size"]): r for r in (result.get("facet") or {}).get("stages", [])}
-    lines = [f"{'mesh':14s} {'size':>5s} " + " ".join(f"{s:>22s}" for s in FACET_STAGE)
-             + f" {'total':>22s}", " " * 21 + " ".join(f"{'floor / facet':>22s}" for _ in range(6))]
+    lines = [f"{'mesh':12s} {'size':>5s} " + " ".join(f"{s:>22s}" for s in STAGE_COLUMNS),
+             " " * 19 + " ".join(f"{'floor / facet':>22s}" for _ in STAGE_COLUMNS)]
     for row in result["floor"]["stages"]:
         other = facet.get((row["mesh"], row["size"]), {})
-        floor_ms = {"parse": row["parse_ms"], "prepare+upload": row["prepare_ms"] + row["upload_ms"],
-                    "draw": row["draw_ms"], "readback": row["readback_ms"], "encode": row["encode_ms"]}
-        cells = []
-        for name, facet_name in FACET_STAGE.items():
-            theirs = other.get(f"{facet_name}_ms")
-            cells.append(_pair(floor_ms[name], theirs))
-        cells.append(_pair(sum(floor_ms.values()), other.get("total_ms")))
-        lines.append(f"{row['mesh']:14s} {row['size']:5d} " + " ".join(f"{c:>22s}" for c in cells))
+        mine = {"load": row["parse_ms"] + row["prepare_ms"] + row["upload_ms"], "draw": row["draw_ms"],
+                "readback": row["readback_ms"], "encode": row["encode_ms"]}
+        mine["total"] = sum(mine.values())
+        theirs = {"load": other["parse_ms"] + other["upload_ms"] if other else None,
+                  "draw": other.get("draw_ms"), "readback": other.get("readback_ms"),
+                  "encode": other.get("encode_ms"), "total": other.get("total_ms")}
+        cells = [_pair(mine[c], theirs[c]) for c in STAGE_COLUMNS]
+        lines.append(f"{row['mesh']:12s} {row['size']:5d} " + " ".join(f"{c:>22s}" for c in cells))
     return "\n".join(lines)
 
 

@@ -45,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
         plan.meshes = args.meshes.split(",")
     if args.batch_files:
         plan.batch_files = args.batch_files
+    if args.parts:
+        plan.parts = args.parts.split(",")
     names = [n.strip() for n in args.peers.split(",") if n.strip()]
     bench_python = args.bench_python or str(PEERS_DIR.parent / ".venv" / "bin" / "python")
 
@@ -53,8 +55,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.patched_tree and "facet-patched" not in names:
         names.insert(1, "facet-patched")
-    document: dict[str, Any] = runner.run_all(plan, names, Path(args.out), bench_python, log,
-                                              patched_tree=args.patched_tree)
+    document: dict[str, Any] = runner.run_all(
+        plan, names, Path(args.out), bench_python, log, patched_tree=args.patched_tree
+    )
     machine = document["machine"]
     print(
         f"machine: {machine.get('cpu')} ({machine.get('cores')} cores), GL {machine.get('gl_renderer')}"
@@ -87,7 +90,11 @@ def register(kinds: Any) -> None:
     parser.add_argument("--sizes", help="comma-separated image sides (default 256,1024)")
     parser.add_argument("--meshes", help="comma-separated generated meshes (default: all six)")
     parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
+    parser.add_argument("--parts", help="comma-separated subset of warm,cold,batch,stages (default all)")
     parser.add_argument("--bench-python", help="the peers' interpreter (default bench/.venv/bin/python)")
-    parser.add_argument("--patched-tree", metavar="DIR",
-                        help="a worktree with bench/patches applied: adds a facet-patched runner")
+    parser.add_argument(
+        "--patched-tree",
+        metavar="DIR",
+        help="a worktree with bench/patches applied: adds a facet-patched runner",
+    )
     parser.set_defaults(func=run)

@@ -34,6 +34,7 @@ sys.path.insert(0, str(HERE))
 import _common as common  # noqa: E402
 
 RUNNERS = ("facet", "facet-patched", "floor", "pyrender", "vtk", "f3d", "stl-thumb")
+PARTS = ("warm", "cold", "batch", "stages")
 LEADS = ("facet", "facet-patched")  # the rows each table compares with the others
 SCRIPT_PEERS = {"pyrender": "pyrender_peer.py", "vtk": "vtk_peer.py", "f3d": "f3d_peer.py"}
 IMPORTS = {"pyrender": "import pyrender, trimesh", "vtk": "import vtkmodules.vtkRenderingOpenGL2",
@@ -54,6 +55,7 @@ class Plan:
     stage_repeat: int = 5
     timeout: float = 600.0  # seconds per process
     heavy_triangles: int = 1_000_000  # meshes above: cold thumbnails at the first size only
+    parts: list[str] = field(default_factory=lambda: list(PARTS))
 
     @classmethod
     def quick(cls) -> Plan:
@@ -129,12 +131,23 @@ class Run:
         return f"exit {self.rc}: " + " | ".join(tail)[-400:]
 
 
+GNU_TIME = "/usr/bin/time"
+
+
 def run_process(cmd: list[str], timeout: float, env: dict[str, str] | None = None) -> Run:
-    """Wall time and peak RSS (wait4) of one process; killed past ``timeout`` (rc -9)."""
-    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+    """Wall time, CPU time and peak RSS of one process; its group is killed past ``timeout``.
+
+    The peak RSS comes from GNU time's %M where /usr/bin/time exists: a child forked from this
+    (large) process inherits its high-water mark until exec, so wait4's own ru_maxrss would
+    report the runner's size, not the command's."""
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err, \
+            tempfile.NamedTemporaryFile("r", suffix=".rss") as rss:
+        gnu_time = os.access(GNU_TIME, os.X_OK)
+        argv = [GNU_TIME, "-f", "%M", "-o", rss.name, *cmd] if gnu_time else cmd
         start = time.perf_counter()
-        proc = subprocess.Popen(cmd, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env)
-        timer = threading.Timer(timeout, proc.kill)
+        proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, env=env,
+                                start_new_session=True)
+        timer = threading.Timer(timeout, lambda: os.killpg(proc.pid, 9))
         timer.start()
         try:
             _, status, usage = os.wait4(proc.pid, 0)
@@ -142,9 +155,13 @@ def run_process(cmd: list[str], timeout: float, env: dict[str, str] | None = Non
             timer.cancel()
         wall = time.perf_counter() - start
         proc.returncode = os.waitstatus_to_exitcode(status)
+        peak = usage.ru_maxrss / 1024.0
+        if gnu_time:
+            lines = [x.strip() for x in rss.read().splitlines() if x.strip()]
+            peak = int(lines[-1]) / 1024.0 if lines and lines[-1].isdigit() else float("nan")
         out.seek(0)
         err.seek(0)
-        return Run(proc.returncode, wall, usage.ru_maxrss / 1024.0, out.read().decode(errors="replace"),
+        return Run(proc.returncode, wall, peak, out.read().decode(errors="replace"),
                    err.read().decode(errors="replace"), usage.ru_utime + usage.ru_stime)
 
 
@@ -318,7 +335,7 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
         notes.append(text)
         log(text)
 
-    for name, runner in runners.items():  # warm: one process per runner, every mesh and size
+    for name, runner in runners.items() if "warm" in plan.parts else []:  # warm: a process per runner
         cmd = runner.warm_cmd([m["path"] for m in meshes.values()], plan.sizes, plan.warm_frames)
         if cmd is None:
             continue
@@ -332,7 +349,7 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
             extra = {k: v for k, v in r.items() if k.endswith("_ms") and k not in ("ms", "ms_p90")}
             rows.append({"metric": "warm_ms", "runner": name, "mesh": r["mesh"], "size": r["size"],
                          "value": r["ms"], "p90": r["ms_p90"], "frames": r["frames"], **extra})
-    for mesh_name, mesh in meshes.items():  # cold: a process per thumbnail
+    for mesh_name, mesh in meshes.items() if "cold" in plan.parts else []:  # cold: a process each
         heavy = mesh["triangles"] > plan.heavy_triangles
         for size in plan.sizes[:1] if heavy else plan.sizes:
             for name, runner in runners.items():
@@ -360,7 +377,7 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
                 rows.append({"metric": "cold_cpu_ms", **base, "value": cpu})
                 rss = statistics.median(r.rss_mb for r in ok)
                 rows.append({"metric": "cold_rss_mb", **base, "value": rss})
-    for size in plan.sizes:  # batch
+    for size in plan.sizes if "batch" in plan.parts else []:
         for jobs in plan.batch_jobs:
             for name, runner in runners.items():
                 log(f"batch: {name} {size} jobs={jobs}")
@@ -373,7 +390,7 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
                                  "size": size, "value": row["thumbs_per_s"], **row})
     stages = None
     stages: dict[str, Any] = {}
-    for lead in [n for n in LEADS if n in runners and "floor" in runners]:  # floor vs Facet per stage
+    for lead in [n for n in LEADS if n in runners and "floor" in runners and "stages" in plan.parts]:
         log(f"stages: floor vs {lead}")
         cmd = [sys.executable, runners["floor"].script(), "stages", "--facet",
                "--repeat", str(plan.stage_repeat), "--sizes", ",".join(map(str, plan.sizes)),

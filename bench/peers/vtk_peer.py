@@ -55,7 +55,7 @@ class Vtk:
         self.ren.AddLight(self.light)
         self.win = vtkRenderWindow()
         self.win.SetOffScreenRendering(1)
-        self.win.SetMultiSamples(common.SAMPLES)
+        self.win.SetMultiSamples(int(os.environ.get("PEER_VTK_SAMPLES", common.SAMPLES)))  # 0: no MSAA
         self.win.AddRenderer(self.ren)
         self.size = 0
         self.resize(size)
