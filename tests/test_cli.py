@@ -36,7 +36,7 @@ def test_render_each_format(mesh_files, tmp_path: Path, fmt: str) -> None:
     out = tmp_path / f"{fmt}.png"
     assert main(["render", str(mesh_files[fmt]), "-o", str(out), "--size", "48x32", "--samples", "1"]) == 0
     image = decode_png(out.read_bytes())
-    assert image.shape == (32, 48, 3)
+    np.testing.assert_equal(image.shape, (32, 48, 3))
     assert image.max() > 50  # lit, not blank
 
 
@@ -44,7 +44,7 @@ def test_render_each_format(mesh_files, tmp_path: Path, fmt: str) -> None:
 def test_render_each_builtin(tmp_path: Path, name: str) -> None:
     out = tmp_path / f"{name}.png"
     assert main(["render", name, "-o", str(out), "--size", "40"]) == 0
-    assert decode_png(out.read_bytes()).shape == (40, 40, 3)
+    np.testing.assert_equal(decode_png(out.read_bytes()).shape, (40, 40, 3))
 
 
 def test_flags_override_the_scene_file(tmp_path: Path) -> None:
@@ -52,7 +52,8 @@ def test_flags_override_the_scene_file(tmp_path: Path) -> None:
     scene.write_text(json.dumps({"material": {"ks": 0.0}, "output": {"width": 20, "height": 20}}))
     out = tmp_path / "o.png"
     argv = ["render", "cube", "-o", str(out), "--scene", str(scene), "--size", "30x10", "--bits", "16"]
-    assert main([*argv, "--transparent", "--light", "point:2,2,2:1,0.5,0:1,0,0"]) == 0
+    light = "point:2,2,2:1,0.5,0:1,0,0"
+    assert main([*argv, "--transparent", "--light", light]) == 0
     assert out.read_bytes()[24:26] == b"\x10\x06"  # IHDR: bit depth 16, colour type 6 (RGBA)
 
 
@@ -102,9 +103,11 @@ def test_unknown_mesh_name(tmp_path: Path) -> None:
 
 
 def test_parse_light() -> None:
-    assert parse_light("dir:0,1,0") == {"type": "directional", "direction": [0.0, 1.0, 0.0]}
+    expected = {"type": "directional", "direction": [0.0, 1.0, 0.0]}
+    assert parse_light("dir:0,1,0") == expected
     light = parse_light("point:1,2,3:0.5,0.5,0.5:1,0.1,0.01")
-    assert light["attenuation"] == [1.0, 0.1, 0.01] and light["color"] == [0.5, 0.5, 0.5]
+    np.testing.assert_equal(light["attenuation"], [1.0, 0.1, 0.01])
+    np.testing.assert_equal(light["color"], [0.5, 0.5, 0.5])
 
 
 def test_info_schema_meshes() -> None:
