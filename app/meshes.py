@@ -251,6 +251,35 @@ def _collect(scene: Any, max_triangles: int) -> tuple[np.ndarray, np.ndarray, np
     return np.vstack(vs), np.vstack(fs), (np.vstack(ns) if all_normals else None)
 
 
+_STL_RECORD = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attributes", "<u2")])
+
+
+def _binary_stl(data: bytes, count: int) -> tuple[np.ndarray, np.ndarray, None]:
+    """A well-formed binary STL straight from its bytes with numpy (what trimesh's loader does
+    with process=False, without importing trimesh): one vertex per corner, faces in order."""
+    corners = np.frombuffer(data, dtype=_STL_RECORD, count=count, offset=84)["corners"]
+    faces = np.arange(3 * count, dtype=np.int64).reshape(-1, 3)
+    return corners.reshape(-1, 3).astype(np.float64), faces, None
+
+
+def _load_trimesh(
+    payload: bytes, ftype: str, max_triangles: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    try:
+        import trimesh
+
+        resolver = cast(Any, _NoExternalFiles())
+        scene = trimesh.load_scene(
+            io.BytesIO(payload), file_type=ftype, resolver=resolver, process=False, skip_materials=True
+        )
+        return _collect(scene, max_triangles)
+    except MeshError:
+        raise
+    except Exception as exc:  # any parser failure (truncated, garbage, hostile) is bad input
+        detail = " ".join(str(exc).split())[:160] or type(exc).__name__
+        raise MeshError(f"could not read the {ftype.upper()} data: {detail}") from exc
+
+
 def _load_bytes(data: bytes, ftype: str, name: str, max_triangles: int) -> Mesh:
     if not data:
         raise MeshError("the mesh file is empty")
@@ -261,19 +290,11 @@ def _load_bytes(data: bytes, ftype: str, name: str, max_triangles: int) -> Mesh:
             data.decode("utf-8")
         except UnicodeDecodeError:  # trimesh would need charset_normalizer for this
             payload = data.decode("latin-1").encode("utf-8")
-    try:
-        import trimesh
-
-        resolver = cast(Any, _NoExternalFiles())
-        scene = trimesh.load_scene(
-            io.BytesIO(payload), file_type=ftype, resolver=resolver, process=False, skip_materials=True
-        )
-        v, f, n = _collect(scene, max_triangles)
-    except MeshError:
-        raise
-    except Exception as exc:  # any parser failure (truncated, garbage, hostile) is bad input
-        detail = " ".join(str(exc).split())[:160] or type(exc).__name__
-        raise MeshError(f"could not read the {ftype.upper()} data: {detail}") from exc
+    count = binary_stl_count(data) if ftype == "stl" else None
+    if count:  # the common thumbnail input: no trimesh import, no Python per triangle
+        v, f, n = _binary_stl(data, count)
+    else:
+        v, f, n = _load_trimesh(payload, ftype, max_triangles)
     _validate(v, f, max_triangles)
     n = _unit_normals(n, len(v))
     # merge duplicate vertices (STL stores none shared); with normals only equal position+normal
