@@ -6,8 +6,10 @@ number of tasks in flight (ray.wait); actors parse, render and encode with the s
 the local workers and return the PNG bytes; the driver writes them atomically and appends the
 manifest records, so the output folder and the manifest only have to exist where the driver runs.
 
-An actor that dies is restarted by Ray; the files of its chunk are retried one at a time, and a
-file that kills an actor on its own is recorded as failed.
+An actor that dies (or is killed at a deadline) is restarted by Ray. Every task it had, the one
+running and the ones queued behind it, is retried one file at a time; only a file that kills or
+outlasts an actor while it runs alone on it is recorded as failed, so a file queued behind a bad
+one is never blamed for it.
 """
 
 from __future__ import annotations
@@ -115,6 +117,7 @@ class _Driver:
         self.pending: deque[Job] = deque(jobs)
         self.suspects: deque[Job] = deque()
         self.inflight: dict[Any, tuple[int, list[Job], float]] = {}  # ref -> actor, jobs, deadline
+        self.solo: set[Any] = set()  # refs of one file with nothing queued ahead on their actor
         self.starting: dict[Any, tuple[int, float]] = {}  # ready() ref -> actor, deadline
         self.ready = [False] * len(actors)
         self.load = [0] * len(actors)
@@ -176,6 +179,8 @@ class _Driver:
             ref = self.actors[actor].render.remote(payload)
             deadline = time.monotonic() + self.timeout * (len(payload) + ahead)
             self.inflight[ref] = (actor, [job for job, _ in payload], deadline)
+            if len(payload) == 1 and ahead == 0:
+                self.solo.add(ref)
             self.load[actor] += 1
             self.isolated[actor] = alone
 
@@ -196,6 +201,9 @@ class _Driver:
 
     def finished(self, ref: Any) -> None:
         actor, chunk, _ = self.inflight.pop(ref)
+        solo, timed_out = ref in self.solo, ref in self.timed_out
+        self.solo.discard(ref)
+        self.timed_out.discard(ref)
         self.load[actor] -= 1
         self.isolated[actor] = False
         try:
@@ -206,11 +214,11 @@ class _Driver:
             raise GLUnavailable(_last_line(exc)) from None
         except self.actor_error:
             self.start(actor)  # Ray restarts it; no work until it answers again
-            if ref in self.timed_out:
-                reason = f"timed out: no result within {self.timeout:g} s"
-            else:
-                reason = "the render actor died"
-            if len(chunk) == 1:
+            if solo:  # it ran alone: the death or the deadline is its own
+                if timed_out:
+                    reason = f"timed out: no result within {self.timeout:g} s"
+                else:
+                    reason = "the render actor died"
                 self.on_result(chunk[0], failed(chunk[0], reason))
             else:
                 self.suspects.extend(chunk)  # retried one at a time

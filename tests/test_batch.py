@@ -397,9 +397,11 @@ def _crashy_actor():  # type: ignore[no-untyped-def]
     return CrashyActor
 
 
+@pytest.mark.parametrize("jobs", [1, 2])  # one actor: slow.stl's chunk is queued behind crash.stl's
 def test_ray_actor_crash_and_timeout_fail_only_their_file(
-    tmp_path: Path, ray_cluster, monkeypatch: pytest.MonkeyPatch  # type: ignore[no-untyped-def]
+    tmp_path: Path, ray_cluster, monkeypatch: pytest.MonkeyPatch, jobs: int  # type: ignore[no-untyped-def]
 ) -> None:
+    """A file that kills or outlasts its actor fails alone; files queued behind it are retried."""
     from app import batch_ray
 
     ray_cluster.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the actor class travels
@@ -408,7 +410,7 @@ def test_ray_actor_crash_and_timeout_fail_only_their_file(
     for name in ["a.stl", "b.stl", "crash.stl", "c.stl", "d.stl", "slow.stl", "e.stl"]:
         _write(src / name, data)
     monkeypatch.setattr(batch_ray, "ThumbActor", _crashy_actor())
-    summary = thumbnails([src], out, size=32, jobs=2, engine="ray", timeout=3.0, chunk_files=3,
+    summary = thumbnails([src], out, size=32, jobs=jobs, engine="ray", timeout=3.0, chunk_files=3,
                          progress=False)
     reasons = {f.output: f.reason for f in summary.failures}
     assert (summary.succeeded, summary.failed) == (5, 2), reasons
