@@ -97,7 +97,7 @@ def run_pipeline(
     Must be called on the thread that created ``renderer``."""
     from .auto import choose_shading
     from .meshes import load_mesh
-    from .pipeline import encode_frame
+    from .pipeline import encode_frame, render_frame
 
     by_label = {o_view.partition(":")[0]: s for o_view, s in scenes.items()}
     parsed: queue.Queue[Any] = queue.Queue(maxsize=1)
@@ -152,7 +152,7 @@ def run_pipeline(
                 t2 = time.perf_counter()
                 timings = {**common["t"], "render": render_time, "encode": t1 - t0, "write": t2 - t1}
                 results.append(Result(
-                    output, "ok", reason, common["sha"], frame.rgb.shape[1], frame.rgb.shape[0], len(png),
+                    output, "ok", reason, common["sha"], frame.width, frame.height, len(png),
                     hashlib.sha256(png).hexdigest(), frame.variant.label(), timings,
                     None if store is not None else png,
                 ))
@@ -175,7 +175,7 @@ def run_pipeline(
                     t0 = time.perf_counter()
                     try:
                         shading, reason = choose_shading(scene, mesh)
-                        frame = renderer.render(scene, mesh, shading=shading)
+                        frame = render_frame(renderer, scene, mesh, shading)
                         rendered.put((job, output, (frame, reason, time.perf_counter() - t0), common))
                     except Exception as exc:
                         rendered.put((job, output, exc, common))

@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 from .auto import choose_shading
 from .meshes import Mesh
 from .png import DEFAULT_COMPRESS_LEVEL, encode_png
-from .renderer import Frame, Renderer
+from .renderer import Frame, Frame8, Renderer
 from .scene import Scene
-from .tone import clamp_to_8bit, quantize, tone_map
+from .shaders import Shading
+from .tone import clamp_to_8bit, plain_8bit, quantize, tone_map
 
 
 @dataclass
@@ -29,9 +30,18 @@ class RenderResult:
     timings: dict[str, float] = field(default_factory=dict)
 
 
-def encode_frame(frame: Frame, scene: Scene, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> bytes:
+def render_frame(renderer: Renderer, scene: Scene, mesh: Mesh, shading: Shading) -> Frame | Frame8:
+    """The frame ``encode_frame`` needs: tone mapped on the GPU for the default output."""
+    if plain_8bit(scene.output):
+        return renderer.render_8bit(scene, mesh, shading=shading)
+    return renderer.render(scene, mesh, shading=shading)
+
+
+def encode_frame(frame: Frame | Frame8, scene: Scene, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> bytes:
     out = scene.output
-    if out.tone == "clamp" and out.bits == 8 and not (out.srgb or out.transparent or any(out.background)):
+    if isinstance(frame, Frame8):
+        return encode_png(frame.rgb8, compress_level)
+    if plain_8bit(out):
         return encode_png(clamp_to_8bit(frame.rgb, frame.alpha, out), compress_level)  # the default
     return encode_png(quantize(tone_map(frame.rgb, frame.alpha, out), out.bits), compress_level)
 
@@ -41,7 +51,7 @@ def render_png(
 ) -> RenderResult:
     start = time.perf_counter()
     shading, reason = choose_shading(scene, mesh)
-    frame = renderer.render(scene, mesh, shading=shading)
+    frame = render_frame(renderer, scene, mesh, shading)
     encode_start = time.perf_counter()
     data = encode_frame(frame, scene, compress_level)
     end = time.perf_counter()

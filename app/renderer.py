@@ -20,8 +20,10 @@ from .geometry import Geometry, geometry_for
 from .gl import GLContext, create_context
 from .lighting import Lighting, resolve_lighting
 from .meshes import Mesh
+from .renderer_8bit import Clamp8Readback
 from .scene import Scene
 from .shaders import ProgramCache, Shading, VariantKey, variant_for
+from .tone import clamp_to_8bit, unpremultiply
 
 DEFAULT_MESH_CACHE_BYTES = 512 * 1024 * 1024
 MAX_TARGETS = 8  # render targets kept per (width, height, samples); all are dropped past this
@@ -37,6 +39,45 @@ class Frame:
     variant: VariantKey
     samples: int  # MSAA samples actually used
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+
+    @property
+    def width(self) -> int:
+        return int(self.rgb.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.rgb.shape[0])
+
+
+@dataclass
+class Frame8:
+    """A rendered image tone mapped (clamp) and quantised to 8 bits on the GPU, top row first."""
+
+    rgb8: np.ndarray  # (H, W, 3) uint8
+    shading: Shading
+    variant: VariantKey
+    samples: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def width(self) -> int:
+        return int(self.rgb8.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.rgb8.shape[0])
+
+
+@dataclass
+class _Drawn:
+    """A drawn and resolved image still on the GPU."""
+
+    framebuffer: Any  # single-sample, float RGBA (premultiplied by coverage)
+    texture: Any  # its colour attachment
+    shading: Shading
+    variant: VariantKey
+    samples: int
+    timings: dict[str, float]
 
 
 @dataclass
@@ -66,6 +107,7 @@ class Renderer:
         self._targets: dict[tuple[int, int, int], tuple[Any, Any | None]] = {}
         self._light_buffer = self.ctx.buffer(reserve=48)
         self._readback = bytearray()
+        self._clamp8 = Clamp8Readback(self.ctx, self.programs)
         self.mesh_cache_hits = 0
         self.mesh_cache_misses = 0
 
@@ -115,19 +157,27 @@ class Renderer:
         if target is None:
             if len(self._targets) >= MAX_TARGETS:
                 self._release_targets()
-            gl_samples = samples if samples > 1 else 0  # 0: a single-sample renderbuffer
-            color = self.ctx.renderbuffer((width, height), 4, samples=gl_samples, dtype="f4")
-            depth = self.ctx.depth_renderbuffer((width, height), samples=gl_samples)
-            draw = self.ctx.framebuffer([color], depth)
+            # the single-sample colour (drawn into, or resolved into) is a texture: the 8-bit
+            # read back samples it in a compute shader
             resolve = None
             if samples > 1:
-                resolve_color = self.ctx.renderbuffer((width, height), 4, dtype="f4")
-                resolve = self.ctx.framebuffer([resolve_color])
+                color = self.ctx.renderbuffer((width, height), 4, samples=samples, dtype="f4")
+                resolve = self.ctx.framebuffer([self._float_texture(width, height)])
+            else:
+                color = self._float_texture(width, height)
+            depth = self.ctx.depth_renderbuffer((width, height), samples=samples if samples > 1 else 0)
+            draw = self.ctx.framebuffer([color], depth)
             target = (draw, resolve)
             self._targets[key] = target
         return target
 
+    def _float_texture(self, width: int, height: int) -> Any:
+        texture = self.ctx.texture((width, height), 4, dtype="f4")
+        texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        return texture
+
     def _release_targets(self) -> None:
+        self._clamp8.release()
         for fbos in self._targets.values():
             for fbo in fbos:
                 if fbo is None:
@@ -178,6 +228,24 @@ class Renderer:
         uber: bool = False,
     ) -> Frame:
         """Draw ``mesh`` lit by ``scene``. ``shading`` overrides the scene's mode (needed for auto)."""
+        drawn = self._draw(scene, mesh, shading, naive_specular, uber)
+        rgb, alpha = self._read_float(drawn)
+        return Frame(rgb, alpha, drawn.shading, drawn.variant, drawn.samples, drawn.timings)
+
+    def render_8bit(self, scene: Scene, mesh: Mesh, shading: Shading | None = None) -> Frame8:
+        """Like ``render``, tone mapped and quantised on the GPU for ``tone.plain_8bit`` outputs:
+        equal to ``clamp_to_8bit`` of the float frame, bit for bit (app/renderer_8bit.py)."""
+        drawn = self._draw(scene, mesh, shading, False, False)
+        t0 = time.perf_counter()
+        rgb8 = self._clamp8.read(drawn.texture, scene.output)
+        if rgb8 is None:  # too many pixels for the GPU's list: the host does the whole image
+            rgb8 = clamp_to_8bit(*self._read_float(drawn), scene.output)
+        drawn.timings["readback"] = time.perf_counter() - t0
+        return Frame8(rgb8, drawn.shading, drawn.variant, drawn.samples, drawn.timings)
+
+    def _draw(
+        self, scene: Scene, mesh: Mesh, shading: Shading | None, naive_specular: bool, uber: bool
+    ) -> _Drawn:
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
         self.gl.make_current()
@@ -213,19 +281,20 @@ class Renderer:
         if resolve is not None:
             self.ctx.copy_framebuffer(resolve, draw)
         source = resolve if resolve is not None else draw
-        t3 = time.perf_counter()
-        pixels = out.width * out.height
+        timings.update(setup=t1 - t0, upload=t2 - t1, draw=time.perf_counter() - t2)
+        return _Drawn(source, source.color_attachments[0], mode, key, samples, timings)
+
+    def _read_float(self, drawn: _Drawn) -> tuple[np.ndarray, np.ndarray]:
+        """The resolved image as straight RGB and alpha, top row first."""
+        t0 = time.perf_counter()
+        width, height = drawn.texture.size
+        pixels = width * height
         if len(self._readback) < 16 * pixels:  # one host buffer, reused (the frame gets copies)
             self._readback = bytearray(16 * pixels)
-        source.read_into(self._readback, components=4, dtype="f4")
-        t4 = time.perf_counter()
-        image = np.frombuffer(self._readback, np.float32, 4 * pixels).reshape(out.height, out.width, 4)[::-1]
-        alpha = np.ascontiguousarray(image[..., 3])
-        rgb = np.zeros((out.height, out.width, 3), dtype=np.float32)
-        # unpremultiply where covered, in one pass (boolean-mask gathers copy every pixel twice)
-        np.divide(image[..., :3], alpha[..., None], out=rgb, where=alpha[..., None] > 0)
-        timings.update(setup=t1 - t0, upload=t2 - t1, draw=t3 - t2, readback=t4 - t3)
-        return Frame(rgb, alpha, mode, key, samples, timings)
+        drawn.framebuffer.read_into(self._readback, components=4, dtype="f4")
+        drawn.timings["readback"] = time.perf_counter() - t0
+        image = np.frombuffer(self._readback, np.float32, 4 * pixels).reshape(height, width, 4)[::-1]
+        return unpremultiply(image)
 
     def evaluate(
         self,

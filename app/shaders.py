@@ -105,6 +105,11 @@ def assemble_compute(key: VariantKey) -> str:
     return header + _source("lighting.glsl") + "\n" + _source("evaluate.comp")
 
 
+def assemble_clamp8() -> str:
+    """The compute program of the GPU 8-bit read back (``clamp8.comp``); it has no variants."""
+    return "\n".join([GLSL_VERSION, _source("clamp8.comp")])
+
+
 @dataclass
 class ProgramCache:
     """Compiles each variant once per GL context. ``ctx`` is a moderngl.Context."""
@@ -132,11 +137,17 @@ class ProgramCache:
 
     def compute(self, key: VariantKey) -> Any:
         """The compute program for ``key`` (cached like the draw programs)."""
-        cache_key = ("compute", key)
+        return self._compute(("compute", key), lambda: assemble_compute(key))
+
+    def clamp8(self) -> Any:
+        """The compute program of the GPU 8-bit read back."""
+        return self._compute(("compute", "clamp8"), assemble_clamp8)
+
+    def _compute(self, cache_key: tuple[str, Any], source: Callable[[], str]) -> Any:
         program = self.programs.get(cache_key)
         if program is None:
             self.activate()
-            program = self.ctx.compute_shader(assemble_compute(key))
+            program = self.ctx.compute_shader(source())
             self.programs[cache_key] = program
         return program
 

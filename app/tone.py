@@ -54,6 +54,25 @@ def quantize(image: np.ndarray, bits: int) -> np.ndarray:
     return values.astype(np.uint8 if bits == 8 else np.uint16)
 
 
+def plain_8bit(output: Output) -> bool:
+    """The default output: tone clamp, 8 bits, black background, no sRGB, no alpha channel (the
+    case ``clamp_to_8bit`` and the renderer's GPU read back are for)."""
+    return (
+        output.tone == "clamp"
+        and output.bits == 8
+        and not (output.srgb or output.transparent or any(output.background))
+    )
+
+
+def unpremultiply(rgba: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Premultiplied float32 RGBA (..., 4) -> straight RGB (0 where uncovered) and alpha."""
+    alpha = np.ascontiguousarray(rgba[..., 3])
+    rgb = np.zeros((*rgba.shape[:-1], 3), dtype=np.float32)
+    # in one pass (boolean-mask gathers copy every pixel twice)
+    np.divide(rgba[..., :3], alpha[..., None], out=rgb, where=alpha[..., None] > 0)
+    return rgb, alpha
+
+
 _HALF_MARGIN = 2.0**-15  # > the float32 rounding error of x * 255 for x in [0, 1] (<= 2**-17)
 
 
