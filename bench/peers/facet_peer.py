@@ -1,8 +1,10 @@
 """Facet through its Python API, in Facet's own venv (the runner uses the ``facet`` CLI for the
 cold and batch measurements; this script does the warm frames and the per-stage timings).
 
-Warm frame = ``Renderer.render`` (draw, MSAA resolve, float readback, unpremultiply): what the
-service and the batch workers call per thumbnail before tone mapping and encoding.
+Warm frame = ``pipeline.render_frame``: what the service and the batch workers call per
+thumbnail before PNG encoding. For the default output (clamp, 8 bits) that is draw, MSAA resolve,
+tone map and quantisation on the GPU and the read back of the RGB bytes (``Renderer.render_8bit``);
+other outputs read back the float image (``Renderer.render``).
 """
 
 from __future__ import annotations
@@ -18,8 +20,8 @@ import _common as common
 import numpy as np
 
 from app.meshes import Mesh, load_mesh, mesh_from_arrays
-from app.pipeline import encode_frame
-from app.renderer import Renderer
+from app.pipeline import encode_frame, render_frame
+from app.renderer import Frame8, Renderer
 from app.scene import Camera, Output, Scene
 
 
@@ -43,13 +45,13 @@ class Facet:
 
     def frame(self) -> np.ndarray:
         assert self.mesh is not None
-        frame = self.renderer.render(self.scene, self.mesh)
+        frame = render_frame(self.renderer, self.scene, self.mesh, "phong")
         self.timings.append(frame.timings)
-        return frame.rgb
+        return frame.rgb8 if isinstance(frame, Frame8) else frame.rgb
 
     def save(self, out: str) -> None:
         assert self.mesh is not None
-        frame = self.renderer.render(self.scene, self.mesh)
+        frame = render_frame(self.renderer, self.scene, self.mesh, "phong")
         Path(out).write_bytes(encode_frame(frame, self.scene))
 
     @property
@@ -61,7 +63,8 @@ class Facet:
 
 def stages(meshes: list[str], sizes: list[int], repeat: int) -> dict:
     """Facet's stages: parse (load_mesh), upload (normals + buffers, a cache miss each time),
-    draw, readback (Frame.timings), encode (tone map + PNG, as render_png does)."""
+    draw, readback (Frame.timings: for the default output tone map + quantise on the GPU and the
+    read back of the bytes), encode (PNG, and a host tone map for other outputs, as render_png)."""
     t0 = time.perf_counter()
     renderer = Renderer(mesh_cache_bytes=0)  # keeps one mesh: alternating two forces an upload
     once = {"context_ms": (time.perf_counter() - t0) * 1e3}
@@ -77,7 +80,7 @@ def stages(meshes: list[str], sizes: list[int], repeat: int) -> dict:
                 parse = time.perf_counter() - t
                 if i % 2:  # the same geometry under another content hash: a cache miss
                     mesh = mesh_from_arrays(mesh.vertices, mesh.faces, name="copy")
-                frame = renderer.render(scene, mesh)
+                frame = render_frame(renderer, scene, mesh, "phong")
                 t = time.perf_counter()
                 encode_frame(frame, scene)
                 encode = time.perf_counter() - t
