@@ -16,56 +16,20 @@ import moderngl
 import numpy as np
 
 from .camera import make_view
+from .frames import Frame, Frame8
 from .geometry import Geometry, geometry_for
 from .gl import GLContext, create_context
 from .lighting import Lighting, resolve_lighting
 from .meshes import Mesh
+from .render_targets import RenderTargets
 from .renderer_8bit import Clamp8Readback
 from .scene import Scene
 from .shaders import ProgramCache, Shading, VariantKey, variant_for
 from .tone import clamp_to_8bit, unpremultiply
 
+__all__ = ["Frame", "Frame8", "Renderer"]
+
 DEFAULT_MESH_CACHE_BYTES = 512 * 1024 * 1024
-MAX_TARGETS = 8  # render targets kept per (width, height, samples); all are dropped past this
-
-
-@dataclass
-class Frame:
-    """A rendered float image before tone mapping. Arrays are top row first."""
-
-    rgb: np.ndarray  # (H, W, 3) float32 straight linear intensities (0 where uncovered)
-    alpha: np.ndarray  # (H, W) float32 coverage
-    shading: Shading
-    variant: VariantKey
-    samples: int  # MSAA samples actually used
-    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
-
-    @property
-    def width(self) -> int:
-        return int(self.rgb.shape[1])
-
-    @property
-    def height(self) -> int:
-        return int(self.rgb.shape[0])
-
-
-@dataclass
-class Frame8:
-    """A rendered image tone mapped (clamp) and quantised to 8 bits on the GPU, top row first."""
-
-    rgb8: np.ndarray  # (H, W, 3) uint8
-    shading: Shading
-    variant: VariantKey
-    samples: int
-    timings: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def width(self) -> int:
-        return int(self.rgb8.shape[1])
-
-    @property
-    def height(self) -> int:
-        return int(self.rgb8.shape[0])
 
 
 @dataclass
@@ -104,10 +68,10 @@ class Renderer:
         self.programs = ProgramCache(self.ctx, self.gl.make_current)
         self.mesh_cache_bytes = mesh_cache_bytes
         self._meshes: OrderedDict[tuple, _GpuMesh] = OrderedDict()
-        self._targets: dict[tuple[int, int, int], tuple[Any, Any | None]] = {}
         self._light_buffer = self.ctx.buffer(reserve=48)
         self._readback = bytearray()
         self._clamp8 = Clamp8Readback(self.ctx, self.programs)
+        self.targets = RenderTargets(self.ctx, on_release=self._clamp8.release)
         self.mesh_cache_hits = 0
         self.mesh_cache_misses = 0
 
@@ -150,43 +114,6 @@ class Renderer:
             )
             gpu.vaos[key] = vao
         return vao
-
-    def _target(self, width: int, height: int, samples: int) -> tuple[Any, Any | None]:
-        key = (width, height, samples)
-        target = self._targets.get(key)
-        if target is None:
-            if len(self._targets) >= MAX_TARGETS:
-                self._release_targets()
-            # the single-sample colour (drawn into, or resolved into) is a texture: the 8-bit
-            # read back samples it in a compute shader
-            resolve = None
-            if samples > 1:
-                color = self.ctx.renderbuffer((width, height), 4, samples=samples, dtype="f4")
-                resolve = self.ctx.framebuffer([self._float_texture(width, height)])
-            else:
-                color = self._float_texture(width, height)
-            depth = self.ctx.depth_renderbuffer((width, height), samples=samples if samples > 1 else 0)
-            draw = self.ctx.framebuffer([color], depth)
-            target = (draw, resolve)
-            self._targets[key] = target
-        return target
-
-    def _float_texture(self, width: int, height: int) -> Any:
-        texture = self.ctx.texture((width, height), 4, dtype="f4")
-        texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        return texture
-
-    def _release_targets(self) -> None:
-        self._clamp8.release()
-        for fbos in self._targets.values():
-            for fbo in fbos:
-                if fbo is None:
-                    continue
-                for attachment in (*fbo.color_attachments, fbo.depth_attachment):
-                    if attachment is not None:
-                        attachment.release()
-                fbo.release()
-        self._targets.clear()
 
     # -- drawing ------------------------------------------------------------------------------
     def _set_uniforms(self, program: Any, lighting: Lighting, mvp: np.ndarray, view: np.ndarray) -> None:
@@ -271,7 +198,7 @@ class Renderer:
         t2 = time.perf_counter()
         self._set_uniforms(program, lighting, view.mvp, view.view)
         self._upload_lights(lighting)
-        draw, resolve = self._target(out.width, out.height, samples)
+        draw, resolve = self.targets.get(out.width, out.height, samples)
         draw.use()
         self.ctx.viewport = (0, 0, out.width, out.height)
         self.ctx.disable(moderngl.CULL_FACE)
@@ -345,7 +272,8 @@ class Renderer:
             "programs": len(self.programs.programs),
             "mesh_buffers": sum(1 + (m.ibo is not None) for m in meshes),
             "vertex_arrays": sum(len(m.vaos) for m in meshes),
-            "render_targets": len(self._targets),
+            "render_targets": len(self.targets),
+            "readback_buffers": self._clamp8.buffer_count(),
         }
 
     def info(self) -> dict[str, Any]:
@@ -357,5 +285,5 @@ class Renderer:
         for gpu in self._meshes.values():
             gpu.release()
         self._meshes.clear()
-        self._release_targets()
+        self.targets.release()
         self.ctx.release()

@@ -6,7 +6,7 @@ of the float image, and no host pass over the float image. The result equals
 ``clamp_to_8bit(*unpremultiply(float image))`` bit for bit: the GPU takes the float32 path where
 it is exact and lists the other pixels (partly covered, next to a rounding tie, NaN or Inf) with
 their float values, and the host redoes just those with ``clamp_to_8bit`` itself. Part of the
-renderer: the GL objects stay in this module and ``renderer.py``.
+renderer: the GL objects stay in this module, ``renderer.py`` and ``render_targets.py``.
 """
 
 from __future__ import annotations
@@ -86,6 +86,9 @@ class Clamp8Readback:
             rgb, alpha = unpremultiply(rgba)
             rgb8.reshape(-1, 3)[at] = clamp_to_8bit(rgb, alpha, output)[:, 0]
         return rgb8
+
+    def buffer_count(self) -> int:
+        return 4 * len(self._buffers)
 
     def release(self) -> None:
         for buffers in self._buffers.values():

@@ -48,7 +48,7 @@ def _host(rgba: np.ndarray) -> np.ndarray:
 
 def _gpu(renderer: Renderer, rgba: np.ndarray) -> tuple[np.ndarray | None, int]:
     height, width = rgba.shape[:2]
-    texture = renderer._float_texture(width, height)
+    texture = renderer.targets.float_texture(width, height)
     try:
         texture.write(np.ascontiguousarray(rgba[::-1]).tobytes())  # GL rows are bottom first
         result = renderer._clamp8.read(texture, OUTPUT)
@@ -57,6 +57,7 @@ def _gpu(renderer: Renderer, rgba: np.ndarray) -> tuple[np.ndarray | None, int]:
     return result, renderer._clamp8.last_unsure
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered in cast")  # the NaN pixels, on both paths
 @pytest.mark.parametrize("height,width,seed", [(64, 64, 0), (37, 23, 1), (1, 1, 2), (5, 3, 3), (256, 256, 4)])
 def test_adversarial_images_equal_the_host_path(
     renderer: Renderer, monkeypatch: pytest.MonkeyPatch, height: int, width: int, seed: int
@@ -152,3 +153,16 @@ def test_render_8bit_equals_the_float_frame_for_any_material(
     fast = renderer.render_8bit(scene, mesh)
     frame = renderer.render(scene, mesh)
     assert np.array_equal(fast.rgb8, clamp_to_8bit(frame.rgb, frame.alpha, scene.output))
+
+
+def test_many_sizes_keep_the_read_back_buffers_bounded(renderer: Renderer) -> None:
+    """Per-size buffers are dropped with the render targets: no growth over many sizes."""
+    from app.render_targets import MAX_TARGETS
+
+    mesh = load_builtin("icosphere1")
+    for i in range(3 * MAX_TARGETS):
+        frame = renderer.render_8bit(Scene(output={"width": 16 + i, "height": 9 + i}), mesh)
+        assert frame.rgb8.shape == (9 + i, 16 + i, 3) and frame.rgb8.max() > 0
+        objects = renderer.gl_objects()
+        assert objects["render_targets"] <= MAX_TARGETS
+        assert 0 < objects["readback_buffers"] <= 4 * MAX_TARGETS
