@@ -1,9 +1,9 @@
 """The renderer's framebuffers, kept warm by (width, height, samples). Part of the renderer: the
 GL objects stay in this module, ``renderer.py`` and ``renderer_8bit.py``.
 
-A target is a draw framebuffer (float RGBA32F colour, multisampled when samples > 1, and depth)
-and, with MSAA, a single-sample framebuffer it is resolved into. The single-sample colour, drawn
-into or resolved into, is a texture: the 8-bit read back samples it in a compute shader.
+A target is a draw framebuffer (float RGBA32F colour texture, multisampled when samples > 1, and
+depth) and, with MSAA, a single-sample framebuffer that the float read back resolves into (a
+compute pass, ``resolve.comp``). The colours are textures because compute shaders read them.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ class RenderTargets:
                 self.release()
             resolve = None
             if samples > 1:
-                color = self.ctx.renderbuffer((width, height), 4, samples=samples, dtype="f4")
+                color = self.ctx.texture((width, height), 4, samples=samples, dtype="f4")
                 resolve = self.ctx.framebuffer([self.float_texture(width, height)])
             else:
                 color = self.float_texture(width, height)

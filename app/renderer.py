@@ -34,10 +34,11 @@ DEFAULT_MESH_CACHE_BYTES = 512 * 1024 * 1024
 
 @dataclass
 class _Drawn:
-    """A drawn and resolved image still on the GPU."""
+    """A drawn image still on the GPU, not yet resolved."""
 
-    framebuffer: Any  # single-sample, float RGBA (premultiplied by coverage)
-    texture: Any  # its colour attachment
+    draw: Any  # the framebuffer drawn into: float RGBA premultiplied by coverage
+    texture: Any  # its colour attachment (a multisample texture when samples > 1)
+    resolve: Any  # the single-sample framebuffer the float read back resolves into, or None
     shading: Shading
     variant: VariantKey
     samples: int
@@ -164,7 +165,7 @@ class Renderer:
         equal to ``clamp_to_8bit`` of the float frame, bit for bit (app/renderer_8bit.py)."""
         drawn = self._draw(scene, mesh, shading, False, False)
         t0 = time.perf_counter()
-        rgb8 = self._clamp8.read(drawn.texture, scene.output)
+        rgb8 = self._clamp8.read(drawn.texture, drawn.samples, scene.output)
         if rgb8 is None:  # too many pixels for the GPU's list: the host does the whole image
             rgb8 = clamp_to_8bit(*self._read_float(drawn), scene.output)
         drawn.timings["readback"] = time.perf_counter() - t0
@@ -205,11 +206,8 @@ class Renderer:
         self.ctx.enable(moderngl.DEPTH_TEST)
         draw.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         vao.render(moderngl.TRIANGLES, vertices=gpu.vertex_count)
-        if resolve is not None:
-            self.ctx.copy_framebuffer(resolve, draw)
-        source = resolve if resolve is not None else draw
         timings.update(setup=t1 - t0, upload=t2 - t1, draw=time.perf_counter() - t2)
-        return _Drawn(source, source.color_attachments[0], mode, key, samples, timings)
+        return _Drawn(draw, draw.color_attachments[0], resolve, mode, key, samples, timings)
 
     def _read_float(self, drawn: _Drawn) -> tuple[np.ndarray, np.ndarray]:
         """The resolved image as straight RGB and alpha, top row first."""
@@ -218,7 +216,17 @@ class Renderer:
         pixels = width * height
         if len(self._readback) < 16 * pixels:  # one host buffer, reused (the frame gets copies)
             self._readback = bytearray(16 * pixels)
-        drawn.framebuffer.read_into(self._readback, components=4, dtype="f4")
+        source = drawn.draw
+        if drawn.resolve is not None:  # the mean of the samples (resolve.glsl, as the 8-bit path)
+            source = drawn.resolve
+            program = self.programs.resolve()
+            drawn.texture.use(0)
+            source.color_attachments[0].bind_to_image(1, read=False, write=True)
+            program["u_size"].value = (width, height)
+            program["u_samples"].value = drawn.samples
+            program.run((width + 7) // 8, (height + 7) // 8)
+            self.ctx.memory_barrier()
+        source.read_into(self._readback, components=4, dtype="f4")
         drawn.timings["readback"] = time.perf_counter() - t0
         image = np.frombuffer(self._readback, np.float32, 4 * pixels).reshape(height, width, 4)[::-1]
         return unpremultiply(image)

@@ -1,9 +1,11 @@
-"""The renderer's 8-bit read back: tone "clamp" and quantisation on the GPU (``clamp8.comp``).
+"""The renderer's 8-bit read back: MSAA resolve, tone "clamp" and quantisation on the GPU
+(``clamp8.comp`` with ``resolve.glsl``).
 
 For the default output (``tone.plain_8bit``: tone clamp, 8 bits, black background, no sRGB, no
 alpha channel) only the finished bytes need to leave the GPU: 3 bytes a pixel instead of the 16
 of the float image, and no host pass over the float image. The result equals
-``clamp_to_8bit(*unpremultiply(float image))`` bit for bit: the GPU takes the float32 path where
+``clamp_to_8bit(*unpremultiply(float image))`` bit for bit (both resolve the samples with the
+same ``resolve.glsl``): the GPU takes the float32 path where
 it is exact and lists the other pixels (partly covered, next to a rounding tie, NaN or Inf) with
 their float values, and the host redoes just those with ``clamp_to_8bit`` itself. Part of the
 renderer: the GL objects stay in this module, ``renderer.py`` and ``render_targets.py``.
@@ -56,11 +58,14 @@ class Clamp8Readback:
             self._buffers[(width, height)] = buffers
         return buffers
 
-    def read(self, texture: Any, output: Output) -> np.ndarray | None:
-        """(H, W, 3) uint8, top row first; None if the host must redo the whole image."""
+    def read(self, texture: Any, samples: int, output: Output) -> np.ndarray | None:
+        """(H, W, 3) uint8, top row first; None if the host must redo the whole image.
+        ``texture``: the drawn image, a multisample texture of ``samples`` when samples > 1."""
         width, height = texture.size
         packed, count, values, index = self._buffers_for(width, height)
-        program = self.programs.clamp8()
+        program = self.programs.clamp8(samples > 1)
+        if samples > 1:
+            program["u_samples"].value = samples
         count.write(np.zeros(1, np.uint32).tobytes())
         texture.use(0)
         packed.bind_to_storage_buffer(3)

@@ -105,9 +105,20 @@ def assemble_compute(key: VariantKey) -> str:
     return header + _source("lighting.glsl") + "\n" + _source("evaluate.comp")
 
 
-def assemble_clamp8() -> str:
-    """The compute program of the GPU 8-bit read back (``clamp8.comp``); it has no variants."""
-    return "\n".join([GLSL_VERSION, _source("clamp8.comp")])
+def _resolve_header(multisample: bool) -> str:
+    defines = ["#define MULTISAMPLE"] if multisample else []
+    return "\n".join([GLSL_VERSION, *defines, _source("resolve.glsl")])
+
+
+def assemble_clamp8(multisample: bool) -> str:
+    """The compute program of the GPU 8-bit read back (``clamp8.comp``), resolving the MSAA
+    samples itself when ``multisample``."""
+    return _resolve_header(multisample) + "\n" + _source("clamp8.comp")
+
+
+def assemble_resolve() -> str:
+    """The compute program that resolves the MSAA samples of the float image (``resolve.comp``)."""
+    return _resolve_header(True) + "\n" + _source("resolve.comp")
 
 
 @dataclass
@@ -139,11 +150,15 @@ class ProgramCache:
         """The compute program for ``key`` (cached like the draw programs)."""
         return self._compute(("compute", key), lambda: assemble_compute(key))
 
-    def clamp8(self) -> Any:
+    def clamp8(self, multisample: bool) -> Any:
         """The compute program of the GPU 8-bit read back."""
-        return self._compute(("compute", "clamp8"), assemble_clamp8)
+        return self._compute(("compute", "clamp8", multisample), lambda: assemble_clamp8(multisample))
 
-    def _compute(self, cache_key: tuple[str, Any], source: Callable[[], str]) -> Any:
+    def resolve(self) -> Any:
+        """The compute program of the MSAA resolve of the float image."""
+        return self._compute(("compute", "resolve"), assemble_resolve)
+
+    def _compute(self, cache_key: tuple[Any, ...], source: Callable[[], str]) -> Any:
         program = self.programs.get(cache_key)
         if program is None:
             self.activate()

@@ -1,5 +1,5 @@
-// Compute stage: tone "clamp" and 8-bit quantisation of the resolved float image, on the GPU,
-// so that 3 bytes a pixel are read back instead of 16 (app/renderer_8bit.py).
+// Compute stage: MSAA resolve, tone "clamp" and 8-bit quantisation of the float image, on the
+// GPU, so that 3 bytes a pixel are read back instead of 16 (app/renderer_8bit.py).
 //
 // Per pixel, exactly app/tone.py clamp_to_8bit's float32 fast path: q = rint(clip(I) * a * 255),
 // where I is the straight intensity (= the premultiplied value for a = 1; 0 for a = 0). The
@@ -13,7 +13,7 @@
 // The groups are laid out in rows of at most MAX_GROUPS_X (a dispatch has at least 65535 a side).
 
 layout(local_size_x = 64) in;
-layout(binding = 0) uniform sampler2D u_image;                  // premultiplied RGBA, GL rows
+// u_image and resolved(p) (the MSAA resolve): resolve.glsl, premultiplied RGBA, GL rows
 layout(std430, binding = 3) writeonly buffer Packed { uint u_packed[]; };
 layout(std430, binding = 4) buffer Count { uint u_unsure_count; };
 layout(std430, binding = 5) writeonly buffer UnsureValues { vec4 u_unsure_values[]; };
@@ -28,7 +28,7 @@ uvec3 quantized(uint i) {
     uint width = uint(u_size.x);
     if (i >= width * uint(u_size.y)) return uvec3(0u);
     ivec2 p = ivec2(int(i % width), u_size.y - 1 - int(i / width));
-    vec4 c = texelFetch(u_image, p, 0);
+    vec4 c = resolved(p);
     float a = clamp(c.a, 0.0, 1.0);
     vec3 x = a > 0.0 ? c.rgb : vec3(0.0);
     vec3 y = clamp(x, 0.0, 1.0) * a * 255.0;

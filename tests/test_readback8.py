@@ -51,7 +51,7 @@ def _gpu(renderer: Renderer, rgba: np.ndarray) -> tuple[np.ndarray | None, int]:
     texture = renderer.targets.float_texture(width, height)
     try:
         texture.write(np.ascontiguousarray(rgba[::-1]).tobytes())  # GL rows are bottom first
-        result = renderer._clamp8.read(texture, OUTPUT)
+        result = renderer._clamp8.read(texture, 1, OUTPUT)
     finally:
         texture.release()
     return result, renderer._clamp8.last_unsure
@@ -166,3 +166,26 @@ def test_many_sizes_keep_the_read_back_buffers_bounded(renderer: Renderer) -> No
         objects = renderer.gl_objects()
         assert objects["render_targets"] <= MAX_TARGETS
         assert 0 < objects["readback_buffers"] <= 4 * MAX_TARGETS
+
+
+def test_the_compute_resolve_is_the_mean_of_the_samples(renderer: Renderer) -> None:
+    """resolve.glsl against the driver's own MSAA resolve (a framebuffer blit) of the same samples:
+    equal up to the order of the additions."""
+    scene = Scene(output={"width": 90, "height": 70, "samples": 4}, lights=RICH_LIGHTS)
+    mesh = load_builtin("teapot")
+    frame = renderer.render(scene, mesh)
+    if renderer.ctx.max_samples < 4:
+        pytest.skip("no 4x MSAA here")
+    draw, _ = renderer.targets.get(90, 70, 4)
+    blit = renderer.ctx.framebuffer([renderer.targets.float_texture(90, 70)])
+    try:
+        renderer.ctx.copy_framebuffer(blit, draw)
+        raw = np.frombuffer(blit.read(components=4, dtype="f4"), np.float32).reshape(70, 90, 4)[::-1]
+    finally:
+        blit.color_attachments[0].release()
+        blit.release()
+    rgb, alpha = unpremultiply(raw)
+    partial = (alpha > 0) & (alpha < 1)
+    assert partial.sum() > 50  # edges: the samples differ there
+    np.testing.assert_allclose(frame.alpha, alpha, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(frame.rgb, rgb, rtol=2e-6, atol=1e-7)

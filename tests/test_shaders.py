@@ -74,3 +74,16 @@ def test_program_cache_compiles_once(renderer) -> None:
     second = renderer.programs.get(key)
     assert first is second
     assert renderer.programs.misses - before <= 1
+
+
+def test_the_two_read_backs_share_one_resolve() -> None:
+    """Both compute programs resolve MSAA with the same resolve.glsl, so their values agree bit
+    for bit; single-sample images read the texel itself."""
+    from app.shaders import assemble_clamp8, assemble_resolve
+
+    ms8, single8, resolve = assemble_clamp8(True), assemble_clamp8(False), assemble_resolve()
+    assert "#define MULTISAMPLE" in ms8 and "#define MULTISAMPLE" in resolve
+    assert "#define MULTISAMPLE" not in single8
+    chunk = ms8[: ms8.index("// Compute stage")]
+    assert resolve.startswith(chunk) and "vec4 resolved(ivec2 p)" in chunk
+    assert "resolved(p)" in ms8 and "resolved(p)" in resolve
