@@ -33,6 +33,10 @@ def worktree(repo: Path, where: Path, patches: list[Path]) -> None:
                    check=True)
     for patch in patches:
         subprocess.run(["git", "-C", str(where), "apply", str(patch.resolve())], check=True)
+    # the data packages live outside app/ (pyproject's package-dir), and the editable install maps
+    # them to the main checkout: without these links both sides would load main's shaders
+    (where / "app" / "glsl").symlink_to("../shaders")
+    (where / "app" / "mesh_data").symlink_to("../meshes")
 
 
 def once(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, dict[str, float], float]:

@@ -297,7 +297,12 @@ def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]
         elif name == "facet-patched":
             if not patched_tree:
                 continue  # only with a patched worktree (bench/patches/README.md)
-            patched_env = dict(env, PYTHONPATH=str(Path(patched_tree).resolve()))
+            tree = Path(patched_tree).resolve()
+            for package, folder in (("glsl", "shaders"), ("mesh_data", "meshes")):
+                link = tree / "app" / package  # else the editable install serves main's shaders
+                if not link.exists():
+                    link.symlink_to(f"../{folder}")
+            patched_env = dict(env, PYTHONPATH=str(tree))
             found[name] = Runner(name, sys.executable, patched_env, facet_cli=facet_cli)
         elif name == "stl-thumb":
             local = REPO / "bench" / ".tools" / "stl-thumb" / "bin" / "stl-thumb"
