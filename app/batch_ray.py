@@ -19,6 +19,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from .batch_plan import BatchError, Job
@@ -104,6 +105,17 @@ def _actor_count(ray: Any, wanted: int, gpus_per_actor: float) -> int:
     return max(1, min(wanted, fits))
 
 
+@dataclass
+class _Task:
+    """One render task in flight on an actor."""
+
+    actor: int
+    jobs: list[Job]
+    deadline: float  # time.monotonic()
+    solo: bool  # one file with nothing queued ahead on its actor: a death is its own
+    timed_out: bool = False  # its actor was killed at the deadline
+
+
 class _Driver:
     """Feeds ready actors, collects results, supervises deaths and deadlines."""
 
@@ -116,13 +128,11 @@ class _Driver:
         self.actor_error, self.task_error = RayActorError, RayTaskError
         self.pending: deque[Job] = deque(jobs)
         self.suspects: deque[Job] = deque()
-        self.inflight: dict[Any, tuple[int, list[Job], float]] = {}  # ref -> actor, jobs, deadline
-        self.solo: set[Any] = set()  # refs of one file with nothing queued ahead on their actor
+        self.inflight: dict[Any, _Task] = {}  # by the ref of its result
         self.starting: dict[Any, tuple[int, float]] = {}  # ready() ref -> actor, deadline
         self.ready = [False] * len(actors)
         self.load = [0] * len(actors)
         self.isolated = [False] * len(actors)
-        self.timed_out: set[Any] = set()
         self.startup_deaths = 0
         self.mode = file_mode()
         for actor in range(len(actors)):
@@ -175,12 +185,11 @@ class _Driver:
             except OSError as exc:
                 self.on_result(job, failed(job, f"cannot read the file: {exc.strerror or exc}"))
         if payload:
-            ahead = sum(len(c) for a, c, _ in self.inflight.values() if a == actor)  # queued before it
+            ahead = sum(len(t.jobs) for t in self.inflight.values() if t.actor == actor)  # queued before it
             ref = self.actors[actor].render.remote(payload)
             deadline = time.monotonic() + self.timeout * (len(payload) + ahead)
-            self.inflight[ref] = (actor, [job for job, _ in payload], deadline)
-            if len(payload) == 1 and ahead == 0:
-                self.solo.add(ref)
+            jobs = [job for job, _ in payload]
+            self.inflight[ref] = _Task(actor, jobs, deadline, solo=len(jobs) == 1 and ahead == 0)
             self.load[actor] += 1
             self.isolated[actor] = alone
 
@@ -200,10 +209,8 @@ class _Driver:
         self.startup_deaths = 0
 
     def finished(self, ref: Any) -> None:
-        actor, chunk, _ = self.inflight.pop(ref)
-        solo, timed_out = ref in self.solo, ref in self.timed_out
-        self.solo.discard(ref)
-        self.timed_out.discard(ref)
+        task = self.inflight.pop(ref)
+        actor, chunk = task.actor, task.jobs
         self.load[actor] -= 1
         self.isolated[actor] = False
         try:
@@ -214,8 +221,8 @@ class _Driver:
             raise GLUnavailable(_last_line(exc)) from None
         except self.actor_error:
             self.start(actor)  # Ray restarts it; no work until it answers again
-            if solo:  # it ran alone: the death or the deadline is its own
-                if timed_out:
+            if task.solo:  # it ran alone: the death or the deadline is its own
+                if task.timed_out:
                     reason = f"timed out: no result within {self.timeout:g} s"
                 else:
                     reason = "the render actor died"
@@ -239,10 +246,10 @@ class _Driver:
 
     def check_deadlines(self) -> None:
         now = time.monotonic()
-        for ref, (actor, _chunk, deadline) in self.inflight.items():
-            if now > deadline and ref not in self.timed_out:
-                self.timed_out.add(ref)
-                self.ray.kill(self.actors[actor], no_restart=False)
+        for task in self.inflight.values():
+            if now > task.deadline and not task.timed_out:
+                task.timed_out = True
+                self.ray.kill(self.actors[task.actor], no_restart=False)
         for _actor, deadline in self.starting.values():
             if now > deadline:
                 raise GLUnavailable(f"a render actor did not start within {STARTUP_TIMEOUT:g} s")

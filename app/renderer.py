@@ -37,12 +37,16 @@ class _Drawn:
     """A drawn image still on the GPU, not yet resolved."""
 
     draw: Any  # the framebuffer drawn into: float RGBA premultiplied by coverage
-    texture: Any  # its colour attachment (a multisample texture when samples > 1)
     resolve: Any  # the single-sample framebuffer the float read back resolves into, or None
     shading: Shading
     variant: VariantKey
     samples: int
     timings: dict[str, float]
+
+    @property
+    def texture(self) -> Any:
+        """The drawn colour (a multisample texture when samples > 1)."""
+        return self.draw.color_attachments[0]
 
 
 @dataclass
@@ -207,7 +211,7 @@ class Renderer:
         draw.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         vao.render(moderngl.TRIANGLES, vertices=gpu.vertex_count)
         timings.update(setup=t1 - t0, upload=t2 - t1, draw=time.perf_counter() - t2)
-        return _Drawn(draw, draw.color_attachments[0], resolve, mode, key, samples, timings)
+        return _Drawn(draw, resolve, mode, key, samples, timings)
 
     def _read_float(self, drawn: _Drawn) -> tuple[np.ndarray, np.ndarray]:
         """The resolved image as straight RGB and alpha, top row first."""

@@ -66,13 +66,13 @@ class Clamp8Readback:
         program = self.programs.clamp8(samples > 1)
         if samples > 1:
             program["u_samples"].value = samples
-        count.write(np.zeros(1, np.uint32).tobytes())
+        count.write(bytes(4))
         texture.use(0)
         packed.bind_to_storage_buffer(3)
         count.bind_to_storage_buffer(4)
         values.bind_to_storage_buffer(5)
         index.bind_to_storage_buffer(6)
-        capacity = unsure_capacity(width, height)
+        capacity = values.size // 16  # as allocated by _buffers_for
         program["u_size"].value = (width, height)
         program["u_capacity"].value = capacity
         groups = (width * height + 4 * GROUP - 1) // (4 * GROUP)
@@ -82,7 +82,7 @@ class Clamp8Readback:
         if unsure > capacity:
             self.fallbacks += 1
             return None
-        data = bytearray(_packed_bytes(width, height))  # the frame's own
+        data = bytearray(packed.size)  # the frame's own
         packed.read_into(data)
         rgb8 = np.frombuffer(data, np.uint8, 3 * width * height).reshape(height, width, 3)
         if unsure:
