@@ -36,13 +36,13 @@ serve: setup
 	$(BIN)/facet serve --host 127.0.0.1 --port $${PORT:-8000}
 
 # The GL suites run twice: on EGL (the whole suite), then on OSMesa.
-GL_SUITES := tests/test_render.py tests/test_model.py tests/test_golden.py tests/test_extremes.py tests/test_glsl.py tests/test_readback8.py
+GL_SUITES := tests/gpu tests/test_golden.py
 
 test: setup-dev
 	$(BIN)/ruff check app tests scripts
 	$(BIN)/mypy app
 	FACET_GL_BACKEND=egl $(BIN)/python -m pytest -q
-	FACET_GL_BACKEND=osmesa $(BIN)/python -m pytest -q $(wildcard $(GL_SUITES))
+	FACET_GL_BACKEND=osmesa $(BIN)/python -m pytest -q $(GL_SUITES)
 
 lint: setup-dev
 	$(BIN)/ruff check app tests scripts

@@ -9,13 +9,13 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-from .auto import choose_shading
-from .meshes import Mesh
-from .png import DEFAULT_COMPRESS_LEVEL, encode_png
-from .renderer import Frame, Frame8, Renderer
-from .scene import Scene
-from .shaders import Shading
-from .tone import clamp_to_8bit, plain_8bit, quantize, tone_map
+from app.gpu.renderer import Frame, Frame8, Renderer
+from app.image.png import DEFAULT_COMPRESS_LEVEL, encode_png
+from app.image.tone import clamp_to_8bit, plain_8bit, quantize, tone_map
+from app.mesh.load import Mesh
+from app.plan.auto import choose_shading
+from app.plan.variants import Shading
+from app.scene.contract import Scene
 
 
 @dataclass

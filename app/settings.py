@@ -9,8 +9,8 @@ from typing import Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from .png import DEFAULT_COMPRESS_LEVEL
-from .scene import MAX_LIGHTS, MAX_SAMPLES
+from app.image.png import DEFAULT_COMPRESS_LEVEL
+from app.scene.contract import MAX_LIGHTS, MAX_SAMPLES
 
 MiB = 1024 * 1024
 

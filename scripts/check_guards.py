@@ -77,7 +77,7 @@ TERMS = [
     ),
     (
         "specular colour Os (not Od)",
-        "app/renderer.py",
+        "app/gpu/renderer.py",
         '"u_specular_color": tuple(lighting.specular_color),',
         '"u_specular_color": tuple(lighting.diffuse_color),',
     ),

@@ -29,7 +29,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.auto import (  # noqa: E402
+from app.bench._common import interior_mask, machine_info, shading_errors  # noqa: E402
+from app.gpu.renderer import Renderer  # noqa: E402
+from app.mesh.load import Mesh, face_normals, load_builtin, mesh_from_arrays, vertex_normals  # noqa: E402
+from app.oracle.reference import analytic_sphere, render_reference  # noqa: E402
+from app.plan.auto import (  # noqa: E402
     DEFAULT_SAFETY,
     FEATURE_ANGLE,
     MODES,
@@ -38,12 +42,8 @@ from app.auto import (  # noqa: E402
     predict,
     use_table,
 )
-from app.bench._common import interior_mask, machine_info, shading_errors  # noqa: E402
-from app.camera import orbit_direction  # noqa: E402
-from app.meshes import Mesh, face_normals, load_builtin, mesh_from_arrays, vertex_normals  # noqa: E402
-from app.reference import analytic_sphere, render_reference  # noqa: E402
-from app.renderer import Renderer  # noqa: E402
-from app.scene import Camera, DirectionalLight, Material, Normals, Output, Scene  # noqa: E402
+from app.plan.view import orbit_direction  # noqa: E402
+from app.scene.contract import Camera, DirectionalLight, Material, Normals, Output, Scene  # noqa: E402
 
 LEVELS = range(7)
 EXPONENTS = [0.0, 1.0, 3.0, 11.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0]

@@ -23,8 +23,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.files import write_atomic  # noqa: E402
-from app.scene import Scene  # noqa: E402
+from app.common.files import write_atomic  # noqa: E402
+from app.scene.contract import Scene  # noqa: E402
 
 OUT = ROOT / "docs" / "gallery"
 MD = ROOT / "docs" / "gallery.md"
@@ -355,9 +355,9 @@ def markdown() -> str:
 
 
 def render_all() -> None:
-    from app.meshes import load_builtin
+    from app.gpu.renderer import Renderer
+    from app.mesh.load import load_builtin
     from app.pipeline import render_png
-    from app.renderer import Renderer
 
     renderer = Renderer()
     print(f"renderer: {renderer.info()['renderer']}")

@@ -9,10 +9,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.files import write_atomic  # noqa: E402
-from app.meshes import load_builtin  # noqa: E402
+from app.common.files import write_atomic  # noqa: E402
+from app.gpu.renderer import Renderer  # noqa: E402
+from app.mesh.load import load_builtin  # noqa: E402
 from app.pipeline import render_png  # noqa: E402
-from app.renderer import Renderer  # noqa: E402
 from tests.golden_cases import CASES  # noqa: E402
 
 GOLDEN = ROOT / "tests" / "golden"

@@ -14,13 +14,13 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from app.files import write_atomic  # noqa: E402
-from app.meshes import load_builtin  # noqa: E402
-from app.png import encode_png  # noqa: E402
-from app.reference import render_reference  # noqa: E402
-from app.renderer import Renderer  # noqa: E402
-from app.tone import quantize  # noqa: E402
-from tests.test_extremes import zoomed_on_highlight  # noqa: E402
+from app.common.files import write_atomic  # noqa: E402
+from app.gpu.renderer import Renderer  # noqa: E402
+from app.image.png import encode_png  # noqa: E402
+from app.image.tone import quantize  # noqa: E402
+from app.mesh.load import load_builtin  # noqa: E402
+from app.oracle.reference import render_reference  # noqa: E402
+from tests.gpu.test_extremes import zoomed_on_highlight  # noqa: E402
 
 M, HALF_WIDTH, SCALE = 1e6, 3e-3, 4
 

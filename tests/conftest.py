@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from app.renderer import Renderer
+from app.gpu.renderer import Renderer
 
 
 def pytest_sessionfinish(session, exitstatus) -> None:

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.meshes import load_builtin
+from app.image.png import decode_png
+from app.mesh.load import load_builtin
 from app.pipeline import render_png
-from app.png import decode_png
 from tests.golden_cases import CASES
 from tests.imagecheck import compare_float
 

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..files import write_atomic
+from app.common.files import write_atomic
 
 DEFAULT_OUT = Path("bench/results")
 LEVELS = 255.0

@@ -25,13 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..camera import make_view
-from ..lighting import resolve_lighting
-from ..meshes import Mesh, load_builtin, mesh_from_arrays
-from ..reference import analytic_sphere, depth_cue, illuminate, intersect_sphere, pixel_rays, render_reference
-from ..renderer import Renderer
-from ..scene import Output, Scene
-from ._common import (
+from app.bench._common import (
     add_common_args,
     describe_machine,
     erode,
@@ -46,6 +40,19 @@ from ._common import (
     to_levels,
     write_results,
 )
+from app.gpu.renderer import Renderer
+from app.mesh.load import Mesh, load_builtin, mesh_from_arrays
+from app.oracle.reference import (
+    analytic_sphere,
+    depth_cue,
+    illuminate,
+    intersect_sphere,
+    pixel_rays,
+    render_reference,
+)
+from app.plan.lighting import resolve_lighting
+from app.plan.view import make_view
+from app.scene.contract import Output, Scene
 
 MODES = ("flat", "gouraud", "phong")
 SUPERSAMPLE = 8
@@ -124,7 +131,7 @@ def fine_teapot(n: int) -> Mesh:
     """The built-in teapot's Bezier patches at n x n quads per patch (meshes/make_builtins.py);
     without that script, the built-in teapot loop-subdivided (trimesh) to a similar count."""
     try:
-        from ..mesh_data.make_builtins import teapot  # type: ignore[import-not-found]
+        from app.mesh_data.make_builtins import teapot  # type: ignore[import-not-found]
 
         vertices, faces = teapot(n)
     except ImportError:

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._common import add_common_args, format_table, frames_for, machine_info, write_results
+from app.bench._common import add_common_args, format_table, frames_for, machine_info, write_results
 
 
 def _free_port() -> int:
@@ -40,10 +40,10 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def in_process(mesh_name: str, params: dict[str, Any], frames: int, backend: str | None) -> dict[str, Any]:
-    from ..meshes import load_builtin
-    from ..pipeline import render_png
-    from ..renderer import Renderer
-    from ..scene import Scene
+    from app.gpu.renderer import Renderer
+    from app.mesh.load import load_builtin
+    from app.pipeline import render_png
+    from app.scene.contract import Scene
 
     renderer = Renderer(backend)
     scene = Scene.model_validate({"output": params})

@@ -17,7 +17,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from ..cli import CliError
+from app.cli.main import CliError
 
 PEERS_DIR = Path(__file__).resolve().parents[2] / "bench" / "peers"
 DEFAULT_PEERS = "facet,floor,pyrender,vtk,f3d,stl-thumb"

@@ -19,10 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ..meshes import Mesh, load_builtin, mesh_from_arrays
-from ..renderer import Renderer
-from ..scene import DirectionalLight, Output, Scene
-from ._common import (
+from app.bench._common import (
     add_common_args,
     describe_machine,
     fit_power,
@@ -32,6 +29,9 @@ from ._common import (
     time_frames,
     write_results,
 )
+from app.gpu.renderer import Renderer
+from app.mesh.load import Mesh, load_builtin, mesh_from_arrays
+from app.scene.contract import DirectionalLight, Output, Scene
 
 COLUMNS = [
     ("variable", "variable", "s"),

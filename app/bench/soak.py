@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..worker_process import open_fds, rss_bytes
-from ._common import add_common_args, format_table, write_results
-from ._soak_mix import Request, build_mix, check
-from .http import _Server  # the bench package's server starter
+from app.bench._common import add_common_args, format_table, write_results
+from app.bench._soak_mix import Request, build_mix, check
+from app.bench.http import _Server  # the bench package's server starter
+from app.pool.process import open_fds, rss_bytes
 
 GOLDEN = ("/v1/render/teapot", {"width": 96, "height": 96, "samples": 2, "ks": 0.6, "m": 30})
 SAMPLE = re.compile(r"^(facet_worker_\w+|facet_worker_restarts_total)\{([^}]*)\} ([0-9.e+-]+)$", re.M)

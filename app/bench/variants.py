@@ -19,10 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..meshes import load_builtin
-from ..renderer import Renderer
-from ..scene import DepthCue, DirectionalLight, Material, Output, PointLight, Scene
-from ._common import (
+from app.bench._common import (
     add_common_args,
     describe_machine,
     format_table,
@@ -31,6 +28,9 @@ from ._common import (
     time_interleaved,
     write_results,
 )
+from app.gpu.renderer import Renderer
+from app.mesh.load import load_builtin
+from app.scene.contract import DepthCue, DirectionalLight, Material, Output, PointLight, Scene
 
 MODES = ("flat", "gouraud", "phong")
 

@@ -19,10 +19,10 @@ from pathlib import Path
 import _common as common
 import numpy as np
 
-from app.meshes import Mesh, load_mesh, mesh_from_arrays
+from app.gpu.renderer import Frame8, Renderer
+from app.mesh.load import Mesh, load_mesh, mesh_from_arrays
 from app.pipeline import encode_frame, render_frame
-from app.renderer import Frame8, Renderer
-from app.scene import Camera, Output, Scene
+from app.scene.contract import Camera, Output, Scene
 
 
 def scene_for(size: int) -> Scene:

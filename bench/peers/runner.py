@@ -70,7 +70,7 @@ MESHES: dict[str, tuple[str, int]] = {  # name -> (base, subdivisions)
 
 
 def _teapot() -> tuple[np.ndarray, np.ndarray]:
-    from app.meshes import load_builtin  # the runner runs in Facet's venv
+    from app.mesh.load import load_builtin  # the runner runs in Facet's venv
 
     mesh = load_builtin("teapot")
     return np.array(mesh.vertices), np.array(mesh.faces)

@@ -22,8 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from app import sandbox  # noqa: E402
-from app.meshes import MeshError, load_mesh  # noqa: E402
+from app.mesh import sandbox  # noqa: E402
+from app.mesh.load import MeshError, load_mesh  # noqa: E402
 
 
 def _status_kib(field: str) -> int:

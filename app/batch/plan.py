@@ -1,0 +1,209 @@
+"""What a batch has to do: find the mesh files, name their thumbnails, and leave out what the
+manifest says is already done.
+
+Output naming: a thumbnail mirrors its source's path relative to the folder given on the command
+line (a file given directly sits at the top of the output folder). With one view it is
+``<stem>.png``; with several, ``<stem>.<view>.png`` (``iso``, ``front``, ``top``, ``side``,
+``scene``, ``turn000``...). When two sources in one folder share a stem (``a.stl`` and ``a.obj``)
+both keep their extension in the name (``a.stl.png``, ``a.obj.png``); any collision left after
+that is an error, reported before anything is rendered.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+import os
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+
+from app.batch.manifest import Record, png_complete, sha256_file
+from app.scene.contract import Scene
+
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
+ISO_ELEVATION = math.degrees(math.atan(1.0 / math.sqrt(2.0)))  # 35.26 degrees: the true isometric view
+VIEW_ANGLES: dict[str, tuple[float, float]] = {  # (azimuth, elevation) in degrees
+    "iso": (45.0, ISO_ELEVATION),
+    "front": (0.0, 0.0),
+    "side": (90.0, 0.0),
+    "top": (0.0, 90.0),
+}
+MAX_TURNTABLE = 360
+
+
+class BatchError(ValueError):
+    """A user error in a batch request (bad view, missing source, colliding outputs)."""
+
+
+@dataclass(frozen=True)
+class Output:
+    """One thumbnail to make."""
+
+    view: str
+    rel: str  # path relative to the output folder, POSIX separators: the manifest key
+    path: str  # absolute target path
+    scene: str  # digest of the scene with this view applied
+
+
+@dataclass(frozen=True)
+class Job:
+    """One source file and the thumbnails still to make from it (it is parsed once)."""
+
+    index: int
+    source: str
+    outputs: tuple[Output, ...]
+
+
+@dataclass(frozen=True)
+class Source:
+    path: Path
+    rel: PurePosixPath  # relative to the folder it was found in
+
+
+def parse_views(spec: str | Sequence[str]) -> list[str]:
+    """``"iso,front"``, ``["top", "turntable:8"]`` -> view ids in order, without duplicates
+    (turntable views are ``turn000:8`` ... ``turn007:8``; ``view_label`` drops the ``:8``)."""
+    items = [spec] if isinstance(spec, str) else list(spec)
+    labels: list[str] = []
+    for item in items:
+        for word in (w.strip().lower() for w in item.split(",")):
+            if not word:
+                continue
+            if word in VIEW_ANGLES or word == "scene":
+                new = [word]
+            elif word.startswith("turntable:"):
+                count = word.partition(":")[2]
+                if not count.isdigit() or not 1 <= int(count) <= MAX_TURNTABLE:
+                    raise BatchError(f"view {word!r}: turntable:N needs 1 <= N <= {MAX_TURNTABLE}")
+                if any(label.startswith("turn") for label in labels):
+                    raise BatchError("give at most one turntable:N view")
+                new = [f"turn{i:03d}:{count}" for i in range(int(count))]
+            else:
+                raise BatchError(f"unknown view {word!r}: use iso, front, top, side, scene or turntable:N")
+            labels.extend(label for label in new if label not in labels)
+    if not labels:
+        raise BatchError("no views given")
+    return labels
+
+
+def view_label(view: str) -> str:
+    """The name used in file names and the manifest: turntable views drop their ``:N``."""
+    return view.partition(":")[0]
+
+
+def view_scene(scene: Scene, view: str) -> Scene:
+    """The scene seen from ``view``: the camera orbits to the view's angles (eye cleared); the
+    rest of the camera (fov, zoom, projection, target) is the scene's. ``scene`` keeps it all."""
+    if view == "scene":
+        return scene
+    if view.startswith("turn"):
+        index, _, count = view[4:].partition(":")
+        azimuth, elevation = 360.0 * int(index) / int(count), scene.camera.elevation
+    else:
+        azimuth, elevation = VIEW_ANGLES[view]
+    camera = scene.camera.model_copy(update={"azimuth": azimuth, "elevation": elevation, "eye": None})
+    return scene.model_copy(update={"camera": type(scene.camera).model_validate(camera.model_dump())})
+
+
+def _matches(rel: PurePosixPath, patterns: Iterable[str]) -> bool:
+    """A pattern with a '/' is matched against the relative path, one without against the name."""
+    return any(fnmatch.fnmatch(str(rel) if "/" in p else rel.name, p) for p in patterns)
+
+
+def discover(
+    paths: Iterable[str | os.PathLike[str]],
+    include: Sequence[str] = (),
+    exclude: Sequence[str] = (),
+    skip: Path | None = None,
+) -> list[Source]:
+    """Mesh files under ``paths`` (folders are walked recursively, hidden entries and ``skip``
+    left out). Files named directly are taken whatever their extension; the filters apply to
+    files found by walking. Each file appears once."""
+    found: list[Source] = []
+    seen: set[Path] = set()
+
+    def add(path: Path, rel: PurePosixPath) -> None:
+        key = path.resolve()
+        if key not in seen:
+            seen.add(key)
+            found.append(Source(path.absolute(), rel))
+
+    for item in paths:
+        top = Path(item)
+        if top.is_file():
+            add(top, PurePosixPath(top.name))
+            continue
+        if not top.is_dir():
+            raise BatchError(f"{item}: no such file or folder")
+        for root, dirs, files in os.walk(top):
+            base = PurePosixPath(Path(root).relative_to(top).as_posix())
+            dirs[:] = sorted(
+                d
+                for d in dirs
+                if not d.startswith(".")
+                and not _matches(base / d, exclude)
+                and (skip is None or (Path(root) / d).resolve() != skip)
+            )
+            for name in sorted(files):
+                rel = base / name
+                if name.startswith(".") or not name.lower().endswith(MESH_SUFFIXES):
+                    continue
+                if (include and not _matches(rel, include)) or _matches(rel, exclude):
+                    continue
+                add(Path(root) / name, rel)
+    return found
+
+
+def name_outputs(sources: Sequence[Source], views: Sequence[str]) -> list[dict[str, str]]:
+    """For each source, view -> output path relative to the output folder."""
+    stems = [str(s.rel.with_suffix("")) if s.rel.suffix else str(s.rel) for s in sources]
+    count: defaultdict[str, int] = defaultdict(int)
+    for stem in stems:
+        count[stem] += 1
+    names: list[dict[str, str]] = []
+    owner: dict[str, Path] = {}
+    for source, stem in zip(sources, stems, strict=True):
+        base = str(source.rel) if count[stem] > 1 else stem
+        outs = {v: f"{base}.png" if len(views) == 1 else f"{base}.{view_label(v)}.png" for v in views}
+        for rel in outs.values():
+            if rel in owner:
+                raise BatchError(f"{owner[rel]} and {source.path} would both be written to {rel}; "
+                                 "render them into separate output folders")
+            owner[rel] = source.path
+        names.append(outs)
+    return names
+
+
+def plan(
+    sources: Sequence[Source],
+    scenes: dict[str, Scene],
+    outdir: Path,
+    records: dict[str, Record],
+) -> tuple[list[Job], list[Record]]:
+    """The jobs still to do and the records of outputs that are up to date (skipped): same
+    source content, same scene and view, PNG complete on disk."""
+    digests = {view: s.digest() for view, s in scenes.items()}
+    jobs: list[Job] = []
+    current: list[Record] = []
+    for source, outs in zip(sources, name_outputs(sources, list(scenes)), strict=True):
+        needed: list[Output] = []
+        source_hash: str | None = None
+        for view, rel in outs.items():
+            label = view_label(view)
+            record = records.get(rel)
+            if record is not None and record.status == "ok" and record.view == label:
+                if record.scene == digests[view]:
+                    if source_hash is None:
+                        try:
+                            source_hash = sha256_file(source.path)
+                        except OSError:
+                            source_hash = ""
+                    if record.source_sha256 == source_hash and png_complete(outdir / rel, record):
+                        current.append(record)
+                        continue
+            needed.append(Output(label, rel, str(outdir / rel), digests[view]))
+        if needed:
+            jobs.append(Job(len(jobs), str(source.path), tuple(needed)))
+    return jobs, current

@@ -1,0 +1,14 @@
+"""``facet bench KIND``: the benchmarks of app/bench/ (they measure; tests never assert on time)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from app.bench import registrations
+
+    parser = sub.add_parser("bench", help="benchmarks (medians, machine stated)")
+    kinds = parser.add_subparsers(dest="bench_kind", required=True)
+    for register_kind in registrations():
+        register_kind(kinds)

@@ -1,0 +1,177 @@
+"""Shader variants: a frozen key -> GLSL source (pure string work) -> compiled program, cached.
+
+One source per stage (``mesh.vert``, ``mesh.frag``) plus the shared ``lighting.glsl`` chunk;
+variants differ only in their ``#define`` lines, and a variant contains only the terms a scene
+needs (no specular code when Ks = 0, no attenuation without point lights, constant V for an
+infinite viewer, no depth cue when it is off). Light counts are data (a storage buffer).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
+from typing import Any, Literal
+
+from app.scene.contract import Scene
+
+GLSL_VERSION = "#version 430 core"
+Shading = Literal["flat", "gouraud", "phong"]
+
+
+@dataclass(frozen=True)
+class VariantKey:
+    """Everything that changes the program text. Hashable; equal keys share one program."""
+
+    shading: Shading
+    specular: Literal["phong", "blinn"] | None = None
+    directional: bool = False
+    point: bool = False
+    viewer_local: bool = False
+    depth_cue: bool = False
+    two_sided: bool = True
+    naive_specular: bool = False
+    uber: bool = False
+
+    def defines(self) -> list[str]:
+        """The ``#define`` names of this variant, in a fixed order."""
+        names = [f"SHADING_{self.shading.upper()}"]
+        if self.uber:
+            return [*names, "UBER", "HAS_DIRECTIONAL", "HAS_POINT", "VIEWER_LOCAL", "DEPTH_CUE", "TWO_SIDED"]
+        if self.specular:
+            names.append(f"SPECULAR_{self.specular.upper()}")
+            if self.naive_specular:
+                names.append("NAIVE_SPECULAR")
+        names += [n for n, on in (("HAS_DIRECTIONAL", self.directional), ("HAS_POINT", self.point)) if on]
+        if self.viewer_local and self.specular:
+            names.append("VIEWER_LOCAL")
+        if self.depth_cue:
+            names.append("DEPTH_CUE")
+        if self.two_sided:
+            names.append("TWO_SIDED")
+        return names
+
+    def label(self) -> str:
+        """Short human-readable name, e.g. ``phong+blinn+dir+local``."""
+        if self.uber:
+            return f"{self.shading}+uber"
+        parts: list[str] = [self.shading]
+        parts += [self.specular] if self.specular else ["nospec"]
+        parts += ["dir"] * self.directional + ["point"] * self.point
+        parts += ["local" if self.viewer_local else "infinite"] if self.specular else []
+        parts += ["cue"] * self.depth_cue + ["2side"] * self.two_sided
+        parts += ["naive"] * (self.naive_specular and bool(self.specular))
+        return "+".join(parts)
+
+
+def variant_for(
+    scene: Scene, shading: Shading, mesh_closed: bool = False, naive_specular: bool = False
+) -> VariantKey:
+    """The smallest variant that renders ``scene`` exactly."""
+    lights = scene.lights
+    has_specular = scene.material.ks > 0.0 and max(scene.material.specular_color) > 0.0 and bool(lights)
+    return VariantKey(
+        shading=shading,
+        specular=scene.specular_model if has_specular else None,
+        directional=any(light.type == "directional" for light in lights),
+        point=any(light.type == "point" for light in lights),
+        viewer_local=scene.viewer == "local" and has_specular,
+        depth_cue=scene.depth_cue is not None,
+        two_sided=not mesh_closed and shading != "phong",  # Phong flips N per pixel anyway
+        naive_specular=naive_specular and has_specular,
+    )
+
+
+@cache
+def _source(name: str) -> str:
+    return resources.files("app.glsl").joinpath(name).read_text()
+
+
+def assemble(key: VariantKey) -> tuple[str, str]:
+    """(vertex, fragment) GLSL for ``key``: version, defines, lighting chunk, stage source."""
+    header = "\n".join([GLSL_VERSION, *(f"#define {d}" for d in key.defines()), ""])
+    lighting = _source("lighting.glsl")
+    return (
+        header + lighting + "\n" + _source("mesh.vert"),
+        header + lighting + "\n" + _source("mesh.frag"),
+    )
+
+
+def assemble_compute(key: VariantKey) -> str:
+    """The compute program that evaluates ``illuminate`` at given points (``evaluate.comp``)."""
+    header = "\n".join([GLSL_VERSION, *(f"#define {d}" for d in key.defines()), ""])
+    return header + _source("lighting.glsl") + "\n" + _source("evaluate.comp")
+
+
+def _resolve_header(multisample: bool) -> str:
+    defines = ["#define MULTISAMPLE"] if multisample else []
+    return "\n".join([GLSL_VERSION, *defines, _source("resolve.glsl")])
+
+
+def assemble_clamp8(multisample: bool) -> str:
+    """The compute program of the GPU 8-bit read back (``clamp8.comp``), resolving the MSAA
+    samples itself when ``multisample``."""
+    return _resolve_header(multisample) + "\n" + _source("clamp8.comp")
+
+
+def assemble_resolve() -> str:
+    """The compute program that resolves the MSAA samples of the float image (``resolve.comp``)."""
+    return _resolve_header(True) + "\n" + _source("resolve.comp")
+
+
+@dataclass
+class ProgramCache:
+    """Compiles each variant once per GL context. ``ctx`` is a moderngl.Context."""
+
+    ctx: Any
+    activate: Callable[[], None] = lambda: None  # makes the owning context current
+    programs: dict[Any, Any] = field(default_factory=dict)  # VariantKey or ("compute", key)
+    hits: int = 0
+    misses: int = 0
+    compile_seconds: float = 0.0
+
+    def get(self, key: VariantKey) -> Any:
+        program = self.programs.get(key)
+        if program is not None:
+            self.hits += 1
+            return program
+        self.misses += 1
+        self.activate()
+        start = time.perf_counter()
+        vertex, fragment = assemble(key)
+        program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
+        self.compile_seconds += time.perf_counter() - start
+        self.programs[key] = program
+        return program
+
+    def compute(self, key: VariantKey) -> Any:
+        """The compute program for ``key`` (cached like the draw programs)."""
+        return self._compute(("compute", key), lambda: assemble_compute(key))
+
+    def clamp8(self, multisample: bool) -> Any:
+        """The compute program of the GPU 8-bit read back."""
+        return self._compute(("compute", "clamp8", multisample), lambda: assemble_clamp8(multisample))
+
+    def resolve(self) -> Any:
+        """The compute program of the MSAA resolve of the float image."""
+        return self._compute(("compute", "resolve"), assemble_resolve)
+
+    def _compute(self, cache_key: tuple[Any, ...], source: Callable[[], str]) -> Any:
+        program = self.programs.get(cache_key)
+        if program is None:
+            self.activate()
+            program = self.ctx.compute_shader(source())
+            self.programs[cache_key] = program
+        return program
+
+    def stats(self) -> dict[str, float]:
+        total = self.hits + self.misses
+        return {
+            "programs": len(self.programs),
+            "hits": self.hits,
+            "misses": self.misses,
+            "hit_rate": self.hits / total if total else 0.0,
+            "compile_seconds": self.compile_seconds,
+        }

@@ -1,0 +1,161 @@
+"""The parent's handle on one render worker process: start it and wait for its hello, exchange one
+message under a deadline while watching the process sentinel (a SIGSEGV, SIGABRT or SIGKILL is seen
+the moment it happens) and its resident memory, stop it.
+
+Workers start from a fork server (``FACET_WORKER_START_METHOD=forkserver``, the default) that has
+imported the renderer's modules once, so a replacement worker is up in a few hundred milliseconds
+instead of re-importing numpy, trimesh and moderngl; the fork server itself holds no GL context
+(none is created before a worker's own Renderer). ``spawn`` starts each from a fresh interpreter."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import time
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+from app.pool.child import worker_main
+from app.settings import Settings
+
+MiB = 1024 * 1024
+PRELOAD = [
+    "app.pool.child", "app.gpu.renderer", "app.pipeline", "app.mesh.load", "app.scene.contract", "trimesh"
+]
+
+
+class WorkerDied(Exception):
+    """The worker is gone or must go: ``reason`` is the restart label (crash, deadline, rss, start)."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(detail)
+        self.reason, self.detail = reason, detail
+
+
+def rss_bytes(pid: int) -> int:
+    try:
+        with open(f"/proc/{pid}/statm") as handle:
+            return int(handle.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def open_fds(pid: int) -> int:
+    try:
+        return len(os.listdir(f"/proc/{pid}/fd"))
+    except OSError:
+        return 0
+
+
+def exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return signal.Signals(-code).name
+        except ValueError:
+            return f"signal {-code}"
+    return f"exit status {code}"
+
+
+def worker_config(settings: Settings) -> dict[str, Any]:
+    return {
+        "backend": settings.gl_backend,
+        "gpu_bytes": settings.gpu_mesh_cache_bytes,
+        "mesh_bytes": settings.worker_mesh_cache_bytes,
+        "max_triangles": settings.max_triangles,
+        "compress_level": settings.compress_level,
+    }
+
+
+class WorkerProcess:
+    """A started worker (``spawn`` raises WorkerDied when it does not come up)."""
+
+    def __init__(self, proc: Any, conn: Connection):
+        self.proc, self.conn = proc, conn
+        self.pid: int = proc.pid
+
+    @classmethod
+    def spawn(cls, index: int, settings: Settings) -> WorkerProcess:
+        ctx: Any = multiprocessing.get_context(settings.worker_start_method)
+        if settings.worker_start_method == "forkserver":
+            ctx.set_forkserver_preload(PRELOAD)  # used when the fork server starts (the first worker)
+        parent, child = ctx.Pipe(duplex=True)
+        proc = ctx.Process(
+            target=worker_main,
+            args=(child, worker_config(settings)),
+            name=f"facet-worker-{index}",
+            daemon=True,
+        )
+        try:
+            proc.start()
+        except Exception as exc:  # EAGAIN, ENOMEM, a broken interpreter: the slot lives on
+            child.close()
+            parent.close()
+            raise WorkerDied("start", f"could not start a worker process: {exc}") from exc
+        child.close()
+        worker = cls(proc, parent)
+        ready = wait([parent, proc.sentinel], timeout=settings.worker_start_timeout_s)
+        message: dict[str, Any] | None = None
+        if parent in ready:
+            try:
+                message = parent.recv()
+            except (EOFError, OSError):
+                message = None
+        if not message or not message.get("ok"):
+            detail = (message or {}).get("error") or f"worker did not start ({exit_text(proc.exitcode)})"
+            worker.kill()
+            raise WorkerDied("start", detail)
+        rss_mb = worker.rss() / MiB
+        if rss_mb > settings.worker_rss_limit_mb:
+            worker.kill()
+            raise WorkerDied("start", f"a fresh worker uses {rss_mb:.0f} MB, over the RSS ceiling")
+        return worker
+
+    def alive(self) -> bool:
+        return bool(self.proc.is_alive())
+
+    def rss(self) -> int:
+        return rss_bytes(self.pid)
+
+    def open_fds(self) -> int:
+        return open_fds(self.pid)
+
+    def exchange(self, message: dict[str, Any], deadline: float, rss_limit: float) -> dict[str, Any]:
+        """Send one job, wait for its reply; WorkerDied on a crash, a deadline or RSS over the limit."""
+        try:
+            self.conn.send(message)
+        except OSError as exc:
+            gone = f"the render worker was gone ({exit_text(self.proc.exitcode)})"
+            raise WorkerDied("crash", gone) from exc
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise WorkerDied("deadline", "the render ran past its deadline; its worker was replaced")
+            ready = wait([self.conn, self.proc.sentinel], timeout=min(remaining, 0.1))
+            if self.conn in ready:
+                try:
+                    return self.conn.recv()
+                except (EOFError, OSError):
+                    pass
+            if ready:
+                self.proc.join(1)
+                raise WorkerDied(
+                    "crash", f"the render worker died during the render ({exit_text(self.proc.exitcode)})"
+                )
+            if self.rss() > rss_limit:
+                raise WorkerDied("rss", "the render worker grew past its memory ceiling; it was replaced")
+
+    def kill(self) -> None:
+        if self.proc.is_alive():
+            self.proc.kill()
+        self.proc.join(5)
+        self.conn.close()
+
+    def stop(self) -> None:
+        """Graceful: ask the worker to exit, then make sure it has."""
+        try:
+            self.conn.send(None)
+        except OSError:
+            pass
+        self.proc.join(5)
+        self.kill()

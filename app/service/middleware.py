@@ -1,0 +1,177 @@
+"""The edge of the HTTP service, as pure ASGI middleware: the request id, bearer-token auth
+(constant-time), the body-size limit enforced on the byte stream (a chunked upload without
+Content-Length is cut off too), the body deadline (a client trickling its body is cut off), the JSON
+access-log line and the request metrics. A body refused mid-stream is answered with
+``Connection: close``, so the server stops reading the rest."""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import json
+import logging
+import re
+import sys
+import time
+import uuid
+from collections.abc import MutableMapping
+from typing import TYPE_CHECKING, Any
+
+from app.service.errors import ApiError, error_response
+
+if TYPE_CHECKING:
+    from app.service.state import Service
+
+access_log = logging.getLogger("facet.access")
+REQUEST_ID_RE = re.compile(r"[A-Za-z0-9._-]{1,64}")
+
+
+def configure_access_log() -> None:
+    """One JSON line per request on stderr (once per process)."""
+    if access_log.handlers:
+        return
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    access_log.addHandler(handler)
+    access_log.setLevel(logging.INFO)
+    access_log.propagate = False
+
+
+class BodyAborted(Exception):
+    """Raised from ``receive`` when the body is refused mid-stream; answered here."""
+
+
+class BodyTooLarge(BodyAborted):
+    """The body passed the size limit (413)."""
+
+
+class BodyTimeout(BodyAborted):
+    """The body did not arrive in time (408)."""
+
+
+class Edge:
+    """Pure ASGI middleware: request id, bearer auth, the body limit on the stream, the JSON access
+    log line and the request metrics."""
+
+    def __init__(self, app: Any, service: Service):
+        self.app, self.service = app, service
+        self.token = service.settings.token()
+
+    def _gate(self, scope: dict[str, Any], headers: dict[str, str]) -> ApiError | None:
+        path = scope.get("path", "")
+        if self.token is not None and path != "/healthz":
+            given = headers.get("authorization", "")
+            scheme, _, credential = given.partition(" ")
+            if scheme.lower() != "bearer" or not hmac.compare_digest(
+                credential.strip().encode(), self.token.encode()
+            ):
+                return ApiError(
+                    401,
+                    "a valid bearer token is required (Authorization: Bearer ...)",
+                    "authorization",
+                    {"WWW-Authenticate": "Bearer"},
+                )
+        declared = headers.get("content-length", "")
+        limit = self.service.settings.max_body_bytes
+        if declared.isdigit() and int(declared) > limit:
+            return ApiError(
+                413, f"the request body ({declared} bytes) is over the limit of {limit} bytes", "body"
+            )
+        if path.startswith("/v1/render") and self.service.pool.full():
+            # shed load before any parsing: an overloaded server spends next to nothing on refusals
+            error = self.service.pool.queue_full()
+            has_body = declared not in ("", "0") or "transfer-encoding" in headers
+            close = {"Connection": "close"} if has_body else {}  # its body is not read
+            return ApiError(error.status, error.message, None, {**error.headers, **close})
+        return None
+
+    def _aborted(self, aborted: BodyAborted, limit: int) -> ApiError:
+        close = {"Connection": "close"}  # the rest of the body is not read
+        if isinstance(aborted, BodyTooLarge):
+            return ApiError(413, f"the request body is over the limit of {limit} bytes", "body", close)
+        seconds = self.service.settings.body_timeout_s
+        return ApiError(408, f"the request body did not arrive within {seconds:g} s", "body", close)
+
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
+        request_id = headers.get("x-request-id", "")
+        if not REQUEST_ID_RE.fullmatch(request_id):
+            request_id = uuid.uuid4().hex[:16]
+        state = scope.setdefault("state", {})
+        state["request_id"] = request_id
+        sent = {"status": 500, "bytes": 0, "started": False}
+        limit, received, body_done = self.service.settings.max_body_bytes, 0, False
+        body_deadline = time.monotonic() + self.service.settings.body_timeout_s
+
+        async def send_logged(message: MutableMapping[str, Any]) -> None:
+            if message["type"] == "http.response.start":
+                sent["status"], sent["started"] = message["status"], True
+                message = {
+                    **message,
+                    "headers": [*message.get("headers", []), (b"x-request-id", request_id.encode())],
+                }
+            elif message["type"] == "http.response.body":
+                sent["bytes"] = int(sent["bytes"]) + len(message.get("body", b""))
+            await send(message)
+
+        async def receive_limited() -> dict[str, Any]:
+            nonlocal received, body_done
+            if body_done:  # later calls wait for a disconnect: no deadline
+                return dict(await receive())
+            try:
+                message = await asyncio.wait_for(receive(), max(0.0, body_deadline - time.monotonic()))
+            except asyncio.TimeoutError:
+                raise BodyTimeout from None
+            if message["type"] == "http.request":
+                chunk = len(message.get("body", b""))
+                received += chunk
+                self.service.body_bytes.inc(chunk)
+                body_done = not message.get("more_body", False)
+                if received > limit:
+                    raise BodyTooLarge
+            return dict(message)
+
+        async def answer(error: ApiError) -> None:
+            response = error_response(error, request_id)
+            await response(scope, receive, send_logged)
+
+        try:
+            error = self._gate(scope, headers)
+            if error is not None:
+                await answer(error)
+            else:
+                await self.app(scope, receive_limited, send_logged)
+        except BodyAborted as aborted:
+            if not sent["started"]:
+                await answer(self._aborted(aborted, limit))
+        finally:
+            self._record(scope, state, sent, request_id, time.perf_counter() - start)
+
+    def _record(
+        self, scope: dict[str, Any], state: dict[str, Any], sent: dict[str, Any], rid: str, elapsed: float
+    ):
+        route = scope.get("route")
+        label = getattr(route, "path", None) or "unmatched"
+        self.service.requests.labels(scope.get("method", ""), label, str(sent["status"])).inc()
+        self.service.latency.labels(label).observe(elapsed)
+        if not self.service.settings.access_log:
+            return
+        render = state.get("render_s")
+        line = {
+            "ts": time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime())
+            + f".{int(time.time() * 1000) % 1000:03d}Z",
+            "id": rid,
+            "method": scope.get("method"),
+            "path": scope.get("path"),
+            "query": scope.get("query_string", b"").decode("latin-1")[:200] or None,
+            "status": sent["status"],
+            "bytes": sent["bytes"],
+            "ms": round(elapsed * 1000, 2),
+            "render_ms": None if render is None else round(float(render) * 1000, 2),
+            "client": (scope.get("client") or ("", 0))[0],
+        }
+        access_log.info(json.dumps(line, separators=(",", ":")))

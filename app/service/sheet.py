@@ -1,0 +1,83 @@
+"""Contact sheets (``POST /v1/render/sheet``): the request, its expansion into one scene per tile
+(a base scene plus ``vary`` one field over several values, or a list of partial ``variations``),
+and the grid. The worker renders the tiles and composes the image (app/worker.py)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from app.scene.contract import Scene
+from app.service.errors import ApiError, validation_error
+from app.service.query import DOTTED_PATH, deep_merge, nested
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class SheetVary(_Strict):
+    field: str = Field(pattern=f"^{DOTTED_PATH}$", description="dotted scene path, e.g. material.m")
+    values: list[Any] = Field(min_length=1, description="one tile per value")
+
+
+class SheetRequest(_Strict):
+    """POST /v1/render/sheet: one mesh, several scenes (a base scene plus per-tile changes)."""
+
+    mesh: str | None = Field(None, description="built-in name or uploaded hash (multipart: the file part)")
+    scene: dict[str, Any] = Field(default_factory=dict, description="the base scene")
+    vary: SheetVary | None = Field(
+        None, description="one field, several values (e.g. material.m: [1, 3, 11])"
+    )
+    variations: list[dict[str, Any]] | None = Field(None, description="partial scenes merged onto the base")
+    columns: int | None = Field(None, ge=1, le=64, description="default: ceil(sqrt(tiles))")
+    gap: int = Field(4, ge=0, le=256, description="pixels between tiles (background colour)")
+
+
+def sheet_scenes(
+    sheet: SheetRequest, max_tiles: int, check_limits: Callable[[Scene, str], None]
+) -> list[Scene]:
+    """One validated scene per tile; all tiles share the output settings."""
+    if (sheet.vary is None) == (sheet.variations is None):
+        raise ApiError(422, "give exactly one of vary or variations", "vary")
+    if sheet.vary is not None:
+        changes = [nested(sheet.vary.field, v) for v in sheet.vary.values]
+        where = "vary.values"
+    else:
+        changes, where = list(sheet.variations or []), "variations"
+    if not changes or len(changes) > max_tiles:
+        raise ApiError(422, f"{where}: 1 to {max_tiles} tiles", where)
+    scenes: list[Scene] = []
+    for i, change in enumerate(changes):
+        try:
+            scene = Scene.model_validate(deep_merge(sheet.scene, change))
+        except ValidationError as exc:
+            raise validation_error(exc, f"{where}[{i}]") from None
+        check_limits(scene, f"{where}[{i}]")
+        if scenes and scene.output != scenes[0].output:
+            raise ApiError(
+                422, f"{where}[{i}]: every tile must have the same output settings", f"{where}[{i}].output"
+            )
+        scenes.append(scene)
+    return scenes
+
+
+def sheet_columns(sheet: SheetRequest, scenes: list[Scene], max_pixels: int) -> int:
+    """The grid's column count (default: about the square root); 422 if the sheet is over max_pixels."""
+    columns = sheet.columns or max(1, round(len(scenes) ** 0.5 + 0.4999))
+    columns = min(columns, len(scenes))
+    rows = -(-len(scenes) // columns)
+    out = scenes[0].output
+    width, height = (
+        columns * out.width + (columns - 1) * sheet.gap,
+        rows * out.height + (rows - 1) * sheet.gap,
+    )
+    if width * height > max_pixels:
+        raise ApiError(
+            422,
+            f"the sheet would be {width}x{height}, over the limit of {max_pixels} pixels",
+            "variations",
+        )
+    return columns

@@ -1,0 +1,108 @@
+"""``facet bench peers --quick``: the format of its output (never its timings)."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from app.bench.peers import load_runner
+from app.cli.main import main
+
+runner = load_runner()
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str, str]:
+    """A quick run as on a clean clone: no bench venv, so no Python peer can be installed."""
+    out = tmp_path_factory.mktemp("peers")
+    capture = pytest.MonkeyPatch()
+    stdout, stderr = io.StringIO(), io.StringIO()
+    capture.setattr(sys, "stdout", stdout)
+    capture.setattr(sys, "stderr", stderr)
+    try:
+        status = main(["bench", "peers", "--quick", "--out", str(out),
+                       "--peers", "facet,floor,pyrender,vtk,f3d",
+                       "--bench-python", str(out / "no-venv" / "bin" / "python")])
+    finally:
+        capture.undo()
+    assert status == 0
+    return json.loads((out / "peers.json").read_text()), stdout.getvalue(), stderr.getvalue()
+
+
+def test_only_facet_and_floor_rows_when_no_peer_is_installed(quick: tuple[dict, str, str]) -> None:
+    document, stdout, stderr = quick
+    assert document["runners"] == ["facet", "floor"]
+    assert document["skipped"] == ["pyrender", "vtk", "f3d"]
+    for name in ("pyrender", "vtk", "f3d"):
+        assert f"skipped {name}: no bench venv" in stderr
+        assert f"skipped: {name}" in stdout
+    assert {r["runner"] for r in document["rows"]} == {"facet", "floor"}
+
+
+def test_every_metric_for_both_runners(quick: tuple[dict, str, str]) -> None:
+    document, _, _ = quick
+    plan = runner.Plan.quick()
+    metrics = {"warm_ms", "cold_ms", "cold_cpu_ms", "cold_rss_mb",
+               *[f"batch_j{j}_per_s" for j in plan.batch_jobs]}
+    for name in ("facet", "floor"):
+        got = {r["metric"] for r in document["rows"] if r["runner"] == name}
+        assert got == metrics, name
+    for row in document["rows"]:
+        assert row["size"] in plan.sizes
+        assert isinstance(row["value"], float) and math.isfinite(row["value"]) and row["value"] > 0
+    assert document["notes"] == []
+    assert document["meshes"] == {"ico300": 320}
+    assert document["batch_files"] == plan.batch_files
+
+
+def test_table_has_a_ratio_column_per_peer(quick: tuple[dict, str, str]) -> None:
+    document, stdout, _ = quick
+    lines = document["table"].splitlines()
+    assert lines[0].split() == ["metric", "mesh", "size", "facet", "floor", "facet/floor"]
+    assert len(lines) == 2 + 5 + 1  # header, rule, 5 rows, the legend
+    assert document["table"] in stdout
+    by_key = {(r["metric"], r["runner"]): r["value"] for r in document["rows"]}
+    cold = next(line for line in lines if line.startswith("cold thumb ms"))
+    ratio = float(cold.split()[-1])
+    assert ratio == pytest.approx(by_key[("cold_ms", "facet")] / by_key[("cold_ms", "floor")], abs=0.006)
+    assert Path(document["plan"]["meshes"][0]).name == "ico300"
+
+
+def test_stages_compare_the_floor_with_facet(quick: tuple[dict, str, str]) -> None:
+    stages = quick[0]["stages"]
+    assert list(stages) == ["facet"]
+    floor, facet = stages["facet"]["floor"]["stages"], stages["facet"]["facet"]["stages"]
+    assert [(r["mesh"], r["size"]) for r in floor] == [("ico300", 64)]
+    assert [(r["mesh"], r["size"]) for r in facet] == [("ico300", 64)]
+    for name in ("parse", "prepare", "upload", "draw", "readback", "encode"):
+        assert floor[0][f"{name}_ms"] >= 0.0
+    for name in ("parse", "upload", "draw", "readback", "encode", "total"):
+        assert facet[0][f"{name}_ms"] >= 0.0
+
+
+def test_table_with_peers_and_gaps() -> None:
+    rows = [
+        {"metric": "warm_ms", "runner": "facet", "mesh": "m", "size": 256, "value": 2.0},
+        {"metric": "warm_ms", "runner": "vtk", "mesh": "m", "size": 256, "value": 4.0},
+        {"metric": "batch_j1_per_s", "runner": "facet", "mesh": "mixed", "size": 256, "value": 60.0},
+        {"metric": "batch_j1_per_s", "runner": "stl-thumb", "mesh": "mixed", "size": 256, "value": 20.0},
+    ]
+    lines = runner.table({"rows": rows}).splitlines()
+    assert lines[0].split() == ["metric", "mesh", "size", "facet", "vtk", "stl-thumb", "facet/vtk",
+                                "facet/stl-thumb"]
+    assert lines[2].split()[-5:] == ["2.00", "4.00", "-", "0.50", "-"]
+    assert lines[3].split()[-5:] == ["60.0", "-", "20.0", "-", "3.00"]
+
+
+def test_a_missing_stl_thumb_is_skipped(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setattr(runner, "REPO", tmp_path)
+    said: list[str] = []
+    assert runner.find_runners(["stl-thumb", "nope"], str(tmp_path / "python"), said.append) == {}
+    assert said[0].startswith("skipped stl-thumb: not installed (cargo install stl-thumb")
+    assert said[1].startswith("skipped nope: unknown peer")

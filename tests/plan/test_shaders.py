@@ -1,0 +1,89 @@
+"""Variant assembly is pure string work: tested without GL, plus one check that the compiled
+program really lacks the terms a scene does not need."""
+
+from __future__ import annotations
+
+import re
+
+from app.plan.variants import GLSL_VERSION, VariantKey, assemble, variant_for
+from app.scene.contract import DepthCue, DirectionalLight, Material, PointLight, Scene
+
+
+def _defines(source: str) -> set[str]:
+    return set(re.findall(r"^#define (\w+)", source, flags=re.M))
+
+
+def test_ks_zero_has_no_specular_variant() -> None:
+    key = variant_for(Scene(material=Material(ks=0.0)), "phong")
+    assert key.specular is None
+    vertex, fragment = assemble(key)
+    assert not {d for d in _defines(fragment) if d.startswith("SPECULAR")}
+    assert "VIEWER_LOCAL" not in _defines(fragment)  # V is only needed by the specular term
+
+
+def test_directional_only_has_no_attenuation() -> None:
+    key = variant_for(Scene(lights=[DirectionalLight()]), "gouraud")
+    assert key.directional and not key.point
+    assert "HAS_POINT" not in _defines(assemble(key)[0])
+
+
+def test_point_light_and_depth_cue_and_viewer() -> None:
+    scene = Scene(lights=[PointLight()], depth_cue=DepthCue(), viewer="infinite", specular_model="blinn")
+    key = variant_for(scene, "phong")
+    defines = _defines(assemble(key)[1])
+    assert {"HAS_POINT", "DEPTH_CUE", "SPECULAR_BLINN", "SHADING_PHONG"} <= defines
+    assert "VIEWER_LOCAL" not in defines and "HAS_DIRECTIONAL" not in defines
+
+
+def test_zero_lights_is_ambient_only() -> None:
+    key = variant_for(Scene(lights=[]), "flat")
+    assert key == VariantKey(shading="flat", two_sided=True)
+    assert key.label() == "flat+nospec+2side"
+
+
+def test_light_count_is_data_not_a_recompile() -> None:
+    one = variant_for(Scene(lights=[DirectionalLight()]), "phong")
+    many = variant_for(Scene(lights=[DirectionalLight()] * 64), "phong")
+    assert one == many and hash(one) == hash(many)
+
+
+def test_closed_mesh_needs_no_back_faces() -> None:
+    assert not variant_for(Scene(), "gouraud", mesh_closed=True).two_sided
+    assert variant_for(Scene(), "gouraud", mesh_closed=False).two_sided
+    assert not variant_for(Scene(), "phong", mesh_closed=False).two_sided  # Phong flips N per pixel
+
+
+def test_sources_start_with_version_and_share_one_lighting_chunk() -> None:
+    vertex, fragment = assemble(VariantKey(shading="phong", specular="phong", directional=True))
+    assert vertex.startswith(GLSL_VERSION + "\n") and fragment.startswith(GLSL_VERSION + "\n")
+    assert vertex.count("vec3 illuminate(") == 1 and fragment.count("vec3 illuminate(") == 1
+
+
+def test_compiled_program_has_no_specular_uniforms(renderer) -> None:
+    """GL check: the Ks = 0 program exposes no specular inputs; the Ks > 0 one does."""
+    dull = renderer.programs.get(variant_for(Scene(material=Material(ks=0.0)), "phong"))
+    shiny = renderer.programs.get(variant_for(Scene(material=Material(ks=0.5)), "phong"))
+    assert "u_specular_color" not in dull and "u_m" not in dull
+    assert "u_specular_color" in shiny and "u_m" in shiny
+
+
+def test_program_cache_compiles_once(renderer) -> None:
+    key = VariantKey(shading="gouraud", specular="blinn", point=True, depth_cue=True)
+    before = renderer.programs.misses
+    first = renderer.programs.get(key)
+    second = renderer.programs.get(key)
+    assert first is second
+    assert renderer.programs.misses - before <= 1
+
+
+def test_the_two_read_backs_share_one_resolve() -> None:
+    """Both compute programs resolve MSAA with the same resolve.glsl, so their values agree bit
+    for bit; single-sample images read the texel itself."""
+    from app.plan.variants import assemble_clamp8, assemble_resolve
+
+    ms8, single8, resolve = assemble_clamp8(True), assemble_clamp8(False), assemble_resolve()
+    assert "#define MULTISAMPLE" in ms8 and "#define MULTISAMPLE" in resolve
+    assert "#define MULTISAMPLE" not in single8
+    chunk = ms8[: ms8.index("// Compute stage")]
+    assert resolve.startswith(chunk) and "vec4 resolved(ivec2 p)" in chunk
+    assert "resolved(p)" in ms8 and "resolved(p)" in resolve
