@@ -1,68 +1,151 @@
-"""One render, end to end: validated scene + mesh -> shading choice -> frame -> tone -> PNG.
+"""The one place a render is assembled: scene + mesh -> ``FramePlan`` -> GPU frame -> tone map and
+quantisation -> PNG. The CLI, the HTTP workers (single images and contact sheets), the batch
+workers and the Python API all call it.
 
-The CLI, the HTTP workers and the batch tool all call ``render_png``; it is pure apart from the
-Renderer (which owns the GL context).
+The stages are separate so that the batch can run them on different threads: ``draw`` (plan and
+GPU, on the renderer's thread), then ``finish`` (pixels and PNG, on any thread).
 """
 
 from __future__ import annotations
 
+import io
+import os
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
-from app.gpu.renderer import Frame, Frame8, Renderer
-from app.image.png import DEFAULT_COMPRESS_LEVEL, encode_png
-from app.image.tone import clamp_to_8bit, plain_8bit, quantize, tone_map
-from app.mesh.load import Mesh
-from app.plan.auto import choose_shading
-from app.plan.variants import Shading
-from app.scene.contract import Scene
+import numpy as np
+
+from app.common.files import write_atomic
+from app.gpu import Frame, Frame8, GLRenderer
+from app.image.png import encode_png
+from app.image.sheet import compose_sheet
+from app.image.tone import clamp_to_8bit, quantize, tone_map
+from app.mesh import Mesh
+from app.plan import FramePlan, build_plan
+from app.scene import Scene
+from app.settings import DEFAULT_COMPRESS_LEVEL
 
 
 @dataclass
 class RenderResult:
+    """A finished image: the PNG bytes, its pixels and how it was made."""
+
     png: bytes
-    width: int
-    height: int
-    shading: str
-    variant: str
-    samples: int
-    reason: str  # why this shading mode (auto explains its choice)
-    timings: dict[str, float] = field(default_factory=dict)
+    pixels: np.ndarray  # (H, W, 3|4) uint8 or uint16, top row first (what the PNG holds)
+    shading: str  # the mode drawn (auto's choice)
+    reason: str  # why this mode ("requested", or auto's explanation)
+    variant: str  # the shader variant's label
+    precision: str  # the framebuffer's precision
+    samples: int  # MSAA samples used
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+
+    @property
+    def width(self) -> int:
+        return int(self.pixels.shape[1])
+
+    @property
+    def height(self) -> int:
+        return int(self.pixels.shape[0])
+
+    def to_numpy(self) -> np.ndarray:
+        """A copy of the pixels: (H, W, 3) or (H, W, 4) with alpha; uint8, or uint16 for 16-bit."""
+        return self.pixels.copy()
+
+    def to_pil(self) -> Any:
+        """The image as a PIL.Image (16-bit images are decoded from the PNG by Pillow)."""
+        from PIL import Image  # Pillow only for this conversion
+
+        return Image.open(io.BytesIO(self.png))
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the PNG atomically (never a partial file); returns the path."""
+        return write_atomic(path, self.png)
+
+    def _repr_png_(self) -> bytes:
+        """Jupyter and IPython show the image."""
+        return self.png
 
 
-def render_frame(renderer: Renderer, scene: Scene, mesh: Mesh, shading: Shading) -> Frame | Frame8:
-    """The frame ``encode_frame`` needs: tone mapped on the GPU for the default output."""
-    if plain_8bit(scene.output):
-        return renderer.render_8bit(scene, mesh, shading=shading)
-    return renderer.render(scene, mesh, shading=shading)
+@dataclass
+class Drawn:
+    """A frame drawn for a plan, not yet turned into pixels."""
+
+    plan: FramePlan
+    frame: Frame | Frame8
+    seconds: float  # planning and drawing
 
 
-def encode_frame(frame: Frame | Frame8, scene: Scene, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> bytes:
-    out = scene.output
+def draw(renderer: GLRenderer, scene: Scene, mesh: Mesh) -> Drawn:
+    """Plan and draw (on the renderer's thread)."""
+    start = time.perf_counter()
+    plan = build_plan(scene, mesh)
+    frame = renderer.frame(plan, mesh)
+    return Drawn(plan, frame, time.perf_counter() - start)
+
+
+def pixels_of(drawn: Drawn) -> np.ndarray:
+    """The output pixels of a drawn frame: tone mapped and quantised as the scene's output says."""
+    frame, out = drawn.frame, drawn.plan.output
     if isinstance(frame, Frame8):
-        return encode_png(frame.rgb8, compress_level)
-    if plain_8bit(out):
-        return encode_png(clamp_to_8bit(frame.rgb, frame.alpha, out), compress_level)  # the default
-    return encode_png(quantize(tone_map(frame.rgb, frame.alpha, out), out.bits), compress_level)
+        return frame.rgb8
+    if drawn.plan.readback == "clamp8":  # the plain 8-bit output, read back as floats
+        return clamp_to_8bit(frame.rgb, frame.alpha, out)
+    return quantize(tone_map(frame.rgb, frame.alpha, out), out.bits)
+
+
+def finish(drawn: Drawn, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> RenderResult:
+    """Pixels and PNG of a drawn frame (any thread)."""
+    start = time.perf_counter()
+    pixels = pixels_of(drawn)
+    encode_start = time.perf_counter()
+    png = encode_png(pixels, compress_level)
+    end = time.perf_counter()
+    frame = drawn.frame
+    timings = {
+        **frame.timings,
+        "plan": drawn.seconds - sum(frame.timings.values()),
+        "tone": encode_start - start,
+        "encode": end - encode_start,
+        "total": drawn.seconds + (end - start),
+    }
+    plan = drawn.plan
+    return RenderResult(
+        png, pixels, plan.shading, plan.reason, plan.label, plan.precision, frame.samples, timings
+    )
 
 
 def render_png(
-    renderer: Renderer, scene: Scene, mesh: Mesh, compress_level: int = DEFAULT_COMPRESS_LEVEL
+    renderer: GLRenderer, scene: Scene, mesh: Mesh, compress_level: int = DEFAULT_COMPRESS_LEVEL
 ) -> RenderResult:
+    """One image of ``mesh`` under ``scene``."""
+    return finish(draw(renderer, scene, mesh), compress_level)
+
+
+def render_sheet(
+    renderer: GLRenderer,
+    scenes: list[Scene],
+    mesh: Mesh,
+    columns: int,
+    gap: int,
+    compress_level: int = DEFAULT_COMPRESS_LEVEL,
+) -> RenderResult:
+    """A contact sheet: one tile per scene (all with the same output settings), ``columns`` wide,
+    ``gap`` pixels of background between tiles. Each tile takes the same path as a single image."""
     start = time.perf_counter()
-    shading, reason = choose_shading(scene, mesh)
-    frame = render_frame(renderer, scene, mesh, shading)
+    tiles, shadings, precisions = [], [], []
+    for scene in scenes:
+        drawn = draw(renderer, scene, mesh)
+        tiles.append(pixels_of(drawn))
+        shadings.append(drawn.plan.shading)
+        precisions.append(drawn.plan.precision)
+    sheet = compose_sheet(tiles, columns, gap, scenes[0].output)
     encode_start = time.perf_counter()
-    data = encode_frame(frame, scene, compress_level)
+    png = encode_png(sheet, compress_level)
     end = time.perf_counter()
-    timings = {**frame.timings, "encode": end - encode_start, "total": end - start}
-    return RenderResult(
-        data,
-        scene.output.width,
-        scene.output.height,
-        frame.shading,
-        frame.variant.label(),
-        frame.samples,
-        reason,
-        timings,
-    )
+    shading = shadings[0] if len(set(shadings)) == 1 else "mixed"
+    precision = precisions[0] if len(set(precisions)) == 1 else "mixed"
+    timings = {"encode": end - encode_start, "total": end - start}
+    samples = scenes[0].output.samples
+    return RenderResult(png, sheet, shading, "sheet", f"{len(tiles)} tiles", precision, samples, timings)

@@ -1,5 +1,12 @@
-"""Service settings (pydantic-settings): every limit and knob of ``facet serve``, read from the
-environment with the prefix ``FACET_`` (e.g. ``FACET_WORKERS=4``, ``FACET_API_TOKEN=...``)."""
+"""Every constant, limit and environment variable of Facet, in one place (the bottom layer: the
+contract, the loaders, the GL context, the pool and the service all read it).
+
+- Module constants: the formats read, the hard limits of the scene contract, the default limits of
+  local files (CLI, batch, Python API), the PNG level.
+- ``Settings`` (pydantic-settings): the knobs read from the environment with the prefix
+  ``FACET_`` (e.g. ``FACET_WORKERS=4``, ``FACET_API_TOKEN=...``, ``FACET_GL_BACKEND=osmesa``).
+  The HTTP service's limits are stricter than the local defaults: an upload is untrusted.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +16,28 @@ from typing import Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from app.image.png import DEFAULT_COMPRESS_LEVEL
-from app.scene.contract import MAX_LIGHTS, MAX_SAMPLES
-
 MiB = 1024 * 1024
+
+# -- formats
+FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf")  # mesh file types read (by extension or sniffed)
+TEXT_FORMATS = ("obj", "off", "gltf")
+
+# -- the scene contract's hard limits (a request over them is invalid whatever the settings)
+MAX_LIGHTS = 1024
+MAX_SIDE = 8192  # pixels per image side
+MAX_PIXELS = 4096 * 4096  # width * height of one image
+MAX_SAMPLES = 8
+MAX_EXPONENT = 1e9  # specular exponent m
+
+# -- local files (CLI, batch, Python API): the user trusts them more than an upload
+MAX_TRIANGLES = 5_000_000
+BATCH_FILE_TIMEOUT_S = 300.0
+
+# -- output
+DEFAULT_COMPRESS_LEVEL = 1  # zlib level of PNGs: at large sizes encoding dominates; 1 is 2-3x faster than 6
+
+# -- GL libraries, by soname: the unversioned links exist only where -dev packages are installed
+GL_BACKENDS = ("egl", "osmesa")
 
 
 def _default_workers() -> int:
@@ -26,7 +51,7 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(
         64 * MiB, ge=1024, description="request body limit, enforced on the stream (413)"
     )
-    max_triangles: int = Field(2_000_000, ge=1, description="triangles per mesh (413)")
+    max_triangles: int = Field(2_000_000, ge=1, description="triangles per uploaded mesh (413)")
     max_pixels: int = Field(2048 * 2048, ge=1, description="width*height of one image or a whole sheet (422)")
     max_lights: int = Field(MAX_LIGHTS, ge=0, le=MAX_LIGHTS, description="lights per scene (422)")
     max_samples: int = Field(MAX_SAMPLES, ge=1, le=MAX_SAMPLES, description="MSAA samples (422)")
@@ -50,7 +75,13 @@ class Settings(BaseSettings):
     shutdown_timeout_s: float = Field(
         30.0, ge=0, description="graceful shutdown: time to finish jobs in flight"
     )
-    gl_backend: Literal["egl", "osmesa"] | None = Field(None, description="FACET_GL_BACKEND, as for the CLI")
+    gl_backend: Literal["egl", "osmesa"] | None = Field(
+        None, description="FACET_GL_BACKEND: force one GL backend (default: EGL, then OSMesa)"
+    )
+    libegl: str = Field("libEGL.so.1", description="FACET_LIBEGL: the EGL library (soname)")
+    libgl: str = Field("libGL.so.1", description="FACET_LIBGL: the GL library EGL's context loads (soname)")
+    libosmesa: str = Field("libOSMesa.so.8", description="FACET_LIBOSMESA: the OSMesa library (soname)")
+    egl_device: int | None = Field(None, ge=0, description="FACET_EGL_DEVICE: EGL device index (GPU)")
     compress_level: int = Field(DEFAULT_COMPRESS_LEVEL, ge=0, le=9, description="PNG zlib level")
 
     # -- slow clients (a connection that holds the server without sending is cut off)
@@ -72,7 +103,7 @@ class Settings(BaseSettings):
     api_token: SecretStr | None = Field(None, description="bearer token required on all but /healthz")
     access_log: bool = True
 
-    @field_validator("gl_backend", "api_token", mode="before")
+    @field_validator("gl_backend", "api_token", "egl_device", mode="before")
     @classmethod
     def _empty_is_unset(cls, value: object) -> object:
         return None if isinstance(value, str) and not value.strip() else value

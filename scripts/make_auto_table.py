@@ -30,9 +30,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app.bench._common import interior_mask, machine_info, shading_errors  # noqa: E402
-from app.gpu.renderer import Renderer  # noqa: E402
-from app.mesh.load import Mesh, face_normals, load_builtin, mesh_from_arrays, vertex_normals  # noqa: E402
-from app.oracle.reference import analytic_sphere, render_reference  # noqa: E402
+from app.gpu import GLRenderer  # noqa: E402
+from app.mesh import Mesh, face_normals, load_builtin, mesh_from_arrays, vertex_normals  # noqa: E402
+from app.oracle import analytic_sphere, render_reference  # noqa: E402
+from app.plan import orbit_direction  # noqa: E402
 from app.plan.auto import (  # noqa: E402
     DEFAULT_SAFETY,
     FEATURE_ANGLE,
@@ -42,8 +43,7 @@ from app.plan.auto import (  # noqa: E402
     predict,
     use_table,
 )
-from app.plan.view import orbit_direction  # noqa: E402
-from app.scene.contract import Camera, DirectionalLight, Material, Normals, Output, Scene  # noqa: E402
+from app.scene import Camera, DirectionalLight, Material, Normals, Output, Scene  # noqa: E402
 
 LEVELS = range(7)
 EXPONENTS = [0.0, 1.0, 3.0, 11.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0]
@@ -161,7 +161,7 @@ def _wave(cells: int) -> Mesh:
     return mesh_from_arrays(v, f, name=f"wave{cells}")
 
 
-def validate(renderer: Renderer, size: int) -> dict:
+def validate(renderer: GLRenderer, size: int) -> dict:
     """Predicted vs actual RMSE (truth: analytic sphere, or the surface tessellated 8x finer)."""
     meshes = [(_uv_sphere(12), None), (_uv_sphere(32), None), (_uv_sphere(64), None)]
     meshes += [(_torus(16, 8), _torus(128, 64)), (_wave(16), _wave(128))]
@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-validate", dest="validate", action="store_false", help="skip the safety factor")
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    renderer = Renderer()
+    renderer = GLRenderer()
     meshes = [load_builtin(f"icosphere{level}") for level in LEVELS]
     k = calibrate_k(meshes)
     theta = [float(compute_features(mesh, Normals(), k).theta_geo.mean()) for mesh in meshes]

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app.common.files import write_atomic  # noqa: E402
-from app.scene.contract import Scene  # noqa: E402
+from app.scene import Scene  # noqa: E402
 
 OUT = ROOT / "docs" / "gallery"
 MD = ROOT / "docs" / "gallery.md"
@@ -355,11 +355,11 @@ def markdown() -> str:
 
 
 def render_all() -> None:
-    from app.gpu.renderer import Renderer
-    from app.mesh.load import load_builtin
+    from app.gpu import GLRenderer
+    from app.mesh import load_builtin
     from app.pipeline import render_png
 
-    renderer = Renderer()
+    renderer = GLRenderer()
     print(f"renderer: {renderer.info()['renderer']}")
     OUT.mkdir(parents=True, exist_ok=True)
     try:

@@ -10,8 +10,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app.common.files import write_atomic  # noqa: E402
-from app.gpu.renderer import Renderer  # noqa: E402
-from app.mesh.load import load_builtin  # noqa: E402
+from app.gpu import GLRenderer  # noqa: E402
+from app.mesh import load_builtin  # noqa: E402
 from app.pipeline import render_png  # noqa: E402
 from tests.golden_cases import CASES  # noqa: E402
 
@@ -19,7 +19,7 @@ GOLDEN = ROOT / "tests" / "golden"
 
 
 def main() -> int:
-    renderer = Renderer()
+    renderer = GLRenderer()
     print(f"renderer: {renderer.info()['renderer']}")
     for name, (mesh_name, scene) in CASES.items():
         result = render_png(renderer, scene, load_builtin(mesh_name), compress_level=9)

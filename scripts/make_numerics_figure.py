@@ -15,11 +15,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from app.common.files import write_atomic  # noqa: E402
-from app.gpu.renderer import Renderer  # noqa: E402
+from app.gpu import GLRenderer  # noqa: E402
 from app.image.png import encode_png  # noqa: E402
 from app.image.tone import quantize  # noqa: E402
-from app.mesh.load import load_builtin  # noqa: E402
-from app.oracle.reference import render_reference  # noqa: E402
+from app.mesh import load_builtin  # noqa: E402
+from app.oracle import render_reference  # noqa: E402
 from tests.gpu.test_extremes import zoomed_on_highlight  # noqa: E402
 
 M, HALF_WIDTH, SCALE = 1e6, 3e-3, 4
@@ -28,7 +28,7 @@ M, HALF_WIDTH, SCALE = 1e6, 3e-3, 4
 def main() -> int:
     scene = zoomed_on_highlight(M, HALF_WIDTH)
     mesh = load_builtin("icosphere5")
-    renderer = Renderer()
+    renderer = GLRenderer()
     naive = renderer.render(scene, mesh, shading="phong", naive_specular=True).rgb
     stable = renderer.render(scene, mesh, shading="phong").rgb
     reference = render_reference(scene, mesh, "phong").rgb

@@ -1,4 +1,4 @@
-"""Shared fixtures: one Renderer per test session on the backend in $FACET_GL_BACKEND
+"""Shared fixtures: one GLRenderer per test session on the backend in $FACET_GL_BACKEND
 (EGL by default; `make test` runs the GL suites a second time on OSMesa)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from app.gpu.renderer import Renderer
+from app.gpu import GLRenderer
 
 
 def pytest_sessionfinish(session, exitstatus) -> None:
@@ -23,8 +23,8 @@ def pytest_sessionfinish(session, exitstatus) -> None:
 
 
 @pytest.fixture(scope="session")
-def renderer() -> Renderer:
-    r = Renderer(backend=os.environ.get("FACET_GL_BACKEND") or None)
+def renderer() -> GLRenderer:
+    r = GLRenderer(backend=os.environ.get("FACET_GL_BACKEND") or None)
     yield r
     r.release()
 

@@ -5,7 +5,7 @@ Regenerate all of them with ``python scripts/make_golden.py`` (after an intended
 
 from __future__ import annotations
 
-from app.scene.contract import Scene
+from app.scene import Scene
 
 _OUT = {"width": 192, "height": 192, "samples": 1}
 _LIGHT = [{"type": "directional", "direction": [-0.5, 0.6, 0.8]}]

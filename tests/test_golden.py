@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.image.png import decode_png
-from app.mesh.load import load_builtin
+from app.mesh import load_builtin
 from app.pipeline import render_png
 from tests.golden_cases import CASES
 from tests.imagecheck import compare_float

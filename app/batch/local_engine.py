@@ -1,4 +1,4 @@
-"""The local engine: N worker processes ("spawn"), each owning a Renderer for its whole life,
+"""The local engine: N worker processes ("spawn"), each owning a GLRenderer for its whole life,
 fed a few jobs ahead over a pipe and supervised by the parent, which only schedules.
 
 Supervision: a worker that dies (native crash, OOM kill) or stays silent past the timeout is
@@ -18,15 +18,16 @@ from collections.abc import Callable
 from multiprocessing.connection import wait
 from typing import Any
 
-from app.batch.plan import Job
+from app.batch.plan import FileJob
 from app.batch.stages import Result, failed, worker_main
-from app.gpu.context import GLUnavailable
-from app.scene.contract import Scene
+from app.gpu import GLUnavailable
+from app.scene import Scene
+from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 
 JOBS_AHEAD = 3  # jobs in flight per worker: one parsing, one rendering, one encoding
 MAX_STARTUP_DEATHS = 3
 STARTUP_TIMEOUT = 120.0  # seconds for a worker to import, create its GL context and say "ready"
-OnResult = Callable[[Job, list[Result]], None]
+OnResult = Callable[[FileJob, list[Result]], None]
 
 
 class _Worker:
@@ -38,12 +39,12 @@ class _Worker:
         self.process.start()
         job_read.close()  # the child has its own copies; closing ours makes its death an EOF
         result_write.close()
-        self.outstanding: list[Job] = []
+        self.outstanding: list[FileJob] = []
         self.isolated = False  # working on one suspect job alone
         self.ready = False
         self.last_activity = time.monotonic()
 
-    def give(self, job: Job) -> None:
+    def give(self, job: FileJob) -> None:
         if not self.outstanding and self.ready:
             self.last_activity = time.monotonic()
         self.outstanding.append(job)
@@ -74,21 +75,21 @@ def _death_reason(exitcode: int | None) -> str:
 
 
 def run_local(
-    jobs: list[Job],
+    jobs: list[FileJob],
     scenes: dict[str, Scene],
-    on_result: Callable[[Job, list[Result]], None],
+    on_result: Callable[[FileJob, list[Result]], None],
     workers: int = 1,
     backend: str | None = None,
-    max_triangles: int = 5_000_000,
-    timeout: float = 300.0,
+    max_triangles: int = MAX_TRIANGLES,
+    timeout: float = BATCH_FILE_TIMEOUT_S,
 ) -> None:
     """Render ``jobs``; ``on_result`` is called in the parent once per job, in completion order."""
     if not jobs:
         return
     ctx = multiprocessing.get_context("spawn")
     args = (scenes, backend, max_triangles)
-    pending: deque[Job] = deque(jobs)
-    suspects: deque[Job] = deque()
+    pending: deque[FileJob] = deque(jobs)
+    suspects: deque[FileJob] = deque()
     pool = [_Worker(ctx, args) for _ in range(max(1, min(workers, len(jobs))))]
     startup_deaths = 0
 

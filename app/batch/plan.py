@@ -20,9 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from app.batch.manifest import Record, png_complete, sha256_file
-from app.scene.contract import Scene
+from app.common.errors import UsageError
+from app.scene import Scene
+from app.settings import FORMATS
 
-MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
+MESH_SUFFIXES = tuple(f".{kind}" for kind in FORMATS)
 ISO_ELEVATION = math.degrees(math.atan(1.0 / math.sqrt(2.0)))  # 35.26 degrees: the true isometric view
 VIEW_ANGLES: dict[str, tuple[float, float]] = {  # (azimuth, elevation) in degrees
     "iso": (45.0, ISO_ELEVATION),
@@ -33,12 +35,12 @@ VIEW_ANGLES: dict[str, tuple[float, float]] = {  # (azimuth, elevation) in degre
 MAX_TURNTABLE = 360
 
 
-class BatchError(ValueError):
+class BatchError(UsageError):
     """A user error in a batch request (bad view, missing source, colliding outputs)."""
 
 
 @dataclass(frozen=True)
-class Output:
+class Thumbnail:
     """One thumbnail to make."""
 
     view: str
@@ -48,12 +50,12 @@ class Output:
 
 
 @dataclass(frozen=True)
-class Job:
+class FileJob:
     """One source file and the thumbnails still to make from it (it is parsed once)."""
 
     index: int
     source: str
-    outputs: tuple[Output, ...]
+    outputs: tuple[Thumbnail, ...]
 
 
 @dataclass(frozen=True)
@@ -181,14 +183,14 @@ def plan(
     scenes: dict[str, Scene],
     outdir: Path,
     records: dict[str, Record],
-) -> tuple[list[Job], list[Record]]:
+) -> tuple[list[FileJob], list[Record]]:
     """The jobs still to do and the records of outputs that are up to date (skipped): same
     source content, same scene and view, PNG complete on disk."""
     digests = {view: s.digest() for view, s in scenes.items()}
-    jobs: list[Job] = []
+    jobs: list[FileJob] = []
     current: list[Record] = []
     for source, outs in zip(sources, name_outputs(sources, list(scenes)), strict=True):
-        needed: list[Output] = []
+        needed: list[Thumbnail] = []
         source_hash: str | None = None
         for view, rel in outs.items():
             label = view_label(view)
@@ -203,7 +205,7 @@ def plan(
                     if record.source_sha256 == source_hash and png_complete(outdir / rel, record):
                         current.append(record)
                         continue
-            needed.append(Output(label, rel, str(outdir / rel), digests[view]))
+            needed.append(Thumbnail(label, rel, str(outdir / rel), digests[view]))
         if needed:
-            jobs.append(Job(len(jobs), str(source.path), tuple(needed)))
+            jobs.append(FileJob(len(jobs), str(source.path), tuple(needed)))
     return jobs, current

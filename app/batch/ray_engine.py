@@ -1,6 +1,6 @@
 """The Ray engine: the same job on a Ray cluster (``pip install 'facet[ray]'``).
 
-One actor per worker owns a Renderer for its life (``num_gpus`` per actor for GPU nodes). The
+One actor per worker owns a GLRenderer for its life (``num_gpus`` per actor for GPU nodes). The
 driver reads each source file and streams the bytes to the actors in chunks, keeping a bounded
 number of tasks in flight (ray.wait); actors parse, render and encode with the same pipeline as
 the local workers and return the PNG bytes; the driver writes them atomically and appends the
@@ -22,48 +22,43 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from app.batch.plan import BatchError, Job
-from app.batch.stages import DEFAULT_MAX_TRIANGLES, Result, failed, file_mode, run_pipeline, write_png
-from app.gpu.context import GLUnavailable
-from app.scene.contract import Scene
+from app.batch.plan import BatchError, FileJob
+from app.batch.stages import Result, failed, file_mode, run_pipeline, write_png
+from app.gpu import GLRenderer, GLUnavailable
+from app.scene import Scene
+from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES, Settings
 
 TASKS_PER_ACTOR = 2  # one running, one queued behind it
 STARTUP_TIMEOUT = 120.0  # seconds for an actor to start (or restart) and create its renderer
 MAX_STARTUP_DEATHS = 3
 CHUNK_BYTES = 32 * 1024 * 1024
-OnResult = Callable[[Job, list[Result]], None]
+OnResult = Callable[[FileJob, list[Result]], None]
 
 
 class ThumbActor:
-    """Owns one Renderer, created on the thread that runs the tasks."""
+    """Owns one GLRenderer, created on the thread that runs the tasks."""
 
     def __init__(self, scenes: dict[str, Scene], backend: str | None, max_triangles: int):
         self.scenes = scenes
         self.backend = backend
         self.max_triangles = max_triangles
-        self.renderer: Any = None
-        self.thread: int | None = None
+        self.renderer: GLRenderer | None = None
 
-    def _renderer(self) -> Any:
-        if self.renderer is None or self.thread != threading.get_ident():
-            import ray
-
-            from app.gpu.renderer import Renderer
+    def _renderer(self) -> GLRenderer:
+        if self.renderer is None or self.renderer.thread != threading.get_ident():
+            import ray  # in the actor's process, which Ray started
 
             gpus = ray.get_gpu_ids()
-            if gpus and "FACET_EGL_DEVICE" not in os.environ:  # render on the GPU Ray gave us
-                os.environ["FACET_EGL_DEVICE"] = str(int(gpus[0]))
-
-            self.renderer = Renderer(backend=self.backend)
-            self.thread = threading.get_ident()
+            device = int(gpus[0]) if gpus and Settings().egl_device is None else None  # the GPU Ray gave us
+            self.renderer = GLRenderer(backend=self.backend, egl_device=device)
         return self.renderer
 
     def ready(self) -> int:
-        """Create the Renderer now (the driver sends work only to actors that answered)."""
+        """Create the GLRenderer now (the driver sends work only to actors that answered)."""
         self._renderer()
         return os.getpid()
 
-    def render(self, chunk: list[tuple[Job, bytes]]) -> list[tuple[int, list[Result]]]:
+    def render(self, chunk: list[tuple[FileJob, bytes]]) -> list[tuple[int, list[Result]]]:
         data = {job.index: payload for job, payload in chunk}
         done: list[tuple[int, list[Result]]] = []
         run_pipeline(
@@ -110,7 +105,7 @@ class _Task:
     """One render task in flight on an actor."""
 
     actor: int
-    jobs: list[Job]
+    jobs: list[FileJob]
     deadline: float  # time.monotonic()
     solo: bool  # one file with nothing queued ahead on its actor: a death is its own
     timed_out: bool = False  # its actor was killed at the deadline
@@ -119,15 +114,15 @@ class _Task:
 class _Driver:
     """Feeds ready actors, collects results, supervises deaths and deadlines."""
 
-    def __init__(self, ray: Any, actors: list[Any], jobs: list[Job], on_result: OnResult,
+    def __init__(self, ray: Any, actors: list[Any], jobs: list[FileJob], on_result: OnResult,
                  timeout: float, chunk_files: int):
         from ray.exceptions import RayActorError, RayTaskError
 
         self.ray, self.actors, self.on_result = ray, actors, on_result
         self.timeout, self.chunk_files = timeout, chunk_files
         self.actor_error, self.task_error = RayActorError, RayTaskError
-        self.pending: deque[Job] = deque(jobs)
-        self.suspects: deque[Job] = deque()
+        self.pending: deque[FileJob] = deque(jobs)
+        self.suspects: deque[FileJob] = deque()
         self.inflight: dict[Any, _Task] = {}  # by the ref of its result
         self.starting: dict[Any, tuple[int, float]] = {}  # ready() ref -> actor, deadline
         self.ready = [False] * len(actors)
@@ -165,8 +160,8 @@ class _Driver:
             while not self.isolated[actor] and self.pending and self.load[actor] < TASKS_PER_ACTOR:
                 self.submit(actor, self.take_chunk(), alone=False)
 
-    def take_chunk(self) -> list[Job]:
-        chunk: list[Job] = []
+    def take_chunk(self) -> list[FileJob]:
+        chunk: list[FileJob] = []
         size = 0
         while self.pending and len(chunk) < self.chunk_files and size < CHUNK_BYTES:
             chunk.append(self.pending.popleft())
@@ -176,7 +171,7 @@ class _Driver:
                 pass
         return chunk
 
-    def submit(self, actor: int, chunk: list[Job], alone: bool) -> None:
+    def submit(self, actor: int, chunk: list[FileJob], alone: bool) -> None:
         payload = []
         for job in chunk:
             try:
@@ -261,14 +256,14 @@ def _last_line(exc: BaseException) -> str:
 
 
 def run_ray(
-    jobs: list[Job],
+    jobs: list[FileJob],
     scenes: dict[str, Scene],
     on_result: OnResult,
     workers: int = 1,
     address: str | None = None,
     backend: str | None = None,
-    max_triangles: int = DEFAULT_MAX_TRIANGLES,
-    timeout: float = 300.0,
+    max_triangles: int = MAX_TRIANGLES,
+    timeout: float = BATCH_FILE_TIMEOUT_S,
     gpus_per_actor: float = 0.0,
     chunk_files: int = 8,
 ) -> None:

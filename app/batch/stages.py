@@ -1,12 +1,12 @@
 """The worker side of batch thumbnails, shared by the local process pool and the Ray actors.
 
-A worker owns one Renderer (GL context, compiled programs, uploaded meshes) for its whole life
+A worker owns one GLRenderer (GL context, compiled programs, uploaded meshes) for its whole life
 and runs each source file through three stages on three threads, so that reading and parsing the
 next file and encoding/writing the previous one overlap with rendering:
 
     loader thread: read bytes, sha256, parse (load_mesh)
-    GL thread:     choose shading, render every view (the thread that created the Renderer)
-    writer thread: tone map + PNG encode, store (write atomically, or keep the bytes for Ray)
+    GL thread:     plan and draw every view (app.pipeline.draw, on the thread that created the renderer)
+    writer thread: pixels + PNG (app.pipeline.finish), store (write atomically, or keep the bytes for Ray)
 
 Every failure of one file (unreadable, corrupt, over a limit, a render error) becomes a failed
 Result with its reason; only the death of the process itself is left to the supervisor.
@@ -26,10 +26,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from app.batch.plan import Job, Output
-from app.scene.contract import Scene
+from app import pipeline
+from app.batch.plan import FileJob, Thumbnail
+from app.common.errors import MeshError
+from app.common.files import DEFAULT_MODE, write_atomic
+from app.gpu import GLRenderer, GLUnavailable
+from app.mesh import load_mesh
+from app.scene import Scene
+from app.settings import MAX_TRIANGLES
 
-DEFAULT_MAX_TRIANGLES = 5_000_000
 _END = object()
 
 
@@ -37,7 +42,7 @@ _END = object()
 class Result:
     """What became of one output."""
 
-    output: Output
+    output: Thumbnail
     status: str  # "ok" | "failed"
     reason: str | None = None
     source_sha256: str | None = None
@@ -50,13 +55,11 @@ class Result:
     data: bytes | None = None  # the PNG, when the driver writes it (Ray)
 
 
-def failed(job: Job, reason: str, source_sha256: str | None = None, **timings: float) -> list[Result]:
+def failed(job: FileJob, reason: str, source_sha256: str | None = None, **timings: float) -> list[Result]:
     return [Result(o, "failed", reason, source_sha256, timings=dict(timings)) for o in job.outputs]
 
 
 def _describe(exc: BaseException) -> str:
-    from app.mesh.load import MeshError
-
     if isinstance(exc, MeshError):
         return f"{exc.message} (status {exc.status})"
     if isinstance(exc, OSError):
@@ -65,39 +68,32 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def read_file(job: Job) -> bytes:
+def read_file(job: FileJob) -> bytes:
     return Path(job.source).read_bytes()
 
 
 def file_mode() -> int:
-    from app.common.files import DEFAULT_MODE
-
     return DEFAULT_MODE
 
 
 def write_png(path: str, data: bytes, mode: int | None = None) -> None:
     """Atomically, with the usual permissions (0666 less the umask)."""
-    from app.common.files import write_atomic
-
     write_atomic(path, data, file_mode() if mode is None else mode)
 
 
 def run_pipeline(
-    jobs: Iterable[Job],
-    fetch: Callable[[Job], bytes],
-    renderer: Any,
+    jobs: Iterable[FileJob],
+    fetch: Callable[[FileJob], bytes],
+    renderer: GLRenderer,
     scenes: dict[str, Scene],
-    store: Callable[[Output, bytes], None] | None,
-    finish: Callable[[Job, list[Result]], None],
-    max_triangles: int = DEFAULT_MAX_TRIANGLES,
+    store: Callable[[Thumbnail, bytes], None] | None,
+    finish: Callable[[FileJob, list[Result]], None],
+    max_triangles: int = MAX_TRIANGLES,
 ) -> None:
     """Process ``jobs`` in order; ``finish`` is called (on the writer thread) once per job.
 
     ``store`` writes one PNG (local engine); with None the bytes travel back in Result.data.
     Must be called on the thread that created ``renderer``."""
-    from app.mesh.load import load_mesh
-    from app.pipeline import encode_frame, render_frame
-    from app.plan.auto import choose_shading
 
     by_label = {o_view.partition(":")[0]: s for o_view, s in scenes.items()}
     parsed: queue.Queue[Any] = queue.Queue(maxsize=1)
@@ -114,7 +110,7 @@ def run_pipeline(
                     digest = hashlib.sha256(data).hexdigest()
                     t1 = time.perf_counter()
                     mesh = load_mesh(data, file_type=Path(job.source).suffix, name=Path(job.source).stem,
-                                     max_triangles=max_triangles)
+                                     max_triangles=max_triangles, content_hash=digest)
                     t2 = time.perf_counter()
                     parsed.put((job, digest, mesh, {"read": t1 - t0, "parse": t2 - t1}))
                 except Exception as exc:  # one bad file must not stop the batch
@@ -142,19 +138,19 @@ def run_pipeline(
                 reason = _describe(payload)
                 results.append(Result(output, "failed", reason, common["sha"], timings=common["t"]))
                 continue
-            frame, reason, render_time = payload
+            drawn = payload
             try:
                 t0 = time.perf_counter()
-                png = encode_frame(frame, by_label[output.view])
+                image = pipeline.finish(drawn)
                 t1 = time.perf_counter()
                 if store is not None:
-                    store(output, png)
+                    store(output, image.png)
                 t2 = time.perf_counter()
-                timings = {**common["t"], "render": render_time, "encode": t1 - t0, "write": t2 - t1}
+                timings = {**common["t"], "render": drawn.seconds, "encode": t1 - t0, "write": t2 - t1}
                 results.append(Result(
-                    output, "ok", reason, common["sha"], frame.width, frame.height, len(png),
-                    hashlib.sha256(png).hexdigest(), frame.variant.label(), timings,
-                    None if store is not None else png,
+                    output, "ok", image.reason, common["sha"], image.width, image.height, len(image.png),
+                    hashlib.sha256(image.png).hexdigest(), image.variant, timings,
+                    None if store is not None else image.png,
                 ))
             except Exception as exc:
                 results.append(Result(output, "failed", _describe(exc), common["sha"], timings=common["t"]))
@@ -171,12 +167,10 @@ def run_pipeline(
                 rendered.put((job, job.outputs[0], failed(job, _describe(mesh), digest, **timings), common))
             else:
                 for output in job.outputs:
-                    scene = by_label[output.view]
-                    t0 = time.perf_counter()
                     try:
-                        shading, reason = choose_shading(scene, mesh)
-                        frame = render_frame(renderer, scene, mesh, shading)
-                        rendered.put((job, output, (frame, reason, time.perf_counter() - t0), common))
+                        rendered.put(
+                            (job, output, pipeline.draw(renderer, by_label[output.view], mesh), common)
+                        )
                     except Exception as exc:
                         rendered.put((job, output, exc, common))
             rendered.put((job, None, None, common))
@@ -216,17 +210,14 @@ def worker_main(
     if os.getppid() != parent_pid:  # the parent died before prctl took effect
         return
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    from app.gpu.context import GLUnavailable
-    from app.gpu.renderer import Renderer
-
     try:
-        renderer = Renderer(backend=backend)
+        renderer = GLRenderer(backend=backend)
     except GLUnavailable as exc:
         result_conn.send(("fatal", str(exc)))
         return
     result_conn.send(("ready", os.getpid()))
 
-    def incoming() -> Iterator[Job]:
+    def incoming() -> Iterator[FileJob]:
         while True:
             try:
                 job = job_conn.recv()
@@ -238,10 +229,10 @@ def worker_main(
 
     mode = file_mode()
 
-    def store(output: Output, png: bytes) -> None:
+    def store(output: Thumbnail, png: bytes) -> None:
         write_png(output.path, png, mode)
 
-    def finish(job: Job, results: list[Result]) -> None:
+    def finish(job: FileJob, results: list[Result]) -> None:
         result_conn.send(("done", job.index, results))
 
     try:

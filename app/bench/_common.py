@@ -1,7 +1,7 @@
 """Shared helpers of the benchmarks: timing, error metrics, tables, CSV/JSON, power-law fits.
 
 Timing: ``time_frames`` renders ``warmup`` frames first (program compile, uploads), then takes the
-median of ``frames`` warm frames. ``Renderer.render`` reads the framebuffer back, which waits for
+median of ``frames`` warm frames. ``GLRenderer.render`` reads the framebuffer back, which waits for
 the GPU to finish, so a frame's time includes the whole draw (and the float read-back).
 
 Error metrics are in 8-bit levels: intensities clamped to [0, 1] and scaled by 255 (the default

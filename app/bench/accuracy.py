@@ -40,9 +40,9 @@ from app.bench._common import (
     to_levels,
     write_results,
 )
-from app.gpu.renderer import Renderer
-from app.mesh.load import Mesh, load_builtin, mesh_from_arrays
-from app.oracle.reference import (
+from app.gpu import GLRenderer
+from app.mesh import Mesh, load_builtin, mesh_from_arrays
+from app.oracle import (
     analytic_sphere,
     depth_cue,
     illuminate,
@@ -50,9 +50,8 @@ from app.oracle.reference import (
     pixel_rays,
     render_reference,
 )
-from app.plan.lighting import resolve_lighting
-from app.plan.view import make_view
-from app.scene.contract import Output, Scene
+from app.plan import make_view, resolve_lighting
+from app.scene import Output, Scene
 
 MODES = ("flat", "gouraud", "phong")
 SUPERSAMPLE = 8
@@ -111,7 +110,7 @@ def sphere_truth(scene: Scene, ss: int = SUPERSAMPLE) -> Truth:
     wx = (cols[:, None] + ox.ravel()[None, :]).ravel()
     wy = ((out.height - 1 - rows)[:, None] + (1.0 - oy).ravel()[None, :]).ravel()
     sub_hit, P = intersect_sphere(*pixel_rays(view, wx, wy))
-    intensity = illuminate(lighting, P, P, scene)
+    intensity = illuminate(lighting, P, P)
     eye_depth = -(np.c_[P, np.ones(len(P))] @ view.view.T)[:, 2]
     intensity = depth_cue(lighting, intensity, eye_depth)
     levels = np.zeros((len(sub_hit), 3))
@@ -144,7 +143,7 @@ def fine_teapot(n: int) -> Mesh:
     return mesh_from_arrays(vertices, faces, name=f"teapot-fine{n}", max_triangles=1 << 26)
 
 
-def teapot_truth(renderer: Renderer, scene: Scene, fine: Mesh, coarse: Mesh, k: int = 4) -> Truth:
+def teapot_truth(renderer: GLRenderer, scene: Scene, fine: Mesh, coarse: Mesh, k: int = 4) -> Truth:
     out = scene.output
     big = scene.model_copy(
         update={
@@ -186,7 +185,13 @@ def errors(frame: Any, truth: Truth, local_peak: bool) -> dict[str, float]:
     }
 
 
-def measure(renderer: Renderer, scene: Scene, mesh: Mesh, truth: Truth, frames: int) -> list[dict[str, Any]]:
+def measure(
+    renderer: GLRenderer,
+    scene: Scene,
+    mesh: Mesh,
+    truth: Truth,
+    frames: int,
+) -> list[dict[str, Any]]:
     """One row per shading mode; the modes' frames are timed interleaved."""
     fns = [lambda m=mode: renderer.render(scene, mesh, shading=m) for mode in MODES]
     rows = []
@@ -240,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
     msaa = [1, 4] if quick else [1, 4, 8]
     teapot_n = args.teapot_n or (24 if quick else 128)
     frames = frames_for(args)
-    renderer = Renderer(backend=args.backend)
+    renderer = GLRenderer(backend=args.backend)
     machine = machine_info(renderer)
     max_samples = int(machine.get("max_samples") or 1)
     print(f"machine: {describe_machine(machine)}")

@@ -40,12 +40,12 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def in_process(mesh_name: str, params: dict[str, Any], frames: int, backend: str | None) -> dict[str, Any]:
-    from app.gpu.renderer import Renderer
-    from app.mesh.load import load_builtin
+    from app.gpu import GLRenderer
+    from app.mesh import load_builtin
     from app.pipeline import render_png
-    from app.scene.contract import Scene
+    from app.scene import Scene
 
-    renderer = Renderer(backend)
+    renderer = GLRenderer(backend)
     scene = Scene.model_validate({"output": params})
     mesh = load_builtin(mesh_name)
     for _ in range(3):

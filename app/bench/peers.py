@@ -17,7 +17,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from app.cli.main import CliError
+from app.common.errors import UsageError
 
 PEERS_DIR = Path(__file__).resolve().parents[2] / "bench" / "peers"
 DEFAULT_PEERS = "facet,floor,pyrender,vtk,f3d,stl-thumb"
@@ -27,7 +27,7 @@ def load_runner(folder: Path = PEERS_DIR) -> ModuleType:
     """bench/peers/runner.py of the source tree (it is not part of the installed package)."""
     path = folder / "runner.py"
     if not path.is_file():
-        raise CliError(f"facet bench peers needs the source tree: {path} is missing")
+        raise UsageError(f"facet bench peers needs the source tree: {path} is missing")
     spec = importlib.util.spec_from_file_location("facet_bench_peers_runner", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)

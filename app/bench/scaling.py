@@ -29,9 +29,9 @@ from app.bench._common import (
     time_frames,
     write_results,
 )
-from app.gpu.renderer import Renderer
-from app.mesh.load import Mesh, load_builtin, mesh_from_arrays
-from app.scene.contract import DirectionalLight, Output, Scene
+from app.gpu import GLRenderer
+from app.mesh import Mesh, load_builtin, mesh_from_arrays
+from app.scene import DirectionalLight, Output, Scene
 
 COLUMNS = [
     ("variable", "variable", "s"),
@@ -83,7 +83,7 @@ def _scene(size: int = 256, lights: int = 1) -> Scene:
     return Scene(output=out, lights=dirs)
 
 
-def _measure(renderer: Renderer, scene: Scene, mesh: Mesh, frames: int) -> tuple[float, Any]:
+def _measure(renderer: GLRenderer, scene: Scene, mesh: Mesh, frames: int) -> tuple[float, Any]:
     """Median seconds per warm Phong frame (and the Timing)."""
     timing = time_frames(lambda: renderer.render(scene, mesh, shading="phong"), frames)
     return timing.median, timing
@@ -94,7 +94,7 @@ def _sweep(
     points: list[int],
     x_of,
     prepare,
-    renderer: Renderer,
+    renderer: GLRenderer,
     frames: int,
     budget: float,
     notes: list[str],
@@ -167,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
     tri_points = [n for n in tri_points if n <= cap]
     pixel_points = [64, 128, 256, 512, 1024, 2048, 4096] if not quick else [64, 128, 256, 512]
     light_points = [0] + [2**k for k in range(11)] if not quick else [0, 1, 4, 16, 64]
-    renderer = Renderer(backend=args.backend)
+    renderer = GLRenderer(backend=args.backend)
     machine = machine_info(renderer)
     print(f"machine: {describe_machine(machine)}")
     notes: list[str] = []

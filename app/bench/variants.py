@@ -28,9 +28,9 @@ from app.bench._common import (
     time_interleaved,
     write_results,
 )
-from app.gpu.renderer import Renderer
-from app.mesh.load import load_builtin
-from app.scene.contract import DepthCue, DirectionalLight, Material, Output, PointLight, Scene
+from app.gpu import GLRenderer
+from app.mesh import load_builtin
+from app.scene import DepthCue, DirectionalLight, Material, Output, PointLight, Scene
 
 MODES = ("flat", "gouraud", "phong")
 
@@ -82,7 +82,7 @@ def scenes(size: int) -> dict[str, Scene]:
     }
 
 
-def _first_and_compile(renderer: Renderer, fn) -> tuple[float, float]:
+def _first_and_compile(renderer: GLRenderer, fn) -> tuple[float, float]:
     before = renderer.programs.compile_seconds
     start = time.perf_counter()
     fn()
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     size = args.size or (128 if args.quick else 512)
     frames = frames_for(args)
     modes = ("phong",) if args.quick else MODES
-    renderer = Renderer(backend=args.backend)
+    renderer = GLRenderer(backend=args.backend)
     machine = machine_info(renderer)
     print(f"machine: {describe_machine(machine)}")
     mesh = load_builtin(args.mesh)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+from app.bench import registrations
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from app.bench import registrations
-
     parser = sub.add_parser("bench", help="benchmarks (medians, machine stated)")
     kinds = parser.add_subparsers(dest="bench_kind", required=True)
     for register_kind in registrations():

@@ -47,14 +47,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from app.service.app import create_app
-    from app.service.http_guard import guarded_protocol
+    from app.service.http_guard import http_protocol
 
     app = create_app(settings)
     uvicorn.run(
         app,
         host=args.host,
         port=args.port,
-        http=guarded_protocol(app.state.service),  # h11 with a deadline on request heads
+        http=http_protocol(app.state.service),  # h11 with a head deadline (plain h11 if it cannot be)
         access_log=False,  # the app writes one JSON line per request
         log_level=args.log_level,
         timeout_graceful_shutdown=int(settings.shutdown_timeout_s) or None,

@@ -9,38 +9,36 @@ from __future__ import annotations
 import argparse
 import sys
 
+from app.batch import thumbnails
+from app.cli.flags import add_render_flags, scene_from_args
+from app.common.errors import UsageError
+from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
+
 MAX_LISTED_FAILURES = 20
 
 
 def cmd_thumbs(args: argparse.Namespace) -> int:
-    from app.batch.plan import BatchError
-    from app.batch.thumbnails import thumbnails
-    from app.cli.main import CliError, build_scene
-
-    scene = build_scene(args)
+    scene = scene_from_args(args)
     if args.jobs < 1:
-        raise CliError("--jobs must be at least 1")
-    try:
-        summary = thumbnails(
-            args.sources,
-            args.outdir,
-            scene=scene,
-            jobs=args.jobs,
-            views=args.views or ["iso"],
-            manifest=args.manifest,
-            engine=args.engine,
-            address=args.address,
-            progress=args.progress,
-            include=args.include,
-            exclude=args.exclude,
-            max_triangles=args.max_triangles,
-            timeout=args.timeout,
-            backend=args.backend,
-            gpus_per_actor=args.ray_gpus_per_actor,
-            chunk_files=args.chunk,
-        )
-    except BatchError as exc:
-        raise CliError(str(exc)) from exc
+        raise UsageError("--jobs must be at least 1")
+    summary = thumbnails(
+        args.sources,
+        args.outdir,
+        scene=scene,
+        jobs=args.jobs,
+        views=args.views or ["iso"],
+        manifest=args.manifest,
+        engine=args.engine,
+        address=args.address,
+        progress=args.progress,
+        include=args.include,
+        exclude=args.exclude,
+        max_triangles=args.max_triangles,
+        timeout=args.timeout,
+        backend=args.backend,
+        gpus_per_actor=args.ray_gpus_per_actor,
+        chunk_files=args.chunk,
+    )
     for failure in summary.failures[:MAX_LISTED_FAILURES]:
         print(f"facet thumbs: failed: {failure.source} [{failure.view}]: {failure.reason}", file=sys.stderr)
     if len(summary.failures) > MAX_LISTED_FAILURES:
@@ -51,8 +49,6 @@ def cmd_thumbs(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from app.cli.main import _add_render_flags
-
     p = sub.add_parser(
         "thumbs",
         help="batch thumbnails of mesh files and folders (resumable, atomic, local or Ray)",
@@ -69,8 +65,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="only files matching (name, or relative path if it has a /); repeatable")
     p.add_argument("--exclude", action="append", default=[], metavar="GLOB",
                    help="leave out files and folders matching; repeatable")
-    p.add_argument("--max-triangles", type=int, default=5_000_000, help="larger meshes fail (default 5e6)")
-    p.add_argument("--timeout", type=float, default=300.0, help="seconds a file may take (default 300)")
+    p.add_argument("--max-triangles", type=int, default=MAX_TRIANGLES,
+                   help=f"larger meshes fail (default {MAX_TRIANGLES:g})")
+    p.add_argument("--timeout", type=float, default=BATCH_FILE_TIMEOUT_S,
+                   help=f"seconds a file may take (default {BATCH_FILE_TIMEOUT_S:g})")
     p.add_argument("--engine", choices=["local", "ray"], default="local")
     p.add_argument("--address", help="Ray: ray://HOST:10001, auto (a running cluster) or local")
     p.add_argument("--ray-gpus-per-actor", type=float, default=0.0, metavar="N",
@@ -78,5 +76,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--chunk", type=int, default=8, help="Ray: files per task (default 8)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar (default: only when stderr is a terminal)")
-    _add_render_flags(p)
+    add_render_flags(p)
     p.set_defaults(func=cmd_thumbs)

@@ -1,26 +1,32 @@
 """Creating the headless OpenGL context: EGL first, OSMesa as the fallback.
 
-``FACET_GL_BACKEND=egl|osmesa`` forces one backend. Libraries are named by soname
-(``libEGL.so.1``, ``libGL.so.1``, ``libOSMesa.so.8``) because the unversioned links exist only
-where -dev packages are installed. Every context needs OpenGL 4.3 core (storage buffers).
-A context belongs to the thread that created it; Facet gives each render worker its own.
+Everything is read through ``app.settings.Settings``: ``FACET_GL_BACKEND=egl|osmesa`` forces one
+backend, ``FACET_LIBEGL``/``FACET_LIBGL``/``FACET_LIBOSMESA`` name the libraries (by soname,
+``libEGL.so.1``, ``libGL.so.1``, ``libOSMesa.so.8``, because the unversioned links exist only
+where -dev packages are installed), ``FACET_EGL_DEVICE`` picks an EGL device (GPU). Every context
+needs OpenGL 4.3 core (storage buffers). A context belongs to the thread that created it; Facet
+gives each render worker its own.
+
+One moderngl internal is relied on: ``moderngl._store.default_context`` (moderngl keeps the
+context made by ``init_context`` as a process-wide default; Facet owns its contexts explicitly and
+clears it). It is checked, not assumed: without it nothing is cleared (harmless: the default is
+then merely kept alive) and ``internals_report()`` says so.
 """
 
 from __future__ import annotations
 
 import ctypes
-import os
 import threading
 from dataclasses import dataclass
 from typing import Any
 
 import moderngl
+from pydantic import ValidationError
+
+from app.settings import GL_BACKENDS, Settings
 
 GL_REQUIRE = 430
-EGL_LIBRARY = os.environ.get("FACET_LIBEGL", "libEGL.so.1")
-GL_LIBRARY = os.environ.get("FACET_LIBGL", "libGL.so.1")
-OSMESA_LIBRARY = os.environ.get("FACET_LIBOSMESA", "libOSMesa.so.8")
-BACKENDS = ("egl", "osmesa")
+BACKENDS = GL_BACKENDS
 
 # OSMesa constants (GL/osmesa.h)
 _OSMESA_FORMAT = 0x22
@@ -75,14 +81,16 @@ class GLContext:
         }
 
 
-def _egl() -> GLContext:
+def _egl(settings: Settings, device: int | None) -> GLContext:
     try:
-        ctypes.CDLL(EGL_LIBRARY)
+        ctypes.CDLL(settings.libegl)
     except OSError as exc:
-        raise GLUnavailable(f"EGL: cannot load {EGL_LIBRARY} (apt-get install libegl1 libegl-mesa0)") from exc
-    kwargs: dict[str, Any] = {"backend": "egl", "libegl": EGL_LIBRARY, "libgl": GL_LIBRARY}
-    if "FACET_EGL_DEVICE" in os.environ:
-        kwargs["device_index"] = int(os.environ["FACET_EGL_DEVICE"])
+        raise GLUnavailable(
+            f"EGL: cannot load {settings.libegl} (apt-get install libegl1 libegl-mesa0)"
+        ) from exc
+    kwargs: dict[str, Any] = {"backend": "egl", "libegl": settings.libegl, "libgl": settings.libgl}
+    if device is not None:
+        kwargs["device_index"] = device
     try:
         ctx = moderngl.create_standalone_context(require=GL_REQUIRE, **kwargs)
     except Exception as exc:  # glcontext raises plain Exception
@@ -131,11 +139,11 @@ class _OSMesaHandle:
             pass
 
 
-def _osmesa() -> GLContext:
+def _osmesa(settings: Settings, device: int | None) -> GLContext:
     try:
-        lib = ctypes.CDLL(OSMESA_LIBRARY)
+        lib = ctypes.CDLL(settings.libosmesa)
     except OSError as exc:
-        raise GLUnavailable(f"OSMesa: cannot load {OSMESA_LIBRARY} (apt-get install libosmesa6)") from exc
+        raise GLUnavailable(f"OSMesa: cannot load {settings.libosmesa} (apt-get install libosmesa6)") from exc
     lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
     lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
     lib.OSMesaMakeCurrent.restype = ctypes.c_ubyte
@@ -172,29 +180,53 @@ def _osmesa() -> GLContext:
         ctx = moderngl.get_context()
     except Exception as exc:
         raise GLUnavailable(f"OSMesa: moderngl could not use the context ({exc})") from exc
-    # moderngl keeps a process-wide default context; Facet owns this one explicitly.
-    import moderngl as _mgl
-
-    _mgl._store.default_context = None  # type: ignore[attr-defined]
+    _forget_default_context()
     if ctx.version_code < GL_REQUIRE:
         raise GLUnavailable(f"OSMesa: OpenGL {ctx.version_code} < {GL_REQUIRE}")
     return GLContext(ctx, "osmesa", keep)
 
 
+def _forget_default_context() -> None:
+    """moderngl keeps the context of ``init_context`` as a process-wide default; Facet owns this one."""
+    store = getattr(moderngl, "_store", None)
+    if store is not None and hasattr(store, "default_context"):
+        store.default_context = None
+
+
+def internals_report() -> list[str]:
+    """The moderngl internals this module relies on that the installed moderngl lacks."""
+    store = getattr(moderngl, "_store", None)
+    if store is not None and hasattr(store, "default_context"):
+        return []
+    return ["moderngl._store.default_context"]
+
+
 _FACTORIES = {"egl": _egl, "osmesa": _osmesa}
 
 
-def create_context(backend: str | None = None) -> GLContext:
-    """A new headless context: ``backend`` or $FACET_GL_BACKEND, else EGL then OSMesa."""
-    wanted = backend or os.environ.get("FACET_GL_BACKEND") or None
+def create_context(
+    backend: str | None = None, settings: Settings | None = None, egl_device: int | None = None
+) -> GLContext:
+    """A new headless context: ``backend``, else the settings' (FACET_GL_BACKEND), else EGL then
+    OSMesa. ``egl_device``: an EGL device index (default: FACET_EGL_DEVICE, else the default)."""
+    if settings is None:
+        try:
+            settings = Settings()
+        except ValidationError as exc:  # e.g. FACET_GL_BACKEND=vulkan
+            problems = "; ".join(
+                f"FACET_{'_'.join(map(str, e['loc'])).upper()}: {e['msg']}" for e in exc.errors()
+            )
+            raise GLUnavailable(problems) from None
+    wanted = backend or settings.gl_backend
+    device = egl_device if egl_device is not None else settings.egl_device
     if wanted is not None:
         if wanted not in _FACTORIES:
             raise GLUnavailable(f"FACET_GL_BACKEND must be one of {', '.join(BACKENDS)}, not {wanted!r}")
-        return _FACTORIES[wanted]()
+        return _FACTORIES[wanted](settings, device)
     errors = []
     for name in BACKENDS:
         try:
-            return _FACTORIES[name]()
+            return _FACTORIES[name](settings, device)
         except GLUnavailable as exc:
             errors.append(str(exc))
     raise GLUnavailable("no headless OpenGL: " + "; ".join(errors))

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from app.image.tone import clamp_to_8bit, unpremultiply
-from app.scene.contract import Output
+from app.scene import Output
 
 MIN_UNSURE_CAPACITY = 4096  # pixels listed for the host; past the capacity it redoes the image
 GROUP = 64  # clamp8.comp's local size; each invocation does 4 pixels

@@ -9,7 +9,7 @@ import zlib
 
 import numpy as np
 
-DEFAULT_COMPRESS_LEVEL = 1  # at large sizes encoding dominates; level 1 is 2-3x faster than 6
+from app.settings import DEFAULT_COMPRESS_LEVEL
 
 
 def encode_png(pixels: np.ndarray, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> bytes:

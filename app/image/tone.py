@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.scene.contract import Output
+from app.scene import Output
 
 
 def tone_map(rgb: np.ndarray, alpha: np.ndarray, output: Output) -> np.ndarray:

@@ -8,12 +8,20 @@ splitting vertices. Degenerate faces contribute nothing and no result is ever Na
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover - typing only (app.meshes imports this module)
-    from app.mesh.load import Mesh
+
+class MeshArrays(Protocol):
+    """What the normals need of a mesh (app.mesh.model.Mesh has it)."""
+
+    @property
+    def vertices(self) -> np.ndarray: ...
+    @property
+    def faces(self) -> np.ndarray: ...
+    @property
+    def normals(self) -> np.ndarray | None: ...
 
 WEIGHTINGS = ("mean", "area", "angle")
 
@@ -116,7 +124,7 @@ def _sum_by(index: np.ndarray, fn: np.ndarray, w: np.ndarray, size: int) -> tupl
 
 
 def vertex_normals(
-    mesh: Mesh,
+    mesh: MeshArrays,
     weighting: str = "mean",
     crease_angle: float | None = None,
     recompute: bool = False,

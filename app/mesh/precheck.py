@@ -4,7 +4,7 @@ material paths, and the whole structure of a glTF/GLB document (buffers, views, 
 tree, instancing). A parser never gets the chance to allocate what a header merely claims, follow a
 reference out of the upload, or walk a cyclic or exponential node graph.
 
-``MeshError`` lives here (app.meshes re-exports it): one clear line, and an HTTP status.
+Every refusal is a ``MeshError`` (app/common/errors.py): one clear line, and an HTTP status.
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ import json
 import re
 import struct
 from typing import Any
+
+from app.common.errors import MeshError
 
 MAX_GLTF_JSON_STRUCTURES = 200_000  # JSON objects + arrays in a glTF document (parse time)
 MAX_INSTANCES = 10_000  # mesh instances placed by a glTF scene graph
@@ -24,17 +26,6 @@ _TYPE_COMPONENTS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MA
 _PLY_BYTES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2,
               "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4,
               "double": 8, "float64": 8}
-
-
-class MeshError(ValueError):
-    """Bad mesh input. str(e) is one clear line for users; .status is an HTTP status
-    (422 invalid content, 415 unsupported format, 413 over a limit, 404 unknown built-in)."""
-
-    def __init__(self, message: str, status: int = 422):
-        message = " ".join(str(message).split())
-        super().__init__(message)
-        self.message = message
-        self.status = status
 
 
 def binary_stl_count(data: bytes) -> int | None:

@@ -27,55 +27,28 @@ RMSE changes by < 2 % between 128² and 512² (the table's ``size_check``).
 
 from __future__ import annotations
 
-import functools
-import json
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
-from importlib import resources
-from typing import Any
 
 import numpy as np
 
-from app.mesh.load import Mesh, face_normals, vertex_normals
-from app.plan.lighting import resolve_lighting
+from app.common.lru import ByteLRU
+from app.mesh import Mesh
+from app.plan import auto_table
+from app.plan.auto_table import angle_weights, diffuse_error, load_table, safety, specular_error
+from app.plan.lighting import Lighting
 from app.plan.variants import Shading
-from app.plan.view import make_view
-from app.scene.contract import Normals, Scene
+from app.plan.view import View
+from app.scene import Normals, Scene
+from app.settings import MiB
 
 MODES: tuple[Shading, ...] = ("flat", "gouraud", "phong")
-DEFAULT_SAFETY = 1.25  # without a validated factor in the table
 FEATURE_ANGLE = 60.0  # degrees: sharper edges are creases (unless normals.crease_angle says otherwise)
 EXCESS = 1.5  # vertex normals turning up to EXCESS * theta_geo are explained by the surface's curvature
 MAX_FACES = 20_000  # faces sampled for the per-scene part of the prediction
 BLINN_EXPONENT_SCALE = 0.25
 SRGB_SLOPE = 1.7  # slope of the sRGB curve at I = 0.1, applied to predictions when srgb is on
-_CACHE_SIZE = 16
-
-
-_override: dict[str, Any] | None = None
-
-
-@functools.cache
-def _shipped_table() -> dict[str, Any]:
-    return json.loads(resources.files("app.plan").joinpath("auto_table.json").read_text())
-
-
-def load_table() -> dict[str, Any]:
-    return _override if _override is not None else _shipped_table()
-
-
-def use_table(table: dict[str, Any] | None) -> None:
-    """Predict from ``table`` instead of the shipped one (None: back to it); for the table script."""
-    global _override
-    _override = table
-    _features.clear()
-
-
-def safety(mode: str) -> float:
-    """A mode qualifies when safety(mode) * its predicted RMSE <= the budget. The factors are
-    measured by ``scripts/make_auto_table.py`` on meshes neither in the table nor in the tests."""
-    return float(load_table().get("safety", {}).get(mode, DEFAULT_SAFETY))
+FEATURES_CACHE_BYTES = 64 * MiB
 
 
 # -- mesh features (cached per mesh content and normal options) -----------------------------
@@ -110,15 +83,14 @@ def max_smooth_dihedral(faces: np.ndarray, normals: np.ndarray, feature_deg: flo
 
 
 def compute_features(mesh: Mesh, normals: Normals, k_dihedral: float) -> MeshFeatures:
-    fn, _ = face_normals(mesh.vertices, mesh.faces)
+    fn, _ = mesh.face_normals
     corners = mesh.vertices[mesh.faces]
     centroids = corners.mean(axis=1)
     circumradius = np.sqrt(((corners - centroids[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
     feature = normals.crease_angle if normals.crease_angle is not None else FEATURE_ANGLE
     dihedral = max_smooth_dihedral(mesh.faces, fn, feature)
-    _, vn, vf = vertex_normals(
-        mesh, weighting=normals.weighting, crease_angle=normals.crease_angle, recompute=normals.recompute
-    )
+    smooth = mesh.vertex_normals(normals)  # the cache the vertex data uses too
+    vn, vf = smooth.normals, smooth.faces
     cos = np.abs(np.einsum("fkc,fc->fk", vn[vf], fn))
     theta_vn = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))).max(axis=1)
     theta_vn = np.where(np.any(fn != 0, axis=1), theta_vn, 0.0)
@@ -127,67 +99,17 @@ def compute_features(mesh: Mesh, normals: Normals, k_dihedral: float) -> MeshFea
     return MeshFeatures(centroids, circumradius, theta_geo, theta_err)
 
 
-_features: OrderedDict[tuple, MeshFeatures] = OrderedDict()
+_features: ByteLRU[MeshFeatures] = ByteLRU(FEATURES_CACHE_BYTES)
+auto_table._on_change.append(_features.clear)  # features depend on the table's k_dihedral
 
 
 def mesh_features(mesh: Mesh, normals: Normals) -> MeshFeatures:
-    key = (mesh.content_hash, normals)
-    cached = _features.get(key)
-    if cached is None:
-        cached = compute_features(mesh, normals, float(load_table()["k_dihedral"]))
-        _features[key] = cached
-        while len(_features) > _CACHE_SIZE:
-            _features.popitem(last=False)
-    else:
-        _features.move_to_end(key)
-    return cached
-
-
-# -- the table ------------------------------------------------------------------------------
-
-
-def _extrapolated(theta: np.ndarray, grid: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Piecewise linear in θ through (0, 0) and the grid; proportional beyond the last point."""
-    inside = np.interp(theta, grid, values)
-    beyond = values[-1] * theta / grid[-1]
-    return np.where(theta > grid[-1], beyond, inside)
-
-
-def angle_weights(angles: np.ndarray, amplitudes: np.ndarray) -> np.ndarray:
-    """Summed amplitude of the lights at each of the table's light angles (linear interpolation
-    between neighbouring angles, clamped at the ends), so that Σ_lights amp·E(angle) = Σ_k w_k E_k."""
-    grid = np.asarray(load_table()["light_angle"], dtype=np.float64)
-    weights = np.zeros(len(grid))
-    for angle, amp in zip(np.clip(angles, grid[0], grid[-1]), amplitudes, strict=True):
-        k = min(int(np.searchsorted(grid, angle, side="right")) - 1, len(grid) - 2)
-        t = (angle - grid[k]) / (grid[k + 1] - grid[k])
-        weights[k] += amp * (1.0 - t)
-        weights[k + 1] += amp * t
-    return weights
-
-
-def diffuse_error(mode: str, theta: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Σ_k weights[k] · (RMSE per unit Kd·Od·Ip of ``mode`` at normal turn θ, light angle k)."""
-    t = load_table()
-    grid = np.asarray(t["theta"])
-    rows = np.asarray(t["diffuse"][mode])  # (angle, theta)
-    return sum(
-        (w * _extrapolated(theta, grid, row) for w, row in zip(weights, rows, strict=True) if w),
-        np.zeros_like(theta),
+    """compute_features, once per (mesh content, normal options)."""
+    return _features.get_or_make(
+        (mesh.content_hash, normals),
+        lambda: compute_features(mesh, normals, float(load_table()["k_dihedral"])),
+        lambda f: f.centroids.nbytes + 3 * f.circumradius.nbytes,
     )
-
-
-def specular_error(mode: str, theta: np.ndarray, m: float, weights: np.ndarray) -> np.ndarray:
-    """Like diffuse_error, per unit Ks·Os·Ip, for specular exponent m (interpolated in log(1 + m))."""
-    t = load_table()
-    grid, grid_m = np.asarray(t["theta"]), np.log1p(np.asarray(t["m"], dtype=np.float64))
-    x = math.log1p(min(max(m, 0.0), float(t["m"][-1])))
-    out = np.zeros_like(theta)
-    for w, table in zip(weights, np.asarray(t["specular"][mode]), strict=True):  # table: (theta, m)
-        if w:
-            at_m = np.array([np.interp(x, grid_m, row) for row in table])
-            out += w * _extrapolated(theta, grid, at_m)
-    return out
 
 
 # -- prediction -----------------------------------------------------------------------------
@@ -221,34 +143,27 @@ def _tone_factor(scene: Scene, peak: float) -> float:
     return factor
 
 
-def predict(scene: Scene, mesh: Mesh) -> Prediction:
-    feats = mesh_features(mesh, scene.normals)
-    idx = _sample(mesh.triangle_count)
-    faces = mesh.faces[idx]
-    out = scene.output
-    view = make_view(scene.camera, out.width, out.height, mesh.to_normalized)
+def _screen_weights(mesh: Mesh, view: View, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(on-screen area weight, mean projected edge length in pixels) of the sampled faces; the
+    weight is 0 for faces behind the eye, and for back faces of a closed mesh."""
     clip = np.c_[mesh.vertices, np.ones(len(mesh.vertices))] @ view.mvp.T
     w = clip[:, 3]
     with np.errstate(divide="ignore", invalid="ignore"):
-        win = (clip[:, :2] / w[:, None] + 1.0) * 0.5 * np.array([out.width, out.height])
+        win = (clip[:, :2] / w[:, None] + 1.0) * 0.5 * np.array([view.width, view.height])
+    faces = mesh.faces[idx]
     p = win[faces]
     e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     area = 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     in_front = np.all(w[faces] > 0, axis=1) & np.isfinite(area)
     weight = np.where(in_front, np.maximum(area, 0.0) if mesh.closed else np.abs(area), 0.0)
-    visible = weight > 0
-    if not visible.any():
-        return Prediction({m: 0.0 for m in MODES}, 0.0, 0.0, 0.0, 0)
     edge_px = (
         np.linalg.norm(e1, axis=1) + np.linalg.norm(e2, axis=1) + np.linalg.norm(p[:, 2] - p[:, 1], axis=1)
     ) / 3
+    return weight, edge_px
 
-    lighting = resolve_lighting(scene, view, mesh.center, mesh.radius)
-    mat = scene.material
-    has_spec = mat.ks > 0 and max(mat.specular_color) > 0 and bool(scene.lights)
-    kd = mat.kd * max(mat.diffuse_color)
-    ks = mat.ks * max(mat.specular_color) if has_spec else 0.0
-    m_eff = mat.m * (BLINN_EXPONENT_SCALE if scene.specular_model == "blinn" else 1.0)
+
+def _light_weights(lighting: Lighting) -> tuple[np.ndarray, np.ndarray]:
+    """Table weights (angle_weights) of the directional and of the point lights."""
     v = lighting.view_dir
 
     def angles(directions: np.ndarray) -> np.ndarray:
@@ -257,21 +172,40 @@ def predict(scene: Scene, mesh: Mesh) -> Prediction:
 
     w_dir = angle_weights(angles(lighting.directions), lighting.directional_colors.max(axis=1, initial=0.0))
     w_pt = angle_weights(angles(lighting.positions), lighting.point_colors.max(axis=1, initial=0.0))
-    w_all = w_dir + w_pt
+    return w_dir, w_pt
 
-    centroids, radius = feats.centroids[idx], feats.circumradius[idx]
-    theta, theta_err = feats.theta_geo[idx], feats.theta_err[idx]
-    turn_l = np.zeros(len(idx))
+
+def _turns(lighting: Lighting, centroids: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per face, how far L (nearest point light) and V (a local viewer, when specular) turn
+    across it, in degrees: its circumradius over the distance."""
+    turn_l = np.zeros(len(centroids))
     for start in range(0, len(lighting.positions), 64):
         pos = lighting.positions[start : start + 64]
         dist = np.linalg.norm(centroids[:, None, :] - pos[None, :, :], axis=2).min(axis=1)
         turn_l = np.maximum(turn_l, np.degrees(np.arctan2(radius, dist)))
-    turn_v = np.zeros(len(idx))
-    if scene.viewer == "local" and has_spec:
+    turn_v = np.zeros(len(centroids))
+    if lighting.viewer_local and lighting.specular:
         turn_v = np.degrees(np.arctan2(radius, np.linalg.norm(lighting.eye[None, :] - centroids, axis=1)))
+    return turn_l, turn_v
 
-    peak = float(lighting.ambient_term.max()) + float(w_all.sum()) * (kd + ks)
-    factor = _tone_factor(scene, peak)
+
+def predict(scene: Scene, mesh: Mesh, view: View, lighting: Lighting) -> Prediction:
+    """The RMSE each mode is predicted to make for ``scene`` (its view and lighting resolved)."""
+    feats = mesh_features(mesh, scene.normals)
+    idx = _sample(mesh.triangle_count)
+    weight, edge_px = _screen_weights(mesh, view, idx)
+    visible = weight > 0
+    if not visible.any():
+        return Prediction({m: 0.0 for m in MODES}, 0.0, 0.0, 0.0, 0)
+    mat = scene.material
+    kd = mat.kd * max(mat.diffuse_color)
+    ks = mat.ks * max(mat.specular_color) if lighting.specular else 0.0
+    m_eff = mat.m * (BLINN_EXPONENT_SCALE if lighting.specular_model == "blinn" else 1.0)
+    w_dir, w_pt = _light_weights(lighting)
+    w_all = w_dir + w_pt
+    theta, theta_err = feats.theta_geo[idx], feats.theta_err[idx]
+    turn_l, turn_v = _turns(lighting, feats.centroids[idx], feats.circumradius[idx])
+    factor = _tone_factor(scene, float(lighting.ambient_term.max()) + float(w_all.sum()) * (kd + ks))
     rmse: dict[str, float] = {}
     for mode in MODES:
         err = kd * diffuse_error(mode, theta, w_dir) + ks * specular_error(
@@ -296,12 +230,10 @@ def predict(scene: Scene, mesh: Mesh) -> Prediction:
     )
 
 
-def choose_shading(scene: Scene, mesh: Mesh) -> tuple[Shading, str]:
-    """(mode, reason). An explicit mode is returned as asked."""
-    if scene.shading != "auto":
-        return scene.shading, "requested"
+def choose_shading(scene: Scene, mesh: Mesh, view: View, lighting: Lighting) -> tuple[Shading, str]:
+    """(mode, reason) for ``shading: "auto"`` (app/plan/frame_plan.py calls it, once per render)."""
     budget = scene.error_budget
-    pred = predict(scene, mesh)
+    pred = predict(scene, mesh, view, lighting)
     if pred.visible_faces == 0:
         return "flat", "auto: flat, the mesh is not in view"
     summary = ", ".join(f"{m} {pred.rmse[m]:.2g}" for m in MODES)

@@ -8,15 +8,25 @@ Directional lights come first, then point lights (the shader loops over each kin
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from app.plan.view import View
-from app.scene.contract import Scene
+from app.scene import Scene
+
+
+def uses_specular(scene: Scene) -> bool:
+    """Whether the scene's specular term can be non-zero: Ks > 0, Os not black, some light."""
+    mat = scene.material
+    return mat.ks > 0.0 and max(mat.specular_color) > 0.0 and bool(scene.lights)
 
 
 @dataclass(frozen=True)
 class Lighting:
+    specular: bool  # the specular term is used (uses_specular); False: diffuse and ambient only
+    specular_model: Literal["phong", "blinn"]  # R.V or N.H
+    viewer_local: bool  # V per point (True) or the constant view_dir (an infinite viewer)
     ambient_term: np.ndarray  # (3,) Ia * Ka * Od
     diffuse_color: np.ndarray  # (3,) Kd * Od
     specular_color: np.ndarray  # (3,) Ks * Os
@@ -72,6 +82,9 @@ def resolve_lighting(scene: Scene, view: View, center: np.ndarray, radius: float
     else:
         cue_depth, cue_s = (near, far), (1.0, 1.0)
     return Lighting(
+        specular=uses_specular(scene),
+        specular_model=scene.specular_model,
+        viewer_local=scene.viewer == "local",
         ambient_term=np.asarray(scene.ambient) * mat.ka * od,
         diffuse_color=mat.kd * od,
         specular_color=mat.ks * os_,

@@ -1,4 +1,5 @@
-"""Shader variants: a frozen key -> GLSL source (pure string work) -> compiled program, cached.
+"""Shader variants: a frozen key -> GLSL source, pure string work (app/gpu/programs.py compiles
+and caches the programs).
 
 One source per stage (``mesh.vert``, ``mesh.frag``) plus the shared ``lighting.glsl`` chunk;
 variants differ only in their ``#define`` lines, and a variant contains only the terms a scene
@@ -8,14 +9,12 @@ infinite viewer, no depth cue when it is off). Light counts are data (a storage 
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
-from importlib import resources
-from typing import Any, Literal
+from typing import Literal
 
-from app.scene.contract import Scene
+from app.common import resources
+from app.plan.lighting import Lighting
 
 GLSL_VERSION = "#version 430 core"
 Shading = Literal["flat", "gouraud", "phong"]
@@ -67,26 +66,25 @@ class VariantKey:
 
 
 def variant_for(
-    scene: Scene, shading: Shading, mesh_closed: bool = False, naive_specular: bool = False
+    lighting: Lighting, shading: Shading, mesh_closed: bool = False, naive_specular: bool = False
 ) -> VariantKey:
-    """The smallest variant that renders ``scene`` exactly."""
-    lights = scene.lights
-    has_specular = scene.material.ks > 0.0 and max(scene.material.specular_color) > 0.0 and bool(lights)
+    """The smallest variant that renders ``lighting`` exactly."""
+    specular = lighting.specular
     return VariantKey(
         shading=shading,
-        specular=scene.specular_model if has_specular else None,
-        directional=any(light.type == "directional" for light in lights),
-        point=any(light.type == "point" for light in lights),
-        viewer_local=scene.viewer == "local" and has_specular,
-        depth_cue=scene.depth_cue is not None,
+        specular=lighting.specular_model if specular else None,
+        directional=len(lighting.directions) > 0,
+        point=len(lighting.positions) > 0,
+        viewer_local=lighting.viewer_local and specular,
+        depth_cue=lighting.cue_color is not None,
         two_sided=not mesh_closed and shading != "phong",  # Phong flips N per pixel anyway
-        naive_specular=naive_specular and has_specular,
+        naive_specular=naive_specular and specular,
     )
 
 
 @cache
 def _source(name: str) -> str:
-    return resources.files("app.glsl").joinpath(name).read_text()
+    return resources.read_text("shaders", name)
 
 
 def assemble(key: VariantKey) -> tuple[str, str]:
@@ -119,59 +117,3 @@ def assemble_clamp8(multisample: bool) -> str:
 def assemble_resolve() -> str:
     """The compute program that resolves the MSAA samples of the float image (``resolve.comp``)."""
     return _resolve_header(True) + "\n" + _source("resolve.comp")
-
-
-@dataclass
-class ProgramCache:
-    """Compiles each variant once per GL context. ``ctx`` is a moderngl.Context."""
-
-    ctx: Any
-    activate: Callable[[], None] = lambda: None  # makes the owning context current
-    programs: dict[Any, Any] = field(default_factory=dict)  # VariantKey or ("compute", key)
-    hits: int = 0
-    misses: int = 0
-    compile_seconds: float = 0.0
-
-    def get(self, key: VariantKey) -> Any:
-        program = self.programs.get(key)
-        if program is not None:
-            self.hits += 1
-            return program
-        self.misses += 1
-        self.activate()
-        start = time.perf_counter()
-        vertex, fragment = assemble(key)
-        program = self.ctx.program(vertex_shader=vertex, fragment_shader=fragment)
-        self.compile_seconds += time.perf_counter() - start
-        self.programs[key] = program
-        return program
-
-    def compute(self, key: VariantKey) -> Any:
-        """The compute program for ``key`` (cached like the draw programs)."""
-        return self._compute(("compute", key), lambda: assemble_compute(key))
-
-    def clamp8(self, multisample: bool) -> Any:
-        """The compute program of the GPU 8-bit read back."""
-        return self._compute(("compute", "clamp8", multisample), lambda: assemble_clamp8(multisample))
-
-    def resolve(self) -> Any:
-        """The compute program of the MSAA resolve of the float image."""
-        return self._compute(("compute", "resolve"), assemble_resolve)
-
-    def _compute(self, cache_key: tuple[Any, ...], source: Callable[[], str]) -> Any:
-        program = self.programs.get(cache_key)
-        if program is None:
-            self.activate()
-            program = self.ctx.compute_shader(source())
-            self.programs[cache_key] = program
-        return program
-
-    def stats(self) -> dict[str, float]:
-        total = self.hits + self.misses
-        return {
-            "programs": len(self.programs),
-            "hits": self.hits,
-            "misses": self.misses,
-            "hit_rate": self.hits / total if total else 0.0,
-            "compile_seconds": self.compile_seconds,
-        }

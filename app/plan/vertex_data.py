@@ -1,18 +1,20 @@
-"""Vertex arrays ready for upload (float64 here; the renderer casts to float32).
+"""Vertex arrays ready for upload (float64 here; the GPU casts to float32), and the key that says
+which arrays a plan needs (the GPU caches uploaded buffers by mesh content and that key).
 
 Flat shading draws every triangle with its own three vertices carrying the face normal and the
 centroid, so the vertex stage evaluates one intensity per face at its centroid. Gouraud and Phong
-shading share indexed vertices with vertex normals (meshes.vertex_normals).
+shading share indexed vertices with vertex normals (``Mesh.vertex_normals``, cached).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
-from app.mesh.load import Mesh, face_normals, vertex_normals
-from app.scene.contract import Normals
+from app.mesh import Mesh
+from app.scene import Normals
 
 
 @dataclass(frozen=True)
@@ -27,8 +29,26 @@ class Geometry:
         return size + (self.indices.size * 4 if self.indices is not None else 0)
 
 
+@dataclass(frozen=True)
+class VertexData:
+    """Which vertex arrays a render needs: per-face (flat) or smooth with these normal options."""
+
+    kind: Literal["flat", "smooth"]
+    normals: Normals | None = None  # the options of smooth vertex normals
+
+    @classmethod
+    def for_shading(cls, shading: str, normals: Normals) -> VertexData:
+        return cls("flat") if shading == "flat" else cls("smooth", normals)
+
+    def build(self, mesh: Mesh) -> Geometry:
+        if self.kind == "flat":
+            return flat_geometry(mesh)
+        assert self.normals is not None
+        return smooth_geometry(mesh, self.normals)
+
+
 def flat_geometry(mesh: Mesh) -> Geometry:
-    normals, _ = face_normals(mesh.vertices, mesh.faces)
+    normals, _ = mesh.face_normals
     corners = mesh.vertices[mesh.faces]  # (F, 3, 3)
     centroids = corners.mean(axis=1)
     rows = np.concatenate(
@@ -39,11 +59,6 @@ def flat_geometry(mesh: Mesh) -> Geometry:
 
 
 def smooth_geometry(mesh: Mesh, options: Normals) -> Geometry:
-    positions, normals, faces = vertex_normals(
-        mesh, weighting=options.weighting, crease_angle=options.crease_angle, recompute=options.recompute
-    )
-    return Geometry(np.concatenate([positions, normals], axis=1), faces, ("in_position", "in_normal"))
-
-
-def geometry_for(mesh: Mesh, shading: str, options: Normals) -> Geometry:
-    return flat_geometry(mesh) if shading == "flat" else smooth_geometry(mesh, options)
+    smooth = mesh.vertex_normals(options)
+    rows = np.concatenate([smooth.positions, smooth.normals], axis=1)
+    return Geometry(rows, smooth.faces, ("in_position", "in_normal"))

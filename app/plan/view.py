@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.scene.contract import Camera
+from app.scene import Camera
 
 FRAME_MARGIN = 1.05  # the bounding sphere fills 1/1.05 of the shorter image side
 

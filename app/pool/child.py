@@ -1,8 +1,11 @@
-"""Inside a render worker process: one Renderer (one GL context) for the process's whole life, a
-ByteLRU of parsed meshes, one job at a time. Jobs arrive over a Pipe from the pool's slot thread
-(app/slot.py); a job naming an upload the worker has evicted answers ``need_mesh`` and gets the
-bytes again. An unexpected exception answers ``fault``: the parent replaces the worker (its GL
-state is not trusted)."""
+"""Inside a render worker process: one GLRenderer (one GL context) for the process's whole life,
+a ByteLRU of parsed meshes, one job at a time. Requests arrive over a Pipe from the pool's slot
+thread (app/pool/supervisor.py); a request naming an upload the worker has evicted answers
+``NeedMesh`` and gets the bytes again. An unexpected exception answers ``Failed(fault=True)``: the
+parent replaces the worker (its GL state is not trusted).
+
+This module imports everything a worker runs, so the fork server preloads it alone
+(app/pool/process.py) and a forked worker imports nothing more."""
 
 from __future__ import annotations
 
@@ -10,63 +13,92 @@ import logging
 import os
 import resource
 import signal
-import time
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
-from typing import Any
 
+import trimesh
+
+from app.common.errors import FacetError
 from app.common.lru import ByteLRU
-from app.mesh import sandbox
-from app.pool.messages import MeshRef
+from app.gpu import GLRenderer
+from app.mesh import Mesh, load_builtin, load_mesh, sandbox
+from app.pipeline import draw, pixels_of, render_png, render_sheet
+from app.pool.messages import (
+    Failed,
+    Image,
+    MeshInfo,
+    MeshRef,
+    NeedMesh,
+    Outcome,
+    Parsed,
+    ParseWork,
+    Probed,
+    ProbeWork,
+    RenderWork,
+    Reply,
+    Request,
+    SheetWork,
+    Started,
+    StartFailed,
+)
+from app.scene import Output, Scene
+from app.settings import FORMATS, Settings
 
 log = logging.getLogger("facet.worker")
 WARM_MESH = "teapot"
-WARM_FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf")
+
+
+@dataclass(frozen=True)
+class WorkerConfig:
+    """What a worker needs of the settings (picklable, sent when it starts)."""
+
+    backend: str | None
+    gpu_bytes: int
+    mesh_bytes: int
+    max_triangles: int
+    compress_level: int
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> WorkerConfig:
+        return cls(
+            settings.gl_backend,
+            settings.gpu_mesh_cache_bytes,
+            settings.worker_mesh_cache_bytes,
+            settings.max_triangles,
+            settings.compress_level,
+        )
 
 
 class _NeedMesh(Exception):
     pass
 
 
-def _reply_error(status: int, message: str, field: str | None = None) -> dict[str, Any]:
-    return {"ok": False, "status": status, "message": message, "field": field}
+class RenderWorker:
+    """Lives in the worker process: one GLRenderer, a parsed-mesh LRU, one job at a time."""
 
-
-class _Worker:
-    """Lives in the worker process: one Renderer, a parsed-mesh LRU, one job at a time."""
-
-    def __init__(self, config: dict[str, Any]):
-        from app.gpu.renderer import Renderer
-
+    def __init__(self, config: WorkerConfig):
         self.config = config
-        self.renderer = Renderer(config["backend"], mesh_cache_bytes=config["gpu_bytes"])
-        self.meshes: ByteLRU[Any] = ByteLRU(config["mesh_bytes"])
+        self.renderer = GLRenderer(config.backend, mesh_cache_bytes=config.gpu_bytes)
+        self.meshes: ByteLRU[Mesh] = ByteLRU(config.mesh_bytes)
         self.builtins_seen: set[str] = set()
-        self.blocked: list[tuple[str, str]] = []  # what the last upload's parser tried (app.sandbox)
+        self.blocked: list[tuple[str, str]] = []  # what the last upload's parser tried (app.mesh.sandbox)
         self._warm_up()
 
     def _warm_up(self) -> None:
         """Compile the program and allocate the target of the default request (GET /v1/render/teapot);
         run every loader once, so that their lazy imports happen before uploads are parsed under the
         sandbox guard."""
-        import trimesh
-
-        from app.mesh.load import load_builtin, load_mesh
-        from app.pipeline import render_png
-        from app.scene.contract import Scene
-
         try:
-            render_png(self.renderer, Scene(), load_builtin(WARM_MESH), self.config["compress_level"])
+            render_png(self.renderer, Scene(), load_builtin(WARM_MESH), self.config.compress_level)
             box = trimesh.creation.box()
-            for kind in WARM_FORMATS:
+            for kind in FORMATS:
                 data = box.export(file_type=kind, **({"embed_buffers": True} if kind == "gltf" else {}))
                 data = data.get("model.gltf", b"") if isinstance(data, dict) else data
                 load_mesh(data.encode() if isinstance(data, str) else data, kind)
         except Exception:  # a missing built-in must not stop the worker; the probe reports real trouble
             log.exception("warm-up failed")
 
-    def _mesh(self, ref: MeshRef, data: bytes | None) -> tuple[Any, bool]:
-        from app.mesh.load import load_builtin, load_mesh
-
+    def _mesh(self, ref: MeshRef, data: bytes | None) -> tuple[Mesh, bool]:
         if ref.kind == "builtin":
             seen = ref.name in self.builtins_seen
             self.builtins_seen.add(ref.name)
@@ -79,138 +111,99 @@ class _Worker:
         with sandbox.guard() as guard:  # bytes in: the parser has nothing to open, fetch or run
             try:
                 mesh = load_mesh(
-                    data, file_type=ref.file_type, name=ref.name, max_triangles=self.config["max_triangles"]
+                    data,
+                    ref.file_type,
+                    ref.name,
+                    self.config.max_triangles,
+                    content_hash=ref.hash,
                 )
             finally:
                 self.blocked = guard.violations
                 for event, detail in guard.violations:
                     log.warning("blocked %s while parsing an upload: %s", event, detail)
-        size = sum(a.nbytes for a in (mesh.vertices, mesh.faces, mesh.normals) if a is not None)
-        self.meshes.put(ref.hash, mesh, size)
+        self.meshes.put(ref.hash, mesh, mesh.nbytes)
         return mesh, False
 
-    def handle(self, message: dict[str, Any]) -> dict[str, Any]:
-        from app.mesh.load import MeshError
-
-        kind = message["kind"]
+    def handle(self, request: Request) -> Reply:
         self.blocked = []
         try:
-            mesh, cached = self._mesh(message["mesh"], message.get("data"))
+            mesh, cached = self._mesh(request.mesh, request.data)
         except _NeedMesh:
-            return {"id": message["id"], "need_mesh": True}
-        except MeshError as exc:
-            return self._answer(message, _reply_error(exc.status, exc.message, "mesh"))
-        hits = self.renderer.mesh_cache_hits
+            return Reply(request.id, NeedMesh())
+        except FacetError as exc:
+            return self._reply(request, Failed(exc.status, exc.message, exc.field or "mesh"))
+        hits = self.renderer.meshes.hits
         try:
-            reply = getattr(self, f"_do_{kind}")(message, mesh)
-        except MeshError as exc:
-            return self._answer(message, _reply_error(exc.status, exc.message, "mesh"))
+            outcome = self._run(request, mesh)
+        except FacetError as exc:
+            return self._reply(request, Failed(exc.status, exc.message, exc.field))
         except Exception as exc:
             log.exception("render failed")
-            error = _reply_error(500, f"render failed: {type(exc).__name__}: {exc}")
-            return self._answer(message, {**error, "fault": True})  # GL state may be broken: replace me
-        info = {
-            "hash": mesh.content_hash,
-            "name": mesh.name,
-            "triangles": mesh.triangle_count,
-            "vertices": int(len(mesh.vertices)),
-            "closed": mesh.closed,
-        }
-        gpu_cached = self.renderer.mesh_cache_hits > hits if kind != "parse" else None
-        return self._answer(
-            message, {"ok": True, "mesh_cached": cached, "gpu_cached": gpu_cached, "mesh": info, **reply}
+            # GL state may be broken: the slot replaces this worker
+            return self._reply(
+                request, Failed(500, f"render failed: {type(exc).__name__}: {exc}", fault=True)
+            )
+        info = MeshInfo(
+            mesh.content_hash,
+            mesh.name,
+            mesh.triangle_count,
+            int(len(mesh.vertices)),
+            mesh.closed,
+        )
+        gpu_cached = self.renderer.meshes.hits > hits if not isinstance(request.work, ParseWork) else None
+        return self._reply(request, outcome, info, cached, gpu_cached)
+
+    def _reply(
+        self,
+        request: Request,
+        outcome: Outcome,
+        mesh: MeshInfo | None = None,
+        mesh_cached: bool | None = None,
+        gpu_cached: bool | None = None,
+    ) -> Reply:
+        """Every reply carries what the sandbox blocked and the GL objects the renderer holds."""
+        return Reply(
+            request.id, outcome, mesh, mesh_cached, gpu_cached, tuple(
+                self.blocked
+            ), self.renderer.gl_objects()
         )
 
-    def _answer(self, message: dict[str, Any], reply: dict[str, Any]) -> dict[str, Any]:
-        """Every answer carries what the sandbox blocked and the GL objects the renderer holds."""
-        return {"id": message["id"], **reply, "blocked": self.blocked, "gl": self.renderer.gl_objects()}
-
-    def _do_parse(self, message: dict[str, Any], mesh: Any) -> dict[str, Any]:
-        return {}
-
-    def _do_render(self, message: dict[str, Any], mesh: Any) -> dict[str, Any]:
-        from app.pipeline import render_png
-
-        result = render_png(self.renderer, message["scene"], mesh, self.config["compress_level"])
-        return {
-            "png": result.png,
-            "width": result.width,
-            "height": result.height,
-            "shading": result.shading,
-            "variant": result.variant,
-            "samples": result.samples,
-            "reason": result.reason,
-            "timings": result.timings,
-        }
-
-    def _do_probe(self, message: dict[str, Any], mesh: Any) -> dict[str, Any]:
-        from app.scene.contract import Output, Scene
-
-        scene = Scene(output=Output(width=message["width"], height=message["height"], samples=1))
-        frame = self.renderer.render(scene, mesh)
-        return {"blank": not (float(frame.alpha.max()) > 0.0 and float(frame.rgb.max()) > 0.0)}
-
-    def _do_sheet(self, message: dict[str, Any], mesh: Any) -> dict[str, Any]:
-        import numpy as np
-
-        from app.image.png import encode_png
-        from app.image.tone import quantize, tone_map
-        from app.plan.auto import choose_shading
-
-        start = time.perf_counter()
-        scenes = message["scenes"]
-        columns, gap = message["columns"], message["gap"]
-        tiles, shadings = [], []
-        for scene in scenes:
-            mode, _ = choose_shading(scene, mesh)
-            frame = self.renderer.render(scene, mesh, shading=mode)
-            tiles.append(quantize(tone_map(frame.rgb, frame.alpha, scene.output), scene.output.bits))
-            shadings.append(frame.shading)
-        first = scenes[0].output
-        empty = quantize(tone_map(np.zeros((1, 1, 3)), np.zeros((1, 1)), first), first.bits)
-        h, w, _ = tiles[0].shape
-        rows = -(-len(tiles) // columns)
-        sheet = np.empty(
-            (rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap, empty.shape[2]), empty.dtype
+    def _run(self, request: Request, mesh: Mesh) -> Outcome:
+        work, level = request.work, self.config.compress_level
+        if isinstance(work, RenderWork):
+            result = render_png(self.renderer, work.scene, mesh, level)
+        elif isinstance(work, SheetWork):
+            result = render_sheet(self.renderer, list(work.scenes), mesh, work.columns, work.gap, level)
+        elif isinstance(work, ProbeWork):
+            scene = Scene(output=Output(width=work.width, height=work.height, samples=1))
+            pixels = pixels_of(draw(self.renderer, scene, mesh))
+            return Probed(blank=not int(pixels.max()) > 0)
+        else:
+            return Parsed()
+        return Image(
+            result.png, result.width, result.height, result.shading, result.variant, result.precision,
+            result.samples, result.reason, result.timings,
         )
-        sheet[...] = empty[0, 0]
-        for i, tile in enumerate(tiles):
-            y, x = (i // columns) * (h + gap), (i % columns) * (w + gap)
-            sheet[y : y + h, x : x + w] = tile
-        encode_start = time.perf_counter()
-        data = encode_png(sheet, self.config["compress_level"])
-        end = time.perf_counter()
-        shading = shadings[0] if len(set(shadings)) == 1 else "mixed"
-        return {
-            "png": data,
-            "width": sheet.shape[1],
-            "height": sheet.shape[0],
-            "shading": shading,
-            "variant": f"{len(tiles)} tiles",
-            "samples": first.samples,
-            "reason": "sheet",
-            "timings": {"encode": end - encode_start, "total": end - start},
-        }
 
 
-def worker_main(conn: Connection, config: dict[str, Any]) -> None:
-    """The worker process: create the Renderer, then answer jobs until told to stop (or orphaned)."""
+def worker_main(conn: Connection, config: WorkerConfig) -> None:
+    """The worker process: create the renderer, then answer requests until told to stop (or orphaned)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent decides
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))  # a crash leaves no core file (it may hold uploads)
     sandbox.install()
     logging.basicConfig(level=logging.INFO, format="facet worker %(process)d: %(levelname)s %(message)s")
     try:
-        worker = _Worker(config)
+        worker = RenderWorker(config)
     except Exception as exc:
-        conn.send({"ok": False, "error": f"{type(exc).__name__}: {exc}"})
+        conn.send(StartFailed(f"{type(exc).__name__}: {exc}"))
         return
-    conn.send({"ok": True, "pid": os.getpid()})
+    conn.send(Started(os.getpid()))
     while True:
         try:
-            message = conn.recv()
+            request = conn.recv()
         except (EOFError, OSError):
             break  # the parent is gone
-        if message is None:
+        if request is None:
             break
-        conn.send(worker.handle(message))
+        conn.send(worker.handle(request))
     worker.renderer.release()

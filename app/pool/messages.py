@@ -1,12 +1,17 @@
-"""What a render job is, as the event loop, the pool's slot threads and the workers see it: the mesh
-it names, the job itself (resolved through an asyncio future) and the error that ends it."""
+"""The messages of the render pool, typed: what the event loop submits (``Job``), what a slot sends
+its worker process over the pipe (``Request`` carrying one kind of ``Work``) and what comes back
+(``Reply`` carrying one kind of ``Outcome``). All are plain picklable dataclasses; a failure
+crosses the pipe as ``Failed`` and becomes the one error type (``FacetError``) in the parent."""
 
 from __future__ import annotations
 
 import asyncio
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Literal
+
+from app.common.errors import FacetError
+from app.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -14,42 +19,171 @@ class MeshRef:
     """Which mesh a job renders: a built-in by name, or an uploaded file by its sha256."""
 
     hash: str
-    kind: str  # "builtin" | "upload"
+    kind: Literal["builtin", "upload"]
     name: str
     file_type: str | None = None
 
 
-class JobError(Exception):
-    """A job that did not produce an image: HTTP status, one-line message, the field at fault."""
+# -- work: one kind per job -----------------------------------------------------------------
 
-    def __init__(
-        self, status: int, message: str, field: str | None = None, headers: dict[str, str] | None = None
-    ):
-        super().__init__(message)
-        self.status, self.message, self.field = status, message, field
-        self.headers = headers or {}
+
+@dataclass(frozen=True)
+class RenderWork:
+    """One image."""
+
+    scene: Scene
+
+
+@dataclass(frozen=True)
+class SheetWork:
+    """A contact sheet: one tile per scene, ``columns`` wide, ``gap`` pixels apart."""
+
+    scenes: tuple[Scene, ...]
+    columns: int
+    gap: int
+
+
+@dataclass(frozen=True)
+class ParseWork:
+    """Parse the mesh only (an upload without a render)."""
+
+
+@dataclass(frozen=True)
+class ProbeWork:
+    """The readiness probe: a small image of a built-in that must not be blank."""
+
+    width: int = 32
+    height: int = 32
+
+
+Work = RenderWork | SheetWork | ParseWork | ProbeWork
+
+
+@dataclass(frozen=True)
+class Request:
+    """Slot -> worker: one job. ``data`` carries an upload's bytes when the worker lacks them."""
+
+    id: int
+    work: Work
+    mesh: MeshRef
+    data: bytes | None = None
+
+
+# -- outcomes ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Image:
+    """A rendered PNG and how it was made."""
+
+    png: bytes
+    width: int
+    height: int
+    shading: str
+    variant: str
+    precision: str
+    samples: int
+    reason: str
+    timings: dict[str, float]
+
+
+@dataclass(frozen=True)
+class Parsed:
+    """The mesh parsed (``Reply.mesh`` describes it)."""
+
+
+@dataclass(frozen=True)
+class Probed:
+    blank: bool  # the probe image had no lit pixel
+
+
+@dataclass(frozen=True)
+class NeedMesh:
+    """The worker evicted the upload since the slot sent it: send the bytes again."""
+
+
+@dataclass(frozen=True)
+class Failed:
+    """No result: a user error (4xx) or a render failure (5xx). ``fault``: an unexpected exception
+    in the worker, whose GL state is then not trusted (the slot replaces it)."""
+
+    status: int
+    message: str
+    field: str | None = None
+    fault: bool = False
+
+    def error(self) -> FacetError:
+        return FacetError(self.message, self.status, self.field)
+
+
+Outcome = Image | Parsed | Probed | NeedMesh | Failed
+
+
+@dataclass(frozen=True)
+class MeshInfo:
+    hash: str
+    name: str
+    triangles: int
+    vertices: int
+    closed: bool
+
+
+@dataclass
+class Reply:
+    """Worker -> slot. Every reply reports what the sandbox blocked and the GL objects held."""
+
+    id: int
+    outcome: Outcome
+    mesh: MeshInfo | None = None
+    mesh_cached: bool | None = None  # the parsed mesh was in the worker's cache
+    gpu_cached: bool | None = None  # its GPU buffers were
+    blocked: tuple[tuple[str, str], ...] = ()  # (audit event, detail) refused while parsing
+    gl: dict[str, int] = field(default_factory=dict)
+    retried: bool = False  # set by the slot: the job ran again on a fresh worker
+    mesh_resent: bool = False  # set by the slot: the upload's bytes were sent twice
+
+
+@dataclass(frozen=True)
+class Started:
+    """Worker -> slot, once: the renderer is up."""
+
+    pid: int
+
+
+@dataclass(frozen=True)
+class StartFailed:
+    """Worker -> slot, instead of Started: why it could not start (e.g. no GL)."""
+
+    error: str
+
+
+# -- the job of the event loop ------------------------------------------------------------------
 
 
 @dataclass
 class Job:
-    kind: str  # "render" | "sheet" | "parse" | "probe": the worker's handler
-    payload: dict[str, Any]
-    mesh: MeshRef | None
+    work: Work
+    mesh: MeshRef
     data: bytes | None  # an uploaded file's bytes (sent to a worker that has not seen its hash)
-    future: asyncio.Future
+    future: asyncio.Future[Reply]
     loop: asyncio.AbstractEventLoop
     request_id: str | None = None  # shown in /readyz while a worker renders it
     enqueued: float = field(default_factory=time.monotonic)
 
-    def resolve(self, result: dict[str, Any] | JobError) -> None:
+    def resolve(self, result: Reply | FacetError) -> None:
         """From any thread: hand the result to the waiting coroutine."""
 
         def deliver() -> None:
             if self.future.done():
                 return
-            if isinstance(result, JobError):
+            if isinstance(result, FacetError):
                 self.future.set_exception(result)
             else:
                 self.future.set_result(result)
 
         self.loop.call_soon_threadsafe(deliver)
+
+
+def retry_later(message: str, retry_after_s: int) -> FacetError:
+    """A 503 the client may retry (Retry-After)."""
+    return FacetError(message, 503, None, {"Retry-After": str(retry_after_s)})

@@ -5,7 +5,7 @@ the moment it happens) and its resident memory, stop it.
 Workers start from a fork server (``FACET_WORKER_START_METHOD=forkserver``, the default) that has
 imported the renderer's modules once, so a replacement worker is up in a few hundred milliseconds
 instead of re-importing numpy, trimesh and moderngl; the fork server itself holds no GL context
-(none is created before a worker's own Renderer). ``spawn`` starts each from a fresh interpreter."""
+(none is created before a worker's own GLRenderer). ``spawn`` starts each from a fresh interpreter."""
 
 from __future__ import annotations
 
@@ -16,13 +16,11 @@ import time
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
-from app.pool.child import worker_main
-from app.settings import Settings
+from app.pool.child import WorkerConfig, worker_main
+from app.pool.messages import Reply, Request, Started, StartFailed
+from app.settings import MiB, Settings
 
-MiB = 1024 * 1024
-PRELOAD = [
-    "app.pool.child", "app.gpu.renderer", "app.pipeline", "app.mesh.load", "app.scene.contract", "trimesh"
-]
+PRELOAD = [worker_main.__module__]  # the worker's module imports all it runs (app/pool/child.py)
 
 
 class WorkerDied(Exception):
@@ -57,16 +55,6 @@ def exit_text(code: int | None) -> str:
     return f"exit status {code}"
 
 
-def worker_config(settings: Settings) -> dict[str, Any]:
-    return {
-        "backend": settings.gl_backend,
-        "gpu_bytes": settings.gpu_mesh_cache_bytes,
-        "mesh_bytes": settings.worker_mesh_cache_bytes,
-        "max_triangles": settings.max_triangles,
-        "compress_level": settings.compress_level,
-    }
-
-
 class WorkerProcess:
     """A started worker (``spawn`` raises WorkerDied when it does not come up)."""
 
@@ -82,7 +70,7 @@ class WorkerProcess:
         parent, child = ctx.Pipe(duplex=True)
         proc = ctx.Process(
             target=worker_main,
-            args=(child, worker_config(settings)),
+            args=(child, WorkerConfig.from_settings(settings)),
             name=f"facet-worker-{index}",
             daemon=True,
         )
@@ -95,16 +83,16 @@ class WorkerProcess:
         child.close()
         worker = cls(proc, parent)
         ready = wait([parent, proc.sentinel], timeout=settings.worker_start_timeout_s)
-        message: dict[str, Any] | None = None
+        message: Started | StartFailed | None = None
         if parent in ready:
             try:
                 message = parent.recv()
             except (EOFError, OSError):
                 message = None
-        if not message or not message.get("ok"):
-            detail = (message or {}).get("error") or f"worker did not start ({exit_text(proc.exitcode)})"
+        if not isinstance(message, Started):
+            detail = message.error if isinstance(message, StartFailed) else ""
             worker.kill()
-            raise WorkerDied("start", detail)
+            raise WorkerDied("start", detail or f"worker did not start ({exit_text(proc.exitcode)})")
         rss_mb = worker.rss() / MiB
         if rss_mb > settings.worker_rss_limit_mb:
             worker.kill()
@@ -120,7 +108,7 @@ class WorkerProcess:
     def open_fds(self) -> int:
         return open_fds(self.pid)
 
-    def exchange(self, message: dict[str, Any], deadline: float, rss_limit: float) -> dict[str, Any]:
+    def exchange(self, message: Request, deadline: float, rss_limit: float) -> Reply:
         """Send one job, wait for its reply; WorkerDied on a crash, a deadline or RSS over the limit."""
         try:
             self.conn.send(message)

@@ -21,11 +21,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-MAX_LIGHTS = 1024
-MAX_SIDE = 8192
-MAX_PIXELS = 4096 * 4096
-MAX_SAMPLES = 8
-MAX_EXPONENT = 1e9
+from app.settings import MAX_EXPONENT, MAX_LIGHTS, MAX_PIXELS, MAX_SAMPLES, MAX_SIDE
 
 Unit = Annotated[float, Field(ge=0.0, le=1.0)]
 NonNegative = Annotated[float, Field(ge=0.0, le=1e30)]

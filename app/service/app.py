@@ -10,6 +10,7 @@ import asyncio
 import json
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from dataclasses import asdict
 from typing import Any
 
 from fastapi import FastAPI, Request, Response
@@ -20,10 +21,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.datastructures import UploadFile
 
 from app import __version__
-from app.mesh.load import SUPPORTED_FORMATS
-from app.scene.contract import Scene
-from app.service.errors import ApiError, ErrorBody, install_error_handlers, validation_error
-from app.service.middleware import BodyAborted, Edge, configure_access_log
+from app.common.errors import FacetError
+from app.pool import ParseWork, RenderWork, SheetWork
+from app.scene import Scene
+from app.service.errors import ErrorBody, install_error_handlers, validation_error
+from app.service.middleware import BodyAborted, Edge, authorized, configure_access_log
 from app.service.openapi import (
     MESH_FILE,
     MESH_FORMAT,
@@ -35,7 +37,7 @@ from app.service.openapi import (
 from app.service.query import QUERY_DOC, query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
 from app.service.state import ResolvedMesh, Service, etag, if_none_match
-from app.settings import Settings
+from app.settings import FORMATS, Settings
 
 
 class _Strict(BaseModel):
@@ -52,7 +54,7 @@ class RenderRequest(_Strict):
 async def _body_json(request: Request) -> bytes:
     body = await request.body()
     if not body:
-        raise ApiError(422, "the request body is empty", "body")
+        raise FacetError("the request body is empty", 422, "body")
     return body
 
 
@@ -62,19 +64,19 @@ async def _form(request: Request, service: Service) -> Any:
     except BodyAborted:
         raise
     except Exception as exc:
-        raise ApiError(422, f"invalid multipart body: {exc}", "body") from None
+        raise FacetError(f"invalid multipart body: {exc}", 422, "body") from None
     for key in set(form.keys()):
         if len(form.getlist(key)) > 1:
-            raise ApiError(422, f"{key[:40]}: given more than once", key[:40])
+            raise FacetError(f"{key[:40]}: given more than once", 422, key[:40])
     return form
 
 
 def _content_type(request: Request) -> str:
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if kind not in ("application/json", "multipart/form-data"):
-        raise ApiError(
-            415,
+        raise FacetError(
             f"Content-Type must be application/json or multipart/form-data, not '{kind[:40]}'",
+            415,
             "content-type",
         )
     return kind
@@ -99,9 +101,9 @@ async def render_post(request: Request) -> Response:
         form = await _form(request, service)
         unknown = set(form.keys()) - {"mesh", "scene", "format"}
         if unknown:
-            raise ApiError(422, f"unknown form field '{sorted(unknown)[0][:40]}'", sorted(unknown)[0][:40])
+            raise FacetError(f"unknown form field '{sorted(unknown)[0][:40]}'", 422, sorted(unknown)[0][:40])
         if "mesh" not in form:
-            raise ApiError(422, "mesh: a mesh file part is required", "mesh")
+            raise FacetError("mesh: a mesh file part is required", 422, "mesh")
         fmt = form.get("format")
         mesh = await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None)
         try:
@@ -116,7 +118,7 @@ async def _render(request: Request, service: Service, scene: Scene, mesh: Resolv
     tag = etag(mesh.ref.hash, scene.canonical_json(), f"png-{service.settings.compress_level}")
     if if_none_match(request, tag):
         return service.not_modified(tag)
-    reply = await service.run(request, "render", {"scene": scene}, mesh)
+    reply = await service.run(request, RenderWork(scene), mesh)
     return service.png(reply, tag)
 
 
@@ -129,9 +131,9 @@ async def render_get(request: Request) -> Response:
         service.check_limits(scene)
     except ValidationError as exc:
         error = validation_error(exc, "scene")
-        raise ApiError(422, error.message, query_field(error.field, used)) from None
-    except ApiError as exc:
-        raise ApiError(exc.status, exc.message, query_field(exc.field, used)) from None
+        raise FacetError(error.message, 422, query_field(error.field, used)) from None
+    except FacetError as exc:
+        raise FacetError(exc.message, exc.status, query_field(exc.field, used)) from None
     return await _render(request, service, scene, service.resolve(request.path_params["mesh"]))
 
 
@@ -144,7 +146,7 @@ async def render_sheet(request: Request) -> Response:
     else:
         form = await _form(request, service)
         if "mesh" not in form:
-            raise ApiError(422, "mesh: a mesh file part is required", "mesh")
+            raise FacetError("mesh: a mesh file part is required", 422, "mesh")
         fmt = form.get("format")
         mesh = await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None)
         raw = _json_part(form.get("sheet") or "{}", "sheet")
@@ -154,7 +156,7 @@ async def render_sheet(request: Request) -> Response:
         raise validation_error(exc) from None
     if mesh is None:
         if sheet.mesh is None:
-            raise ApiError(422, "mesh: name a built-in or an uploaded hash, or send a file", "mesh")
+            raise FacetError("mesh: name a built-in or an uploaded hash, or send a file", 422, "mesh")
         mesh = service.resolve(sheet.mesh)
     scenes = sheet_scenes(sheet, service.settings.max_sheet_tiles, service.check_limits)
     columns = sheet_columns(sheet, scenes, service.settings.max_pixels)
@@ -162,9 +164,7 @@ async def render_sheet(request: Request) -> Response:
     tag = etag(mesh.ref.hash, canonical, f"png-{service.settings.compress_level}", f"{columns},{sheet.gap}")
     if if_none_match(request, tag):
         return service.not_modified(tag)
-    reply = await service.run(
-        request, "sheet", {"scenes": scenes, "columns": columns, "gap": sheet.gap}, mesh
-    )
+    reply = await service.run(request, SheetWork(tuple(scenes), columns, sheet.gap), mesh)
     response = service.png(reply, tag)
     response.headers["X-Sheet"] = f"{len(scenes)} tiles, {columns} columns"
     return response
@@ -174,21 +174,24 @@ async def upload_mesh(request: Request) -> JSONResponse:
     """Upload a mesh file (multipart ``mesh``) without rendering; returns its hash for later requests."""
     service: Service = request.app.state.service
     if _content_type(request) != "multipart/form-data":
-        raise ApiError(415, "send the mesh as multipart/form-data (a 'mesh' file part)", "content-type")
+        raise FacetError("send the mesh as multipart/form-data (a 'mesh' file part)", 415, "content-type")
     form = await _form(request, service)
     if "mesh" not in form:
-        raise ApiError(422, "mesh: a mesh file part is required", "mesh")
+        raise FacetError("mesh: a mesh file part is required", 422, "mesh")
     fmt = form.get("format")
     mesh = await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None)
-    reply = await service.run(request, "parse", {}, mesh)
-    return JSONResponse({**reply["mesh"], "format": mesh.ref.file_type, "bytes": len(mesh.data or b"")}, 201)
+    reply = await service.run(request, ParseWork(), mesh)
+    info = asdict(reply.mesh) if reply.mesh is not None else {}
+    return JSONResponse({**info, "format": mesh.ref.file_type, "bytes": len(mesh.data or b"")}, 201)
 
 
 async def list_meshes(request: Request) -> JSONResponse:
     service: Service = request.app.state.service
     builtin = [{**item, "hash": digest} for digest, item in service.builtins.values()]
-    uploaded = [{**u.info, "format": u.file_type, "bytes": len(u.data)} for _, u in service.uploads.items()]
-    return JSONResponse({"builtin": builtin, "uploaded": uploaded, "formats": list(SUPPORTED_FORMATS)})
+    uploaded = [
+        {**asdict(u.info), "format": u.file_type, "bytes": len(u.data)} for _, u in service.uploads.items()
+    ]
+    return JSONResponse({"builtin": builtin, "uploaded": uploaded, "formats": list(FORMATS)})
 
 
 async def healthz(request: Request) -> JSONResponse:
@@ -196,8 +199,11 @@ async def healthz(request: Request) -> JSONResponse:
 
 
 async def readyz(request: Request) -> JSONResponse:
+    """Public: without the token (when one is set) only ``{"ready": ...}``; the pool's details
+    (probe, queue, workers) need the token."""
     status = request.app.state.service.pool.status()
-    return JSONResponse(status, 200 if status["ready"] else 503)
+    body = status if authorized(request.scope) else {"ready": status["ready"]}
+    return JSONResponse(body, 200 if status["ready"] else 503)
 
 
 async def metrics(request: Request) -> Response:
@@ -275,7 +281,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             request_body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT),
         ),
         ("/healthz", healthz, "GET", "ops", "The process is alive (no auth)", None),
-        ("/readyz", readyz, "GET", "ops", "A worker rendered a non-blank probe image recently", None),
+        (
+            "/readyz",
+            readyz,
+            "GET",
+            "ops",
+            "A worker rendered a non-blank probe image recently (no auth; its details need the token)",
+            None,
+        ),
         ("/metrics", metrics, "GET", "ops", "Prometheus metrics", None),
     ]
     for path, endpoint, method, tag, summary, extra in routes:

@@ -1,6 +1,6 @@
-"""Errors of the HTTP API: ``ApiError`` (status, one-line message, the field at fault, headers),
-pydantic errors turned into one, and the handlers that answer every error as JSON
-``{"status", "message", "field", "request_id"}``."""
+"""Errors of the HTTP API: every error is a ``FacetError`` (app/common/errors.py: one-line
+message, status, the field at fault, headers); pydantic errors are turned into one, and the
+handlers answer every error as JSON ``{"status", "message", "field", "request_id"}``."""
 
 from __future__ import annotations
 
@@ -13,13 +13,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ValidationError
 from starlette.exceptions import HTTPException
 
-
-class ApiError(Exception):
-    def __init__(
-        self, status: int, message: str, field: str | None = None, headers: dict[str, str] | None = None
-    ):
-        super().__init__(message)
-        self.status, self.message, self.field, self.headers = status, message, field, headers or {}
+from app.common.errors import FacetError
 
 
 class ErrorBody(BaseModel):
@@ -39,41 +33,41 @@ def loc_text(loc: tuple[Any, ...]) -> str:
     return text
 
 
-def validation_error(exc: ValidationError, prefix: str = "") -> ApiError:
+def validation_error(exc: ValidationError, prefix: str = "") -> FacetError:
     errors = []
     for err in exc.errors():
         where = loc_text(tuple(err["loc"]))
         errors.append((f"{prefix}.{where}" if prefix and where else prefix or where or "body", err["msg"]))
     message = "; ".join(f"{f}: {m}" for f, m in errors[:5])
-    return ApiError(422, message, errors[0][0] if errors else None)
+    return FacetError(message, 422, errors[0][0] if errors else None)
 
 
-def error_body(error: ApiError, request_id: str | None) -> dict[str, Any]:
+def error_body(error: FacetError, request_id: str | None) -> dict[str, Any]:
     return {"status": error.status, "message": error.message, "field": error.field, "request_id": request_id}
 
 
-def error_response(error: ApiError, request_id: str | None) -> JSONResponse:
+def error_response(error: FacetError, request_id: str | None) -> JSONResponse:
     return JSONResponse(error_body(error, request_id), error.status, headers=error.headers)
 
 
 def install_error_handlers(app: FastAPI) -> None:
-    def respond(request: Request, error: ApiError) -> JSONResponse:
+    def respond(request: Request, error: FacetError) -> JSONResponse:
         return error_response(error, getattr(request.state, "request_id", None))
 
-    @app.exception_handler(ApiError)
-    async def api_error(request: Request, exc: ApiError) -> JSONResponse:
+    @app.exception_handler(FacetError)
+    async def facet_error(request: Request, exc: FacetError) -> JSONResponse:
         return respond(request, exc)
 
     @app.exception_handler(HTTPException)
     async def http_error(request: Request, exc: HTTPException) -> JSONResponse:
-        return respond(request, ApiError(exc.status_code, str(exc.detail), None, dict(exc.headers or {})))
+        return respond(request, FacetError(str(exc.detail), exc.status_code, None, dict(exc.headers or {})))
 
     @app.exception_handler(Exception)
     async def internal_error(request: Request, exc: Exception) -> JSONResponse:
         logging.getLogger("facet.api").exception("unhandled error")
-        return respond(request, ApiError(500, f"internal error: {type(exc).__name__}"))
+        return respond(request, FacetError(f"internal error: {type(exc).__name__}", 500))
 
     @app.exception_handler(RequestValidationError)
     async def request_validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         first = exc.errors()[0] if exc.errors() else {"loc": (), "msg": "invalid request"}
-        return respond(request, ApiError(422, str(first["msg"]), loc_text(tuple(first["loc"])) or None))
+        return respond(request, FacetError(str(first["msg"]), 422, loc_text(tuple(first["loc"])) or None))

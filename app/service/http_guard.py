@@ -9,19 +9,59 @@ else the connection is closed. The body has its own deadline in app/middleware.p
 Bodies: reads are at most 16 KiB, and once a request has sent more than the body limit + 32 KiB
 the connection is read no further (the app answers 413 and closes it), so at most the limit plus
 48 KiB of an oversized upload is ever read, however fast it is sent.
+
+Fragile internals. This module subclasses uvicorn's non-public ``H11Protocol``
+(``uvicorn.protocols.http.h11_impl``) and ``FlowControl`` (``uvicorn.protocols.http.flow_control``)
+and relies on: the methods ``H11Protocol.connection_made``, ``connection_lost``, ``data_received``
+and ``on_response_complete``; the instance attributes ``H11Protocol.cycle`` (a new
+``RequestResponseCycle`` once h11 has parsed a head), ``flow`` (the ``FlowControl`` that the cycles
+are given, replaced here by ``_CappedFlow``), ``transport`` and ``loop``;
+``RequestResponseCycle.response_complete``; and ``FlowControl(transport)`` with
+``pause_reading``/``resume_reading``. pyproject.toml pins uvicorn to the range this is tested with.
+``missing_internals()`` checks all of it at start-up (``facet serve``: ``http_protocol()``); if
+anything is missing, one warning names it and the server runs plain uvicorn h11 instead, without
+the head deadline and the read cap (the app's own 413 and 408 on the body still apply): put nginx
+in front with ``client_header_timeout``, ``client_body_timeout`` and ``client_max_body_size``.
+The check sees names, not behaviour: tests/service/test_slow_clients.py tests the behaviour.
+
+The size of each read is asyncio's private ``max_size`` of its socket transport; it is set only
+where the transport has it (``hasattr``), so another event loop or a later asyncio reads in its own
+sizes and the cap holds one read later (the limit + 32 KiB + one read).
 """
 
 from __future__ import annotations
 
 import asyncio
+import dis
+import inspect
+import logging
 from typing import TYPE_CHECKING, Any
 
-from uvicorn.protocols.http.flow_control import FlowControl
-from uvicorn.protocols.http.h11_impl import H11Protocol
+try:
+    from uvicorn.protocols.http.flow_control import FlowControl
+    from uvicorn.protocols.http.h11_impl import H11Protocol, RequestResponseCycle
+
+    IMPORT_ERROR: str | None = None
+except ImportError as exc:  # a uvicorn outside the pinned range: missing_internals() says so
+    IMPORT_ERROR = f"uvicorn.protocols.http.h11_impl / flow_control ({type(exc).__name__}: {exc})"
+    H11Protocol = FlowControl = RequestResponseCycle = object  # type: ignore[misc,assignment]
 
 if TYPE_CHECKING:
     from app.service.state import Service
 
+log = logging.getLogger("facet.serve")
+
+# what the classes below rely on in uvicorn's non-public classes (see the module's docstring)
+METHODS: dict[str, tuple[str, ...]] = {
+    "H11Protocol": ("connection_made", "connection_lost", "data_received", "on_response_complete"),
+    "FlowControl": ("pause_reading", "resume_reading"),
+}
+INSTANCE_ATTRIBUTES: dict[str, tuple[str, ...]] = {
+    "H11Protocol": ("cycle", "flow", "transport", "loop"),
+    "RequestResponseCycle": ("response_complete",),
+}
+PINNED = "uvicorn>=0.27,<0.58"  # as pyproject.toml pins it: the range this module is tested with
+FALLBACK_HTTP = "h11"  # uvicorn's own h11 protocol, as uvicorn.run(http="h11") builds it
 
 READ_SIZE = 16 * 1024
 BODY_SLACK = 32 * 1024  # over the body limit: chunked framing of a legitimate upload fits in it
@@ -105,3 +145,82 @@ def guarded_protocol(service: Service) -> type[Any]:
             "service": service,
         },
     )
+
+
+def _uvicorn_classes(cls: type) -> list[type]:
+    """``cls`` and its bases from uvicorn (not asyncio.Protocol's no-op methods, not object)."""
+    return [k for k in cls.__mro__ if k.__module__.split(".")[0] == "uvicorn"]
+
+
+def _defines(cls: type, method: str) -> bool:
+    return any(callable(vars(k).get(method)) for k in _uvicorn_classes(cls))
+
+
+def _assigned_attributes(cls: type) -> set[str]:
+    """The attribute names that the code of ``cls`` (and its uvicorn bases) assigns, found by
+    disassembly (so it works without the source): instance attributes have no other trace."""
+    names: set[str] = set()
+    for klass in _uvicorn_classes(cls):
+        for member in vars(klass).values():
+            code = getattr(getattr(member, "__func__", member), "__code__", None)
+            if code is not None:
+                names.update(i.argval for i in dis.get_instructions(code) if i.opname == "STORE_ATTR")
+    return names
+
+
+def missing_internals() -> list[str]:
+    """What ``GuardedH11Protocol`` relies on that the installed uvicorn lacks (empty: all there)."""
+    if IMPORT_ERROR is not None:
+        return [IMPORT_ERROR]
+    classes: dict[str, type] = {
+        "H11Protocol": H11Protocol,
+        "FlowControl": FlowControl,
+        "RequestResponseCycle": RequestResponseCycle,
+    }
+    missing = [
+        f"{name}.{method}()"
+        for name, methods in METHODS.items()
+        for method in methods
+        if not _defines(classes[name], method)
+    ]
+    for name, attributes in INSTANCE_ATTRIBUTES.items():
+        assigned = _assigned_attributes(classes[name])
+        missing += [f"{name}.{attribute}" for attribute in attributes if attribute not in assigned]
+    try:
+        parameters = list(inspect.signature(FlowControl).parameters)
+    except (TypeError, ValueError):
+        parameters = []
+    if parameters[:1] != ["transport"]:
+        missing.append("FlowControl(transport)")
+    return missing
+
+
+def fallback_warning(missing: list[str]) -> str:
+    """The one start-up warning when uvicorn lacks what this module relies on."""
+    try:
+        from uvicorn import __version__ as version
+    except ImportError:
+        version = "?"
+    return (
+        f"facet: warning: uvicorn {version} lacks internals that app/service/http_guard.py relies on "
+        f"({', '.join(missing)}); serving with plain uvicorn h11 instead. Lost: the slowloris deadline "
+        "on request heads (FACET_HEADER_TIMEOUT_S) and the cap on what is read of an oversized body "
+        "(the app still answers 413 past FACET_MAX_BODY_BYTES and 408 past FACET_BODY_TIMEOUT_S), and "
+        "the connection byte and cut counters in /metrics. Put nginx in front of Facet with "
+        "client_header_timeout, client_body_timeout and client_max_body_size, or install "
+        f"{PINNED!r} (the range pyproject.toml pins)."
+    )
+
+
+def http_protocol(service: Service) -> type[Any] | str:
+    """What ``facet serve`` passes as ``uvicorn.run(http=...)``: the guarded protocol, or, when the
+    installed uvicorn lacks an internal it relies on, plain ``"h11"`` after one warning."""
+    missing = missing_internals()
+    if not missing:
+        return guarded_protocol(service)
+    log.warning(fallback_warning(missing))
+    try:
+        import uvicorn.protocols.http.h11_impl  # noqa: F401
+    except ImportError:
+        return "auto"  # not even uvicorn's own h11 protocol imports: let uvicorn pick what it has
+    return FALLBACK_HTTP

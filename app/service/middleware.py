@@ -1,5 +1,6 @@
 """The edge of the HTTP service, as pure ASGI middleware: the request id, bearer-token auth
-(constant-time), the body-size limit enforced on the byte stream (a chunked upload without
+(constant-time; with a token set, only the allow-list ``PUBLIC_PATHS``/``PUBLIC_PREFIXES`` answers
+without it), the body-size limit enforced on the byte stream (a chunked upload without
 Content-Length is cut off too), the body deadline (a client trickling its body is cut off), the JSON
 access-log line and the request metrics. A body refused mid-stream is answered with
 ``Connection: close``, so the server stops reading the rest."""
@@ -17,13 +18,32 @@ import uuid
 from collections.abc import MutableMapping
 from typing import TYPE_CHECKING, Any
 
-from app.service.errors import ApiError, error_response
+from app.common.errors import FacetError
+from app.service.errors import error_response
 
 if TYPE_CHECKING:
     from app.service.state import Service
 
 access_log = logging.getLogger("facet.access")
 REQUEST_ID_RE = re.compile(r"[A-Za-z0-9._-]{1,64}")
+
+# With a token set, these answer without it (an allow-list: every other path needs the token). They
+# hold no data: the playground page and its assets, the API docs (Swagger UI, ReDoc, their assets
+# from fastapi-offline) and the OpenAPI document, /healthz, and /readyz (the status only: its worker
+# details need the token, see ``authorized``). Whatever is mounted under a prefix is public too.
+PUBLIC_PATHS = frozenset(
+    {"/", "/healthz", "/readyz", "/openapi.json", "/docs", "/docs/oauth2-redirect", "/redoc"}
+)
+PUBLIC_PREFIXES = ("/playground/", "/static-offline-docs/")
+
+
+def is_public(path: str) -> bool:
+    return path in PUBLIC_PATHS or path.startswith(PUBLIC_PREFIXES)
+
+
+def authorized(scope: MutableMapping[str, Any]) -> bool:
+    """Whether the request carried the valid token (True when no token is configured)."""
+    return bool(scope.get("state", {}).get("authorized", False))
 
 
 def configure_access_log() -> None:
@@ -57,40 +77,44 @@ class Edge:
         self.app, self.service = app, service
         self.token = service.settings.token()
 
-    def _gate(self, scope: dict[str, Any], headers: dict[str, str]) -> ApiError | None:
+    def _token_valid(self, headers: dict[str, str]) -> bool:
+        if self.token is None:
+            return True
+        scheme, _, credential = headers.get("authorization", "").partition(" ")
+        # compare_digest always: the time taken says nothing of the token, whatever the scheme
+        matches = hmac.compare_digest(credential.strip().encode(), self.token.encode())
+        return scheme.lower() == "bearer" and matches
+
+    def _gate(self, scope: dict[str, Any], headers: dict[str, str]) -> FacetError | None:
         path = scope.get("path", "")
-        if self.token is not None and path != "/healthz":
-            given = headers.get("authorization", "")
-            scheme, _, credential = given.partition(" ")
-            if scheme.lower() != "bearer" or not hmac.compare_digest(
-                credential.strip().encode(), self.token.encode()
-            ):
-                return ApiError(
-                    401,
-                    "a valid bearer token is required (Authorization: Bearer ...)",
-                    "authorization",
-                    {"WWW-Authenticate": "Bearer"},
-                )
+        scope.setdefault("state", {})["authorized"] = valid = self._token_valid(headers)
+        if not valid and not is_public(path):
+            return FacetError(
+                "a valid bearer token is required (Authorization: Bearer ...)",
+                401,
+                "authorization",
+                {"WWW-Authenticate": "Bearer"},
+            )
         declared = headers.get("content-length", "")
         limit = self.service.settings.max_body_bytes
         if declared.isdigit() and int(declared) > limit:
-            return ApiError(
-                413, f"the request body ({declared} bytes) is over the limit of {limit} bytes", "body"
+            return FacetError(
+                f"the request body ({declared} bytes) is over the limit of {limit} bytes", 413, "body"
             )
         if path.startswith("/v1/render") and self.service.pool.full():
             # shed load before any parsing: an overloaded server spends next to nothing on refusals
             error = self.service.pool.queue_full()
             has_body = declared not in ("", "0") or "transfer-encoding" in headers
             close = {"Connection": "close"} if has_body else {}  # its body is not read
-            return ApiError(error.status, error.message, None, {**error.headers, **close})
+            return FacetError(error.message, error.status, None, {**error.headers, **close})
         return None
 
-    def _aborted(self, aborted: BodyAborted, limit: int) -> ApiError:
+    def _aborted(self, aborted: BodyAborted, limit: int) -> FacetError:
         close = {"Connection": "close"}  # the rest of the body is not read
         if isinstance(aborted, BodyTooLarge):
-            return ApiError(413, f"the request body is over the limit of {limit} bytes", "body", close)
+            return FacetError(f"the request body is over the limit of {limit} bytes", 413, "body", close)
         seconds = self.service.settings.body_timeout_s
-        return ApiError(408, f"the request body did not arrive within {seconds:g} s", "body", close)
+        return FacetError(f"the request body did not arrive within {seconds:g} s", 408, "body", close)
 
     async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] != "http":
@@ -135,7 +159,7 @@ class Edge:
                     raise BodyTooLarge
             return dict(message)
 
-        async def answer(error: ApiError) -> None:
+        async def answer(error: FacetError) -> None:
             response = error_response(error, request_id)
             await response(scope, receive, send_logged)
 

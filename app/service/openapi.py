@@ -10,8 +10,8 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 
-from app.mesh.load import SUPPORTED_FORMATS
 from app.service.state import PNG
+from app.settings import FORMATS
 
 _ERROR = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
@@ -25,7 +25,7 @@ PNG_RESPONSES: dict[int | str, dict[str, Any]] = {
 MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF file"}
 MESH_FORMAT = {
     "type": "string",
-    "enum": list(SUPPORTED_FORMATS),
+    "enum": list(FORMATS),
     "description": "default: the file extension",
 }
 

@@ -1,7 +1,7 @@
 """Scenes from GET query parameters (``GET /v1/render/{mesh}?ks=0.5&m=20&light=dir:0,0,1``):
-short aliases for the common fields, any other field by its dotted path, repeatable ``light``, a
-whole ``scene`` JSON that the other parameters override; and the dotted-path helpers the contact
-sheet uses too. Values are JSON where they parse as JSON (NaN/Infinity refused), else strings."""
+the short names of app/scene/overrides.py for the common fields, any other field by its dotted
+path, repeatable ``light``, a whole ``scene`` JSON that the other parameters override. Values are
+JSON where they parse as JSON (NaN/Infinity refused), else strings."""
 
 from __future__ import annotations
 
@@ -11,46 +11,8 @@ from typing import Any
 
 from starlette.requests import Request
 
-from app.service.errors import ApiError
-
-DOTTED_PATH = r"[a-z_]+(\.[a-z_0-9]+)*"
-
-
-def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in extra.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def nested(path: str, value: Any) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    node = out
-    parts = path.split(".")
-    for part in parts[:-1]:
-        node = node.setdefault(part, {})
-    node[parts[-1]] = value
-    return out
-
-
-ALIASES = {
-    **{k: f"material.{k}" for k in ("ka", "kd", "ks", "m", "diffuse_color", "specular_color")},
-    "od": "material.diffuse_color",
-    "os": "material.specular_color",
-    "color": "material.diffuse_color",
-    **{
-        k: f"camera.{k}" for k in ("azimuth", "elevation", "fov", "projection", "zoom", "eye", "target", "up")
-    },
-    **{
-        k: f"output.{k}"
-        for k in ("width", "height", "samples", "tone", "log_k", "bits", "transparent", "srgb")
-    },
-    "background": "output.background",
-    **{k: k for k in ("ambient", "shading", "specular_model", "viewer", "error_budget", "coordinates")},
-}
+from app.common.errors import FacetError
+from app.scene import ALIASES, DOTTED_PATH, deep_merge, nested, parse_light
 
 
 def _param(name: str, description: str, schema: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -89,34 +51,29 @@ def _query_value(text: str) -> Any:
 
 def scene_from_query(request: Request) -> tuple[dict[str, Any], dict[str, str]]:
     """Flattened query parameters -> scene dict, and the map scene path -> parameter name."""
-    from app.cli.main import CliError, parse_light
-
     data: dict[str, Any] = {}
     used: dict[str, str] = {}
     seen: set[str] = set()
     lights = []
     for key, value in request.query_params.multi_items():
         if key == "light":
-            try:
-                lights.append(parse_light(value))
-            except CliError as exc:
-                raise ApiError(422, str(exc).replace("--light", "light"), "light") from None
+            lights.append(parse_light(value))  # a UsageError (422) naming the light
             continue
         if key in seen:
-            raise ApiError(422, f"{key}: given more than once", key)
+            raise FacetError(f"{key}: given more than once", 422, key)
         seen.add(key)
         if key == "scene":
             try:
                 base = json.loads(value, parse_constant=_reject_constant)
             except ValueError as exc:
-                raise ApiError(422, f"scene: invalid JSON ({exc})", "scene") from None
+                raise FacetError(f"scene: invalid JSON ({exc})", 422, "scene") from None
             if not isinstance(base, dict):
-                raise ApiError(422, "scene: expected a JSON object", "scene")
+                raise FacetError("scene: expected a JSON object", 422, "scene")
             data = deep_merge(base, data)
             continue
         path = ALIASES.get(key, key)
         if not re.fullmatch(DOTTED_PATH, path):
-            raise ApiError(422, f"{key[:40]}: unknown scene parameter", key[:40])
+            raise FacetError(f"{key[:40]}: unknown scene parameter", 422, key[:40])
         used[path] = key
         data = deep_merge(data, nested(path, _query_value(value)))
     if lights:

@@ -9,9 +9,9 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from app.scene.contract import Scene
-from app.service.errors import ApiError, validation_error
-from app.service.query import DOTTED_PATH, deep_merge, nested
+from app.common.errors import FacetError
+from app.scene import DOTTED_PATH, Scene, deep_merge, nested
+from app.service.errors import validation_error
 
 
 class _Strict(BaseModel):
@@ -41,14 +41,14 @@ def sheet_scenes(
 ) -> list[Scene]:
     """One validated scene per tile; all tiles share the output settings."""
     if (sheet.vary is None) == (sheet.variations is None):
-        raise ApiError(422, "give exactly one of vary or variations", "vary")
+        raise FacetError("give exactly one of vary or variations", 422, "vary")
     if sheet.vary is not None:
         changes = [nested(sheet.vary.field, v) for v in sheet.vary.values]
         where = "vary.values"
     else:
         changes, where = list(sheet.variations or []), "variations"
     if not changes or len(changes) > max_tiles:
-        raise ApiError(422, f"{where}: 1 to {max_tiles} tiles", where)
+        raise FacetError(f"{where}: 1 to {max_tiles} tiles", 422, where)
     scenes: list[Scene] = []
     for i, change in enumerate(changes):
         try:
@@ -57,8 +57,8 @@ def sheet_scenes(
             raise validation_error(exc, f"{where}[{i}]") from None
         check_limits(scene, f"{where}[{i}]")
         if scenes and scene.output != scenes[0].output:
-            raise ApiError(
-                422, f"{where}[{i}]: every tile must have the same output settings", f"{where}[{i}].output"
+            raise FacetError(
+                f"{where}[{i}]: every tile must have the same output settings", 422, f"{where}[{i}].output"
             )
         scenes.append(scene)
     return scenes
@@ -75,9 +75,7 @@ def sheet_columns(sheet: SheetRequest, scenes: list[Scene], max_pixels: int) -> 
         rows * out.height + (rows - 1) * sheet.gap,
     )
     if width * height > max_pixels:
-        raise ApiError(
-            422,
-            f"the sheet would be {width}x{height}, over the limit of {max_pixels} pixels",
-            "variations",
+        raise FacetError(
+            f"the sheet would be {width}x{height}, over the limit of {max_pixels} pixels", 422, "variations"
         )
     return columns

@@ -8,7 +8,7 @@ import asyncio
 import hashlib
 import json
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Histogram
@@ -17,13 +17,12 @@ from starlette.requests import Request
 from starlette.responses import Response
 
 from app import RENDERER_VERSION
+from app.common.errors import FacetError
 from app.common.lru import ByteLRU
-from app.mesh.load import SUPPORTED_FORMATS, builtin_info, load_builtin
-from app.pool.messages import JobError, MeshRef
-from app.pool.pool import RenderPool
-from app.scene.contract import Scene
-from app.service.errors import ApiError
-from app.settings import Settings
+from app.mesh import builtin_info, load_builtin
+from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
+from app.scene import Scene
+from app.settings import FORMATS, Settings
 
 HASH_RE = re.compile(r"[0-9a-f]{64}")
 PNG = "image/png"
@@ -34,7 +33,7 @@ class Upload:
     data: bytes
     name: str
     file_type: str | None
-    info: dict[str, Any] = field(default_factory=dict)
+    info: MeshInfo
 
 
 @dataclass
@@ -93,21 +92,21 @@ class Service:
     def check_limits(self, scene: Scene, prefix: str = "scene") -> None:
         s, out = self.settings, scene.output
         if out.width * out.height > s.max_pixels:
-            raise ApiError(
-                422,
+            raise FacetError(
                 f"{prefix}.output: {out.width}x{out.height} is over the limit of {s.max_pixels} pixels",
+                422,
                 f"{prefix}.output.width",
             )
         if len(scene.lights) > s.max_lights:
-            raise ApiError(
-                422,
+            raise FacetError(
                 f"{prefix}.lights: {len(scene.lights)} lights, the limit is {s.max_lights}",
+                422,
                 f"{prefix}.lights",
             )
         if out.samples > s.max_samples:
-            raise ApiError(
-                422,
+            raise FacetError(
                 f"{prefix}.output.samples: {out.samples}, the limit is {s.max_samples}",
+                422,
                 f"{prefix}.output.samples",
             )
 
@@ -116,38 +115,28 @@ class Service:
         if name in self.builtins:
             digest, item = self.builtins[name]
             if item["triangles"] > self.settings.max_triangles:
-                raise ApiError(
-                    413,
-                    f"{name} has {item['triangles']} triangles, over the limit of "
-                    f"{self.settings.max_triangles}",
-                    where,
-                )
+                raise FacetError(f"{name} has {item['triangles']} triangles, over the limit of "
+                    f"{self.settings.max_triangles}", 413, where)
             return ResolvedMesh(MeshRef(digest, "builtin", name))
         upload = self.uploads.get(name) if HASH_RE.fullmatch(name) else None
         if upload is None:
             shown = json.dumps(name[:64])
-            raise ApiError(
-                404,
-                f"unknown mesh {shown}: not a built-in ({', '.join(self.builtins)}) "
-                "nor the hash of an uploaded mesh",
-                where,
-            )
+            raise FacetError(f"unknown mesh {shown}: not a built-in ({', '.join(self.builtins)}) "
+                "nor the hash of an uploaded mesh", 404, where)
         return ResolvedMesh(MeshRef(name, "upload", upload.name, upload.file_type), upload.data)
 
     async def upload(self, part: Any, file_type: str | None) -> ResolvedMesh:
         if not isinstance(part, UploadFile):
-            raise ApiError(422, "mesh: expected a file part", "mesh")
+            raise FacetError("mesh: expected a file part", 422, "mesh")
         data = await part.read()
         if not data:
-            raise ApiError(422, "mesh: the file is empty", "mesh")
+            raise FacetError("mesh: the file is empty", 422, "mesh")
         filename = (part.filename or "mesh").replace("\\", "/").rsplit("/", 1)[-1]
         stem, dot, ext = filename.rpartition(".")
         kind = (file_type or (ext if dot else "")).strip().lower().lstrip(".") or None
-        if kind is not None and kind not in SUPPORTED_FORMATS:
-            raise ApiError(
-                415,
-                f"mesh: unsupported format '{kind[:20]}'; supported: {', '.join(SUPPORTED_FORMATS)}",
-                "mesh",
+        if kind is not None and kind not in FORMATS:
+            raise FacetError(
+                f"mesh: unsupported format '{kind[:20]}'; supported: {', '.join(FORMATS)}", 415, "mesh"
             )
         digest = await asyncio.to_thread(lambda: hashlib.sha256(data).hexdigest())
         name = re.sub(r"[^A-Za-z0-9._-]", "_", (stem if dot else filename))[:64] or "mesh"
@@ -156,21 +145,20 @@ class Service:
             return ResolvedMesh(MeshRef(digest, "upload", known.name, known.file_type), known.data)
         return ResolvedMesh(MeshRef(digest, "upload", name, kind), data, fresh_upload=True)
 
-    async def run(
-        self, request: Request, kind: str, payload: dict[str, Any], mesh: ResolvedMesh
-    ) -> dict[str, Any]:
-        try:
-            request_id = getattr(request.state, "request_id", None)
-            reply = await self.pool.submit(kind, payload, mesh.ref, mesh.data, request_id)
-        except JobError as exc:
-            raise ApiError(exc.status, exc.message, exc.field, exc.headers) from None
-        if mesh.fresh_upload and mesh.data is not None:
+    async def run(self, request: Request, work: Work, mesh: ResolvedMesh) -> Reply:
+        request_id = getattr(request.state, "request_id", None)
+        reply = await self.pool.submit(work, mesh.ref, mesh.data, request_id)
+        if mesh.fresh_upload and mesh.data is not None and reply.mesh is not None:
             self.uploads.put(
-                mesh.ref.hash,
-                Upload(mesh.data, mesh.ref.name, mesh.ref.file_type, reply["mesh"]),
-                len(mesh.data),
+                mesh.ref.hash, Upload(
+                    mesh.data,
+                    mesh.ref.name,
+                    mesh.ref.file_type,
+                    reply.mesh,
+                ), len(mesh.data)
             )
-        request.state.render_s = (reply.get("timings") or {}).get("total")
+        if isinstance(reply.outcome, Image):
+            request.state.render_s = reply.outcome.timings.get("total")
         return reply
 
     def not_modified(self, etag: str) -> Response:
@@ -180,16 +168,18 @@ class Service:
     def cache_control(self) -> str:
         return f"public, max-age={self.settings.cache_max_age_s}"
 
-    def png(self, reply: dict[str, Any], etag: str) -> Response:
-        total = float((reply.get("timings") or {}).get("total", 0.0))
+    def png(self, reply: Reply, etag: str) -> Response:
+        image = reply.outcome
+        assert isinstance(image, Image) and reply.mesh is not None
         headers = {
             "ETag": etag,
             "Cache-Control": self.cache_control(),
-            "X-Render-Time": f"{total:.4f}",
-            "X-Shading": str(reply.get("shading")),
-            "X-Variant": str(reply.get("variant")),
-            "X-Samples": str(reply.get("samples")),
-            "X-Mesh-Hash": str(reply["mesh"]["hash"]),
-            "X-Retried": "1" if reply.get("retried") else "0",
+            "X-Render-Time": f"{float(image.timings.get('total', 0.0)):.4f}",
+            "X-Shading": image.shading,
+            "X-Variant": image.variant,
+            "X-Precision": image.precision,
+            "X-Samples": str(image.samples),
+            "X-Mesh-Hash": reply.mesh.hash,
+            "X-Retried": "1" if reply.retried else "0",
         }
-        return Response(reply["png"], media_type=PNG, headers=headers)
+        return Response(image.png, media_type=PNG, headers=headers)

@@ -1,10 +1,10 @@
 """Facet through its Python API, in Facet's own venv (the runner uses the ``facet`` CLI for the
 cold and batch measurements; this script does the warm frames and the per-stage timings).
 
-Warm frame = ``pipeline.render_frame``: what the service and the batch workers call per
+Warm frame = ``pipeline.draw``: what the service and the batch workers call per
 thumbnail before PNG encoding. For the default output (clamp, 8 bits) that is draw, MSAA resolve,
-tone map and quantisation on the GPU and the read back of the RGB bytes (``Renderer.render_8bit``);
-other outputs read back the float image (``Renderer.render``).
+tone map and quantisation on the GPU and the read back of the RGB bytes (``GLRenderer.render_8bit``);
+other outputs read back the float image (``GLRenderer.render``).
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from pathlib import Path
 import _common as common
 import numpy as np
 
-from app.gpu.renderer import Frame8, Renderer
-from app.mesh.load import Mesh, load_mesh, mesh_from_arrays
-from app.pipeline import encode_frame, render_frame
-from app.scene.contract import Camera, Output, Scene
+from app import pipeline
+from app.gpu import Frame8, GLRenderer
+from app.mesh import Mesh, load_mesh, mesh_from_arrays
+from app.scene import Camera, Output, Scene
 
 
 def scene_for(size: int) -> Scene:
@@ -32,7 +32,7 @@ def scene_for(size: int) -> Scene:
 
 class Facet:
     def __init__(self, size: int):
-        self.renderer = Renderer()
+        self.renderer = GLRenderer()
         self.scene = scene_for(size)
         self.mesh: Mesh | None = None
         self.timings: list[dict[str, float]] = []
@@ -45,14 +45,13 @@ class Facet:
 
     def frame(self) -> np.ndarray:
         assert self.mesh is not None
-        frame = render_frame(self.renderer, self.scene, self.mesh, "phong")
+        frame = pipeline.draw(self.renderer, self.scene, self.mesh).frame
         self.timings.append(frame.timings)
         return frame.rgb8 if isinstance(frame, Frame8) else frame.rgb
 
     def save(self, out: str) -> None:
         assert self.mesh is not None
-        frame = render_frame(self.renderer, self.scene, self.mesh, "phong")
-        Path(out).write_bytes(encode_frame(frame, self.scene))
+        Path(out).write_bytes(pipeline.render_png(self.renderer, self.scene, self.mesh).png)
 
     @property
     def extra(self) -> dict[str, float]:
@@ -66,7 +65,7 @@ def stages(meshes: list[str], sizes: list[int], repeat: int) -> dict:
     draw, readback (Frame.timings: for the default output tone map + quantise on the GPU and the
     read back of the bytes), encode (PNG, and a host tone map for other outputs, as render_png)."""
     t0 = time.perf_counter()
-    renderer = Renderer(mesh_cache_bytes=0)  # keeps one mesh: alternating two forces an upload
+    renderer = GLRenderer(mesh_cache_bytes=0)  # keeps one mesh: alternating two forces an upload
     once = {"context_ms": (time.perf_counter() - t0) * 1e3}
     rows = []
     for path in meshes:
@@ -80,9 +79,10 @@ def stages(meshes: list[str], sizes: list[int], repeat: int) -> dict:
                 parse = time.perf_counter() - t
                 if i % 2:  # the same geometry under another content hash: a cache miss
                     mesh = mesh_from_arrays(mesh.vertices, mesh.faces, name="copy")
-                frame = render_frame(renderer, scene, mesh, "phong")
+                drawn = pipeline.draw(renderer, scene, mesh)
+                frame = drawn.frame
                 t = time.perf_counter()
-                encode_frame(frame, scene)
+                pipeline.finish(drawn)
                 encode = time.perf_counter() - t
                 if i:
                     samples["parse"].append(parse)

@@ -5,7 +5,7 @@ Measured per runner: warm frame (render + readback in process, median of N after
 cold thumbnail (one process, file -> PNG on disk: wall time and peak RSS from wait4, median of R),
 batch throughput (B files of mixed meshes -> PNGs: thumbnails/s of the whole run, one process
 and one process per core). Facet runs as its product does: ``facet render`` for the cold
-thumbnail, ``facet thumbs -j 1|cores`` for the batch, ``Renderer.render`` for the warm frame.
+thumbnail, ``facet thumbs -j 1|cores`` for the batch, ``GLRenderer.render`` for the warm frame.
 Peers run in the bench venv (``bench/.venv``) as subprocesses; a peer that is not installed
 is skipped with a message. Only the standard library and numpy here (Facet's venv runs this).
 """
@@ -70,7 +70,7 @@ MESHES: dict[str, tuple[str, int]] = {  # name -> (base, subdivisions)
 
 
 def _teapot() -> tuple[np.ndarray, np.ndarray]:
-    from app.mesh.load import load_builtin  # the runner runs in Facet's venv
+    from app.mesh import load_builtin  # the runner runs in Facet's venv
 
     mesh = load_builtin("teapot")
     return np.array(mesh.vertices), np.array(mesh.faces)

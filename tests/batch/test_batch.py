@@ -22,9 +22,9 @@ from app.batch import local_engine as batch_local
 from app.batch import stages as batch_worker
 from app.batch.manifest import ManifestWriter, Record, read_records
 from app.batch.plan import Source, discover, name_outputs, parse_views, view_scene
-from app.batch.thumbnails import BatchError, remove_stale_temps, thumbnails
+from app.batch.runner import BatchError, remove_stale_temps, thumbnails
 from app.cli.main import main
-from app.scene.contract import Scene
+from app.scene import Scene
 
 REPO = Path(__file__).resolve().parents[2]
 PNG_END = b"IEND\xaeB`\x82"
@@ -189,7 +189,7 @@ def test_every_format_failures_recorded_and_rerun_renders_nothing(tmp_path: Path
 
 def test_batch_pixels_equal_render_png(tmp_path: Path, renderer) -> None:  # type: ignore[no-untyped-def]
     """The worker pipeline (render and encode on two threads) makes what ``facet render`` makes."""
-    from app.mesh.load import load_mesh
+    from app.mesh import load_mesh
     from app.pipeline import render_png
 
     src, out = tmp_path / "src", tmp_path / "out"

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from app.cli.main import main, parse_light
+from app.cli.main import main
 from app.image.png import decode_png
-from app.mesh.load import builtin_names
+from app.mesh import builtin_names
+from app.scene import parse_light
 
 FORMATS = ["stl", "obj", "ply", "off", "glb"]
 

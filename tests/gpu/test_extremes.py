@@ -10,16 +10,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import png as pypng
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
 from app.image.png import decode_png
-from app.mesh.load import MeshError, face_normals, load_builtin, mesh_from_arrays, vertex_normals
-from app.oracle.reference import render_reference
-from app.pipeline import encode_frame
-from app.scene.contract import MAX_LIGHTS, DirectionalLight, Material, Output, PointLight, Scene
+from app.mesh import MeshError, face_normals, load_builtin, mesh_from_arrays, vertex_normals
+from app.oracle import render_reference
+from app.pipeline import render_png
+from app.scene import DirectionalLight, Material, Output, PointLight, Scene
+from app.settings import MAX_LIGHTS
 from tests.imagecheck import LEVEL, compare_float
 
 EXPONENTS = [0.0, 1e-6, 0.5, 1.0, 11.0, 128.0, 1e4, 1e6, 1e9]
@@ -352,7 +354,7 @@ def test_intensities_far_above_one_under_each_tone(renderer, tone: str, white) -
     scene = Scene(output=out, lights=bright, material=Material(kd=1.0, ks=1.0))
     frame = renderer.render(scene, load_builtin("icosphere3"))
     assert frame.rgb.max() > 4.0  # really above 1 in the float buffer
-    image = decode_png(encode_frame(frame, scene))
+    image = decode_png(render_png(renderer, scene, load_builtin("icosphere3")).png)
     assert image.max() == 255
     levels = len(np.unique(image[..., 0]))
     if tone == "normalize" or white == "max":  # the bright gradient survives instead of a flat 255
@@ -369,7 +371,7 @@ def test_black_material_and_normalize_on_black(renderer) -> None:
     )
     frame = renderer.render(scene, load_builtin("icosphere3"))
     assert np.isfinite(frame.rgb).all() and frame.rgb.max() == 0.0 and frame.alpha.max() == 1.0
-    assert decode_png(encode_frame(frame, scene)).max() == 0
+    assert decode_png(render_png(renderer, scene, load_builtin("icosphere3")).png).max() == 0
 
 
 @pytest.mark.parametrize("value", [0.0, 1.0])
@@ -384,12 +386,11 @@ def test_sixteen_bit_keeps_gradients_that_eight_bit_bands(renderer) -> None:
     dim = [DirectionalLight(direction=(0.0, 1.0, 0.2), color=(0.04, 0.04, 0.04))]
     out = Output(width=128, height=128, samples=1)
     scene = Scene(output=out, lights=dim, material=Material(ka=0.0, kd=1.0, ks=0.0))
-    frame = renderer.render(scene, load_builtin("icosphere5"))
-    eight = decode_png(encode_frame(frame, scene))
+    mesh = load_builtin("icosphere5")
+    frame = renderer.render(scene, mesh)
+    eight = decode_png(render_png(renderer, scene, mesh).png)
     scene16 = scene.model_copy(update={"output": out.model_copy(update={"bits": 16})})
-    import png as pypng
-
-    width, height, rows, _ = pypng.Reader(bytes=encode_frame(frame, scene16)).read()
+    width, height, rows, _ = pypng.Reader(bytes=render_png(renderer, scene16, mesh).png).read()
     sixteen = np.array(list(rows)).reshape(height, width, 3)
     covered = frame.alpha > 0
     assert len(np.unique(eight[covered][:, 0])) <= 12  # bands

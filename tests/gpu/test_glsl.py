@@ -9,18 +9,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.mesh.load import load_builtin
-from app.oracle.reference import illuminate
-from app.plan.lighting import resolve_lighting
-from app.plan.view import make_view
-from app.scene.contract import DirectionalLight, Material, PointLight, Scene
+from app.mesh import load_builtin
+from app.oracle import illuminate
+from app.plan import make_view, resolve_lighting
+from app.scene import DirectionalLight, Material, PointLight, Scene
 
 SPHERE = load_builtin("icosphere3")
 
 
 def reference(scene: Scene, P: np.ndarray, N: np.ndarray) -> np.ndarray:
     view = make_view(scene.camera, scene.output.width, scene.output.height)
-    return illuminate(resolve_lighting(scene, view, np.zeros(3), 1.0), P, N, scene)
+    return illuminate(resolve_lighting(scene, view, np.zeros(3), 1.0), P, N)
 
 
 def test_zero_half_vector_is_finite(renderer) -> None:

@@ -14,10 +14,10 @@ import png as pypng
 import pytest
 
 from app.image.png import decode_png
-from app.mesh.load import mesh_from_arrays
-from app.oracle.reference import render_reference
+from app.mesh import mesh_from_arrays
+from app.oracle import render_reference
 from app.pipeline import render_png
-from app.scene.contract import DepthCue, DirectionalLight, Material, Output, PointLight, Scene
+from app.scene import DepthCue, DirectionalLight, Material, Output, PointLight, Scene
 
 SQUARE = mesh_from_arrays(
     np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]),

@@ -1,6 +1,6 @@
 """The GPU 8-bit read back (app/renderer_8bit.py, shaders/clamp8.comp) against the host path.
 
-``Renderer.render_8bit`` must equal ``clamp_to_8bit`` of the float frame bit for bit: on crafted
+``GLRenderer.render_8bit`` must equal ``clamp_to_8bit`` of the float frame bit for bit: on crafted
 float images full of the pixels the float32 path gets wrong (values within a few ulps of every
 k + 1/2 level, partial coverage, NaN, Inf, values over 1), on real renders of every shading mode,
 light kind and sample count, and when the list of unsure pixels overflows.
@@ -13,11 +13,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from app.gpu import GLRenderer
 from app.gpu import readback8 as renderer_8bit
-from app.gpu.renderer import Renderer
 from app.image.tone import clamp_to_8bit, plain_8bit, unpremultiply
-from app.mesh.load import load_builtin
-from app.scene.contract import Output, Scene
+from app.mesh import load_builtin
+from app.scene import Output, Scene
 
 OUTPUT = Output()
 
@@ -46,7 +46,7 @@ def _host(rgba: np.ndarray) -> np.ndarray:
     return clamp_to_8bit(*unpremultiply(rgba), OUTPUT)
 
 
-def _gpu(renderer: Renderer, rgba: np.ndarray) -> tuple[np.ndarray | None, int]:
+def _gpu(renderer: GLRenderer, rgba: np.ndarray) -> tuple[np.ndarray | None, int]:
     height, width = rgba.shape[:2]
     texture = renderer.targets.float_texture(width, height)
     try:
@@ -60,7 +60,7 @@ def _gpu(renderer: Renderer, rgba: np.ndarray) -> tuple[np.ndarray | None, int]:
 @pytest.mark.filterwarnings("ignore:invalid value encountered in cast")  # the NaN pixels, on both paths
 @pytest.mark.parametrize("height,width,seed", [(64, 64, 0), (37, 23, 1), (1, 1, 2), (5, 3, 3), (256, 256, 4)])
 def test_adversarial_images_equal_the_host_path(
-    renderer: Renderer, monkeypatch: pytest.MonkeyPatch, height: int, width: int, seed: int
+    renderer: GLRenderer, monkeypatch: pytest.MonkeyPatch, height: int, width: int, seed: int
 ) -> None:
     monkeypatch.setattr(renderer_8bit, "unsure_capacity", lambda width, height: width * height)
     renderer._clamp8.release()  # room to list every pixel: here nearly half are unsure
@@ -77,7 +77,7 @@ def test_adversarial_images_equal_the_host_path(
         assert unsure > 0.1 * height * width  # the host's redo path was exercised
 
 
-def test_unsure_pixels_exist_only_where_the_float32_path_is_unsure(renderer: Renderer) -> None:
+def test_unsure_pixels_exist_only_where_the_float32_path_is_unsure(renderer: GLRenderer) -> None:
     rgba = np.zeros((8, 8, 4), np.float32)
     rgba[..., 3] = 1.0
     rgba[:4, :, :3] = 0.3  # float32(0.3) * 255 = 76.500003: next to a tie, unsure
@@ -89,7 +89,7 @@ def test_unsure_pixels_exist_only_where_the_float32_path_is_unsure(renderer: Ren
 
 
 def test_an_overflowing_unsure_list_falls_back_to_the_float_path(
-    renderer: Renderer, monkeypatch: pytest.MonkeyPatch
+    renderer: GLRenderer, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr(renderer_8bit, "unsure_capacity", lambda width, height: 16)
     renderer._clamp8.release()  # buffers sized by the patched capacity
@@ -118,7 +118,7 @@ RICH_LIGHTS = [
 @pytest.mark.parametrize("shading", ["flat", "gouraud", "phong"])
 @pytest.mark.parametrize("samples", [1, 4])
 def test_render_8bit_equals_the_float_frame_clamped(
-    renderer: Renderer, mesh_name: str, shading: str, samples: int
+    renderer: GLRenderer, mesh_name: str, shading: str, samples: int
 ) -> None:
     scene = Scene(
         output={"width": 83, "height": 61, "samples": samples},
@@ -142,7 +142,7 @@ def test_render_8bit_equals_the_float_frame_clamped(
     gain=st.floats(0.1, 4.0), side=st.integers(8, 70),
 )
 def test_render_8bit_equals_the_float_frame_for_any_material(
-    renderer: Renderer, ka: float, kd: float, ks: float, m: float, gain: float, side: int
+    renderer: GLRenderer, ka: float, kd: float, ks: float, m: float, gain: float, side: int
 ) -> None:
     scene = Scene(
         output={"width": side, "height": side + 3},
@@ -155,7 +155,7 @@ def test_render_8bit_equals_the_float_frame_for_any_material(
     assert np.array_equal(fast.rgb8, clamp_to_8bit(frame.rgb, frame.alpha, scene.output))
 
 
-def test_many_sizes_keep_the_read_back_buffers_bounded(renderer: Renderer) -> None:
+def test_many_sizes_keep_the_read_back_buffers_bounded(renderer: GLRenderer) -> None:
     """Per-size buffers are dropped with the render targets: no growth over many sizes."""
     from app.gpu.targets import MAX_TARGETS
 
@@ -168,7 +168,7 @@ def test_many_sizes_keep_the_read_back_buffers_bounded(renderer: Renderer) -> No
         assert 0 < objects["readback_buffers"] <= 4 * MAX_TARGETS
 
 
-def test_the_compute_resolve_is_the_mean_of_the_samples(renderer: Renderer) -> None:
+def test_the_compute_resolve_is_the_mean_of_the_samples(renderer: GLRenderer) -> None:
     """resolve.glsl against the driver's own MSAA resolve (a framebuffer blit) of the same samples:
     equal up to the order of the additions."""
     scene = Scene(output={"width": 90, "height": 70, "samples": 4}, lights=RICH_LIGHTS)

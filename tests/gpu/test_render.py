@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.mesh.load import load_builtin
-from app.oracle.reference import analytic_sphere, render_reference
-from app.scene.contract import DepthCue, DirectionalLight, Output, PointLight, Scene
+from app.mesh import load_builtin
+from app.oracle import analytic_sphere, render_reference
+from app.scene import DepthCue, DirectionalLight, Output, PointLight, Scene
 from tests.imagecheck import LEVEL, compare_float
 
 MODES = ["flat", "gouraud", "phong"]

@@ -22,8 +22,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from app.mesh import sandbox  # noqa: E402
-from app.mesh.load import MeshError, load_mesh  # noqa: E402
+from app.mesh import (  # noqa: E402
+    MeshError,
+    load_mesh,
+    sandbox,  # noqa: E402
+)
 
 
 def _status_kib(field: str) -> int:

@@ -7,7 +7,7 @@ import png as pypng
 
 from app.image.png import decode_png, encode_png
 from app.image.tone import quantize, tone_map
-from app.scene.contract import Output
+from app.scene import Output
 
 
 def test_normalize_on_all_black_stays_black() -> None:

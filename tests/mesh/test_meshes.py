@@ -14,8 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from app.mesh.load import (
-    SUPPORTED_FORMATS,
+from app.mesh import (
     Mesh,
     MeshError,
     builtin_info,
@@ -26,6 +25,7 @@ from app.mesh.load import (
     mesh_from_arrays,
     vertex_normals,
 )
+from app.settings import FORMATS
 
 MESH_DIR = Path(__file__).resolve().parents[2] / "meshes"
 EXPECTED_BUILTINS = ["teapot", *(f"icosphere{k}" for k in range(7)), "cube", "apex", "sheet", "bump"]
@@ -568,4 +568,4 @@ def test_mesh_error_shape():
     e = MeshError("two\nlines", 415)
     assert str(e) == "two lines" and e.status == 415 and isinstance(e, ValueError)
     assert MeshError("x").status == 422
-    assert SUPPORTED_FORMATS == ("stl", "obj", "ply", "off", "glb", "gltf")
+    assert FORMATS == ("stl", "obj", "ply", "off", "glb", "gltf")

@@ -15,13 +15,28 @@ import numpy as np
 import pytest
 
 from app.bench._common import interior_mask, shading_errors
-from app.mesh.load import Mesh, load_builtin, mesh_from_arrays
-from app.oracle.reference import analytic_sphere, render_reference
+from app.mesh import Mesh, load_builtin, mesh_from_arrays
+from app.oracle import analytic_sphere, render_reference
 from app.pipeline import render_png
-from app.plan.auto import MODES, choose_shading, load_table, predict, safety
-from app.scene.contract import DirectionalLight, Material, Output, PointLight, Scene
+from app.plan import auto as auto_shading
+from app.plan import build_plan
+from app.plan.auto import MODES
+from app.plan.auto_table import load_table, safety
+from app.scene import DirectionalLight, Material, Output, PointLight, Scene
 
 OUT = Output(width=256, height=256, samples=1)
+
+
+def choose(scene: Scene, mesh: Mesh) -> tuple[str, str]:
+    """The mode and reason the frame plan picks."""
+    plan = build_plan(scene, mesh)
+    return plan.shading, plan.reason
+
+
+def predict(scene: Scene, mesh: Mesh):
+    """auto's prediction, with the view and lighting the plan resolves."""
+    plan = build_plan(scene, mesh, shading="phong")
+    return auto_shading.predict(scene, mesh, plan.view, plan.lighting)
 
 
 def uv_sphere(count: int) -> Mesh:
@@ -82,7 +97,7 @@ def test_cube_under_directional_lights_infinite_viewer_no_specular_is_flat(rende
         ],
         error_budget=0.5,
     )
-    mode, reason = choose_shading(scene, cube)
+    mode, reason = choose(scene, cube)
     assert mode == "flat", reason
     # a polyhedron lit by constant L is exactly flat-shaded: the reference's flat image is the truth
     ref = render_reference(scene, cube, "flat")
@@ -92,7 +107,7 @@ def test_cube_under_directional_lights_infinite_viewer_no_specular_is_flat(rende
 def test_dull_finely_tessellated_sphere_is_gouraud(renderer) -> None:
     mesh = uv_sphere(64)
     scene = auto(material={"ks": 0.05, "m": 4.0}, error_budget=1.0)
-    mode, reason = choose_shading(scene, mesh)
+    mode, reason = choose(scene, mesh)
     assert mode == "gouraud", reason
     ref = analytic_sphere(scene)
     assert actual_error(renderer, scene, mesh, "gouraud", ref) <= 1.0
@@ -103,7 +118,7 @@ def test_dull_finely_tessellated_sphere_is_gouraud(renderer) -> None:
 def test_shiny_coarse_sphere_is_phong(renderer, budget: float) -> None:
     mesh = uv_sphere(16)
     scene = auto(material={"ks": 0.8, "m": 100.0}, error_budget=budget)
-    mode, reason = choose_shading(scene, mesh)
+    mode, reason = choose(scene, mesh)
     assert mode == "phong", reason
     ref = analytic_sphere(scene)
     errors = {m: actual_error(renderer, scene, mesh, m, ref) for m in MODES}
@@ -143,7 +158,7 @@ def test_auto_meets_its_budget_against_the_truth(renderer, mesh_name: str, scene
     errors: dict[str, float] = {}
     for budget in BUDGETS:
         scene = base.model_copy(update={"error_budget": budget})
-        mode, reason = choose_shading(scene, mesh)
+        mode, reason = choose(scene, mesh)
         predicted = predict(scene, mesh).rmse[mode]
         if mode not in errors:
             errors[mode] = actual_error(renderer, scene, mesh, mode, ref)
@@ -168,14 +183,14 @@ def test_cheaper_modes_were_picked_in_the_budget_cases() -> None:
 
 def test_explicit_modes_are_returned_as_requested() -> None:
     for mode in MODES:
-        assert choose_shading(Scene(shading=mode), load_builtin("teapot")) == (mode, "requested")
+        assert choose(Scene(shading=mode), load_builtin("teapot")) == (mode, "requested")
 
 
 def test_ambient_only_and_out_of_view_are_flat() -> None:
     mesh = uv_sphere(24)
-    assert choose_shading(auto(lights=[]), mesh)[0] == "flat"
+    assert choose(auto(lights=[]), mesh)[0] == "flat"
     behind = auto(camera={"eye": (0.0, 0.0, 5.0), "target": (0.0, 0.0, 10.0)})
-    mode, reason = choose_shading(behind, mesh)
+    mode, reason = choose(behind, mesh)
     assert (mode, reason) == ("flat", "auto: flat, the mesh is not in view")
 
 

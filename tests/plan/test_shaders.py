@@ -5,8 +5,17 @@ from __future__ import annotations
 
 import re
 
-from app.plan.variants import GLSL_VERSION, VariantKey, assemble, variant_for
-from app.scene.contract import DepthCue, DirectionalLight, Material, PointLight, Scene
+import numpy as np
+
+from app.plan import make_view, resolve_lighting
+from app.plan.variants import GLSL_VERSION, Shading, VariantKey, assemble, variant_for
+from app.scene import DepthCue, DirectionalLight, Material, PointLight, Scene
+
+
+def key_for(scene: Scene, shading: Shading, mesh_closed: bool = False) -> VariantKey:
+    """The variant of ``scene`` for a mesh in the unit sphere (the lighting resolved as a plan does)."""
+    view = make_view(scene.camera, scene.output.width, scene.output.height)
+    return variant_for(resolve_lighting(scene, view, np.zeros(3), 1.0), shading, mesh_closed)
 
 
 def _defines(source: str) -> set[str]:
@@ -14,7 +23,7 @@ def _defines(source: str) -> set[str]:
 
 
 def test_ks_zero_has_no_specular_variant() -> None:
-    key = variant_for(Scene(material=Material(ks=0.0)), "phong")
+    key = key_for(Scene(material=Material(ks=0.0)), "phong")
     assert key.specular is None
     vertex, fragment = assemble(key)
     assert not {d for d in _defines(fragment) if d.startswith("SPECULAR")}
@@ -22,35 +31,35 @@ def test_ks_zero_has_no_specular_variant() -> None:
 
 
 def test_directional_only_has_no_attenuation() -> None:
-    key = variant_for(Scene(lights=[DirectionalLight()]), "gouraud")
+    key = key_for(Scene(lights=[DirectionalLight()]), "gouraud")
     assert key.directional and not key.point
     assert "HAS_POINT" not in _defines(assemble(key)[0])
 
 
 def test_point_light_and_depth_cue_and_viewer() -> None:
     scene = Scene(lights=[PointLight()], depth_cue=DepthCue(), viewer="infinite", specular_model="blinn")
-    key = variant_for(scene, "phong")
+    key = key_for(scene, "phong")
     defines = _defines(assemble(key)[1])
     assert {"HAS_POINT", "DEPTH_CUE", "SPECULAR_BLINN", "SHADING_PHONG"} <= defines
     assert "VIEWER_LOCAL" not in defines and "HAS_DIRECTIONAL" not in defines
 
 
 def test_zero_lights_is_ambient_only() -> None:
-    key = variant_for(Scene(lights=[]), "flat")
+    key = key_for(Scene(lights=[]), "flat")
     assert key == VariantKey(shading="flat", two_sided=True)
     assert key.label() == "flat+nospec+2side"
 
 
 def test_light_count_is_data_not_a_recompile() -> None:
-    one = variant_for(Scene(lights=[DirectionalLight()]), "phong")
-    many = variant_for(Scene(lights=[DirectionalLight()] * 64), "phong")
+    one = key_for(Scene(lights=[DirectionalLight()]), "phong")
+    many = key_for(Scene(lights=[DirectionalLight()] * 64), "phong")
     assert one == many and hash(one) == hash(many)
 
 
 def test_closed_mesh_needs_no_back_faces() -> None:
-    assert not variant_for(Scene(), "gouraud", mesh_closed=True).two_sided
-    assert variant_for(Scene(), "gouraud", mesh_closed=False).two_sided
-    assert not variant_for(Scene(), "phong", mesh_closed=False).two_sided  # Phong flips N per pixel
+    assert not key_for(Scene(), "gouraud", mesh_closed=True).two_sided
+    assert key_for(Scene(), "gouraud", mesh_closed=False).two_sided
+    assert not key_for(Scene(), "phong", mesh_closed=False).two_sided  # Phong flips N per pixel
 
 
 def test_sources_start_with_version_and_share_one_lighting_chunk() -> None:
@@ -61,8 +70,8 @@ def test_sources_start_with_version_and_share_one_lighting_chunk() -> None:
 
 def test_compiled_program_has_no_specular_uniforms(renderer) -> None:
     """GL check: the Ks = 0 program exposes no specular inputs; the Ks > 0 one does."""
-    dull = renderer.programs.get(variant_for(Scene(material=Material(ks=0.0)), "phong"))
-    shiny = renderer.programs.get(variant_for(Scene(material=Material(ks=0.5)), "phong"))
+    dull = renderer.programs.get(key_for(Scene(material=Material(ks=0.0)), "phong"))
+    shiny = renderer.programs.get(key_for(Scene(material=Material(ks=0.5)), "phong"))
     assert "u_specular_color" not in dull and "u_m" not in dull
     assert "u_specular_color" in shiny and "u_m" in shiny
 

@@ -19,11 +19,12 @@ from typing import Any
 import pytest
 import trimesh
 
+from app.common.errors import FacetError
 from app.common.lru import ByteLRU
 from app.image.png import decode_png
-from app.mesh.load import load_builtin
-from app.pool.pool import JobError, MeshRef, RenderPool
-from app.scene.contract import Scene
+from app.mesh import load_builtin
+from app.pool import Image, MeshRef, RenderPool, RenderWork, Reply
+from app.scene import Scene
 from app.settings import Settings
 from tests.server import Server
 
@@ -118,10 +119,10 @@ def test_graceful_shutdown_finishes_the_job_in_flight(server):
 # ------------------------------------------------------------------------------ RenderPool itself
 
 
-def submit(
-    pool: RenderPool, scene: dict[str, Any], mesh: MeshRef, data: bytes | None = None
-) -> dict[str, Any]:
-    return asyncio.run(pool.submit("render", {"scene": Scene.model_validate(scene)}, mesh, data))
+def submit(pool: RenderPool, scene: dict[str, Any], mesh: MeshRef, data: bytes | None = None) -> Reply:
+    reply = asyncio.run(pool.submit(RenderWork(Scene.model_validate(scene)), mesh, data))
+    assert isinstance(reply.outcome, Image)  # a failure raises FacetError
+    return reply
 
 
 def builtin(name: str) -> MeshRef:
@@ -162,13 +163,13 @@ def test_crash_without_retry_is_a_clean_500(pool):
     thread.join(60)
     assert result["error"].status == 500
     assert "SIGKILL" in result["error"].message
-    assert submit(pool, FAST, builtin("cube"))["ok"]
+    assert submit(pool, FAST, builtin("cube")).outcome.png
 
 
-def _error(pool: RenderPool, scene: dict[str, Any]) -> JobError:
+def _error(pool: RenderPool, scene: dict[str, Any]) -> FacetError:
     try:
         submit(pool, scene, builtin("cube"))
-    except JobError as exc:
+    except FacetError as exc:
         return exc
     raise AssertionError("the job did not fail")
 
@@ -179,7 +180,7 @@ def test_deadline_overrun_kills_and_replaces_the_worker(pool):
     assert error.status == 504
     assert "deadline" in error.message
     assert worker(pool)["pid"] != before["pid"]
-    assert submit(pool, FAST, builtin("cube"))["ok"]
+    assert submit(pool, FAST, builtin("cube")).outcome.png
 
 
 def test_recycled_after_k_renders(pool):
@@ -200,12 +201,12 @@ def _stl(scale: float) -> tuple[MeshRef, bytes]:
 def test_worker_mesh_cache_and_resend_after_eviction(pool):
     (a, a_data), (b, b_data) = _stl(1.0), _stl(2.0)  # ~46 kB parsed each; the worker LRU holds 60 kB
     wait_for(lambda: worker(pool)["state"] == "idle" and worker(pool)["renders"] == 0, what="fresh worker")
-    assert submit(pool, FAST, a, a_data)["mesh_cached"] is False
+    assert submit(pool, FAST, a, a_data).mesh_cached is False
     again = submit(pool, FAST, a, a_data)
-    assert again["mesh_cached"] is True and again["gpu_cached"] is True
-    assert submit(pool, FAST, b, b_data)["mesh_cached"] is False  # evicts a
+    assert again.mesh_cached is True and again.gpu_cached is True
+    assert submit(pool, FAST, b, b_data).mesh_cached is False  # evicts a
     resent = submit(pool, FAST, a, a_data)
-    assert resent["mesh_cached"] is False and resent.get("mesh_resent") is True
+    assert resent.mesh_cached is False and resent.mesh_resent is True
 
 
 def test_rss_ceiling_replaces_the_worker(pool):
@@ -216,7 +217,7 @@ def test_rss_ceiling_replaces_the_worker(pool):
         big = {"output": {"width": 2048, "height": 2048, "samples": 1}}  # ~+100 MB of frame buffers
         try:
             submit(bloated, big, builtin("cube"))  # finished before a check saw the growth: recycled after
-        except JobError as exc:  # or killed during the render
+        except FacetError as exc:  # or killed during the render
             assert exc.status == 500 and "memory ceiling" in exc.message
         wait_for(lambda: bloated.metrics.restarts.labels("rss")._value.get() >= 1, what="an rss restart")
         wait_for(lambda: worker(bloated)["pid"] not in (None, first), what="a new worker")
@@ -232,8 +233,8 @@ def test_close_finishes_jobs_in_flight_and_refuses_new_ones():
     wait_for(lambda: worker(pool)["state"] == "busy", what="busy")
     pool.close()
     thread.join(60)
-    assert results and results[0]["ok"]
-    with pytest.raises(JobError) as refused:
+    assert results and isinstance(results[0].outcome, Image)
+    with pytest.raises(FacetError) as refused:
         submit(pool, FAST, builtin("cube"))
     assert refused.value.status == 503
     assert worker(pool)["pid"] is None

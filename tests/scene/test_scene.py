@@ -7,7 +7,8 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from app.scene.contract import MAX_LIGHTS, DirectionalLight, Scene, parse_scene
+from app.scene import DirectionalLight, Scene, parse_scene
+from app.settings import MAX_LIGHTS
 
 
 def _error_fields(text: str) -> set[str]:

@@ -16,9 +16,9 @@ import trimesh
 
 from app.cli.serve import bind_refusal, is_loopback
 from app.image.png import decode_png
-from app.mesh.load import builtin_names, load_builtin, load_mesh
+from app.mesh import builtin_names, load_builtin, load_mesh
 from app.pipeline import render_png
-from app.scene.contract import Scene
+from app.scene import Scene
 from tests.server import ROOT, Server, serve_env
 
 TOKEN = "test-token-7f3a"
@@ -317,7 +317,8 @@ def test_bad_input(client):
 def test_auth(server):
     with server.client(auth=False) as anonymous:
         assert anonymous.get("/healthz").status_code == 200
-        for path in ("/v1/meshes", "/metrics", "/readyz", "/openapi.json", "/docs", "/v1/render/cube"):
+        assert anonymous.get("/readyz").json() == {"ready": True}  # status only (test_front_door.py)
+        for path in ("/v1/meshes", "/metrics", "/v1/render/cube"):
             r = anonymous.get(path)
             assert_error(r, 401, "authorization", "bearer token")
             assert r.headers["www-authenticate"] == "Bearer"

@@ -23,9 +23,8 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 from schemathesis import checks as sc
 
-from app.mesh import sandbox
-from app.mesh.load import MeshError, load_mesh
-from app.scene.contract import Scene, parse_scene
+from app.mesh import MeshError, load_mesh, sandbox
+from app.scene import Scene, parse_scene
 from tests.server import Server
 
 FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf")

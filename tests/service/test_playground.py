@@ -76,8 +76,7 @@ class Console(list[str]):
         return [m for m in self if not any(a in m for a in self.allow)]
 
 
-@pytest.fixture
-def page(browser: Any, server: Server) -> Iterator[Any]:
+def _page(browser: Any, server: Server) -> Iterator[Any]:
     context = browser.new_context(
         viewport={"width": 1400, "height": 900},
         permissions=["clipboard-read", "clipboard-write"],
@@ -92,6 +91,26 @@ def page(browser: Any, server: Server) -> Iterator[Any]:
     yield pg
     context.close()
     assert console.unexpected() == []
+
+
+@pytest.fixture
+def page(browser: Any, server: Server) -> Iterator[Any]:
+    yield from _page(browser, server)
+
+
+TOKEN = "playground-token-5d1e"
+
+
+@pytest.fixture(scope="module")
+def token_server() -> Iterator[Server]:
+    env = {"FACET_WORKERS": "1", "FACET_ACCESS_LOG": "false", "FACET_API_TOKEN": TOKEN}
+    with Server(env) as srv:
+        yield srv
+
+
+@pytest.fixture
+def token_page(browser: Any, token_server: Server) -> Iterator[Any]:
+    yield from _page(browser, token_server)
 
 
 def _seq(page: Any) -> int:
@@ -318,6 +337,55 @@ def test_drag_orbits_and_wheel_zooms(page: Any) -> None:
     assert change(page, wheel) == "ok"
     zoom = float(page.locator('input[type="number"][data-path="camera.zoom"]').input_value())
     assert zoom == pytest.approx(1.35, abs=0.01)  # exp(200 * 0.0015)
+
+
+def test_with_a_token_the_page_asks_for_it_then_renders(token_page: Any) -> None:
+    """FACET_API_TOKEN set: the page, its assets and the defaults load without it; the mesh list and
+    the renders need it. The page asks for the token, sends it as a bearer token, keeps it for the tab."""
+    page = token_page
+    page.console.allow.append("status of 401")  # the mesh list, refused before the token is given
+    requests: list[Any] = []
+    page.on("request", requests.append)
+    page.goto("/")
+    page.wait_for_function("document.documentElement.dataset.renderState === 'error'")
+    assert page.inner_text("#status") == "API token required"
+    field = page.locator('.field[data-path="authorization"]')
+    assert "bearer token" in field.locator(":scope > .err").inner_text()
+    assert page.locator("#api-token").is_visible()  # the Connection section was opened
+    assert page.evaluate("document.activeElement.id") == "api-token"
+    assert page.locator("#views img").count() == 0
+
+    page.locator("#api-token").fill("wrong-token")
+    with page.expect_response(lambda r: r.url.endswith("/v1/meshes")) as refused:
+        page.locator("#api-token").press("Enter")
+    assert refused.value.status == 401
+    assert refused.value.request.all_headers().get("authorization") == "Bearer wrong-token"
+    assert page.inner_text("#status") == "API token required"
+
+    page.locator("#api-token").fill(TOKEN)
+    page.locator("#api-token").press("Enter")
+    assert settle(page, 0) == "ok"
+    assert png_size(shown_png(page)) == (480, 480)
+    assert field.locator(":scope > .err").inner_text() == ""
+    assert page.locator("#mesh-select").input_value() == "builtin:teapot"
+    assert page.evaluate("sessionStorage.getItem('facet-token')") == TOKEN
+    render = [r for r in requests if r.url.endswith("/v1/render") and r.method == "POST"]
+    assert render and render[-1].all_headers().get("authorization") == f"Bearer {TOKEN}"
+    assert "Authorization: Bearer $FACET_API_TOKEN" in page.inner_text("#request-text")
+
+    assert change(page, lambda: m_box(page).fill("80")) == "ok"  # and it keeps rendering
+
+    page.reload()  # the token is kept for the tab: the page renders at once
+    assert settle(page, 0) == "ok"
+    assert page.locator("#api-token").input_value() == TOKEN
+
+
+def test_with_a_token_swagger_ui_loads_without_it(token_page: Any) -> None:
+    page = token_page
+    page.goto("/docs")
+    page.wait_for_selector(".swagger-ui .info .title")  # its assets and /openapi.json all loaded
+    assert "Facet" in page.inner_text(".swagger-ui .info .title")
+    assert page.locator(".swagger-ui .btn.authorize").count() == 1  # the bearer scheme is declared
 
 
 def test_screenshot(page: Any) -> None:

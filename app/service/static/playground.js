@@ -27,6 +27,8 @@
   let timer = null;
   let firstChange = 0;
   let shownUrls = [];
+  let connected = false; // the mesh list loaded (it needs the token when the server has one)
+  let appliedToken = null; // the token the page last used
   const { el, isObj, clamp, getPath, setPath, diff, merge, parseNumber, shellQuote, control } = window.FacetUI;
 
   function authHeaders() {
@@ -329,6 +331,7 @@
   }
 
   function curlCommand() {
+    if (!state.mesh) return "";
     const url = `${location.origin}/v1/render`;
     const scene = JSON.stringify(requestScene());
     const auth = $("#api-token").value.trim() ? ` \\\n  -H "Authorization: Bearer $FACET_API_TOKEN"` : "";
@@ -363,7 +366,7 @@
     timer = null;
     firstChange = 0;
     delete root.dataset.pending;
-    if (!state.mesh || !defaults) return;
+    if (!state.mesh || !defaults || !connected) return;
     const mine = ++seq;
     root.dataset.requestSeq = String(mine); // the page's state for tests: requestSeq, renderSeq, renderState
     if (inflight) inflight.abort(); // newest request wins
@@ -553,9 +556,38 @@
     }
   }
 
+  // The mesh list (GET /v1/meshes) needs the token when the server has one (the page, its assets
+  // and defaults.json do not): without it the page asks for the token and waits for it.
+  async function connect() {
+    try {
+      await loadMeshes();
+    } catch (err) {
+      const e = asError(err);
+      showError(e);
+      $("#status").textContent = e.status === 401 ? "API token required" : "not connected";
+      root.dataset.renderState = "error";
+      if (e.status === 401) $("#api-token").focus();
+      return;
+    }
+    connected = true;
+    clearErrors();
+    $("#request-text").textContent = curlCommand();
+    renderNow();
+  }
+
+  function applyToken() {
+    const value = $("#api-token").value.trim();
+    if (value === appliedToken) return;
+    appliedToken = value;
+    sessionStorage.setItem("facet-token", value);
+    if (connected) changed("authorization");
+    else connect();
+  }
+
   async function main() {
     const token = $("#api-token");
     token.value = sessionStorage.getItem("facet-token") || "";
+    appliedToken = token.value.trim();
     try {
       defaults = await getJSON("/playground/defaults.json");
       state.scene = structuredClone(defaults.scene);
@@ -566,7 +598,6 @@
       buildControls();
       refresh();
       syncVisibility();
-      await loadMeshes();
     } catch (err) {
       showError(asError(err));
       $("#status").textContent = "not connected";
@@ -586,16 +617,15 @@
       syncVisibility();
       changed("compare");
     });
-    $("#connection").addEventListener("submit", (e) => e.preventDefault());
-    token.addEventListener("change", () => {
-      sessionStorage.setItem("facet-token", token.value.trim());
-      changed("authorization");
+    $("#connection").addEventListener("submit", (e) => {
+      e.preventDefault(); // Enter in the token field
+      applyToken();
     });
+    token.addEventListener("change", applyToken);
     $("#copy-curl").addEventListener("click", () => copy(curlCommand(), "curl command"));
     $("#copy-json").addEventListener("click", () => copy(sceneJSON(), "JSON scene"));
     orbit();
-    $("#request-text").textContent = curlCommand();
-    renderNow();
+    await connect();
   }
 
   document.addEventListener("DOMContentLoaded", main);

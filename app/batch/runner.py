@@ -25,10 +25,13 @@ from typing import Any
 
 from tqdm import tqdm
 
+from app.batch.local_engine import run_local
 from app.batch.manifest import ManifestWriter, Record, now, read_records
-from app.batch.plan import BatchError, Job, discover, parse_views, plan, view_scene
-from app.batch.stages import DEFAULT_MAX_TRIANGLES, Result
-from app.scene.contract import Scene
+from app.batch.plan import BatchError, FileJob, discover, parse_views, plan, view_scene
+from app.batch.ray_engine import run_ray
+from app.batch.stages import Result
+from app.scene import Scene
+from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 
 __all__ = ["BatchError", "Failure", "Summary", "thumbnails"]
 
@@ -122,7 +125,7 @@ def remove_stale_temps(folder: Path) -> int:
     return removed
 
 
-def _record(job: Job, result: Result, engine: str) -> Record:
+def _record(job: FileJob, result: Result, engine: str) -> Record:
     return Record(
         source=job.source,
         source_sha256=result.source_sha256,
@@ -157,8 +160,8 @@ def thumbnails(
     *,
     include: Sequence[str] = (),
     exclude: Sequence[str] = (),
-    max_triangles: int = DEFAULT_MAX_TRIANGLES,
-    timeout: float = 300.0,
+    max_triangles: int = MAX_TRIANGLES,
+    timeout: float = BATCH_FILE_TIMEOUT_S,
     backend: str | None = None,
     gpus_per_actor: float = 0.0,
     chunk_files: int = 8,
@@ -192,7 +195,7 @@ def thumbnails(
             total=len(todo), unit="file", disable=not show, dynamic_ncols=True, desc="thumbs"
         ) as bar:
 
-            def on_result(job: Job, results: list[Result]) -> None:
+            def on_result(job: FileJob, results: list[Result]) -> None:
                 for result in results:
                     writer.append(_record(job, result, engine))
                     if result.status == "ok":
@@ -207,12 +210,8 @@ def thumbnails(
                     bar.set_postfix(failed=summary.failed, refresh=False)
 
             if engine == "local":
-                from app.batch.local_engine import run_local
-
                 run_local(todo, scenes, on_result, jobs, backend, max_triangles, timeout)
             else:
-                from app.batch.ray_engine import run_ray
-
                 run_ray(todo, scenes, on_result, jobs, address, backend, max_triangles, timeout,
                         gpus_per_actor, chunk_files)
     summary.elapsed = time.perf_counter() - start

@@ -1,0 +1,84 @@
+"""The illumination model of DESIGN.md section 2 in float64 numpy, at arbitrary points: the
+oracle's equations, evaluated on the same resolved ``Lighting`` as the shaders."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.plan import Lighting
+
+TINY2 = 1e-30
+
+
+def _normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    l2 = np.einsum("ij,ij->i", v, v)
+    ok = l2 > TINY2
+    out = np.array(np.broadcast_to(fallback, v.shape), dtype=np.float64)
+    out[ok] = v[ok] / np.sqrt(l2[ok])[:, None]
+    return out
+
+
+def cos_power(a: np.ndarray, b: np.ndarray, m: float) -> np.ndarray:
+    """cos^m of the angle between unit rows of a and b, 0 beyond 90 degrees; cos^0 = 1."""
+    d = a - b
+    x = 0.5 * np.einsum("ij,ij->i", d, d)
+    inside = x < 1.0
+    out = np.zeros(len(x))
+    if m == 0.0:
+        out[inside] = 1.0
+    else:
+        out[inside] = np.exp(m * np.log1p(-x[inside]))
+    return out
+
+
+def _specular(N, L, V, n_dot_l, model: str, m: float) -> np.ndarray:
+    if model == "blinn":
+        h = L + V
+        h2 = np.einsum("ij,ij->i", h, h)
+        out = np.zeros(len(N))
+        ok = h2 > 1e-12
+        out[ok] = cos_power(N[ok], h[ok] / np.sqrt(h2[ok])[:, None], m)
+        return out
+    R = 2.0 * n_dot_l[:, None] * N - L
+    return cos_power(R, V, m)
+
+
+def illuminate(lighting: Lighting, P: np.ndarray, N: np.ndarray) -> np.ndarray:
+    """Intensity (n, 3) at points P (n, 3) with unit normals N (n, 3), normalised space."""
+    if lighting.viewer_local:
+        V = _normalize(lighting.eye[None, :] - P, N)
+    else:
+        V = np.broadcast_to(lighting.view_dir, P.shape)
+    I = np.tile(lighting.ambient_term, (len(P), 1))
+
+    def add(L: np.ndarray, color: np.ndarray, f_att: np.ndarray | float) -> None:
+        n_dot_l = np.einsum("ij,ij->i", N, L)
+        lit = n_dot_l > 0.0
+        term = lighting.diffuse_color[None, :] * n_dot_l[:, None]
+        if lighting.specular:
+            spec = _specular(N, L, V, n_dot_l, lighting.specular_model, lighting.m)
+            term = term + lighting.specular_color[None, :] * spec[:, None]
+        contribution = np.where(lit[:, None], term, 0.0) * color[None, :]
+        I[...] += contribution * (f_att[:, None] if isinstance(f_att, np.ndarray) else f_att)
+
+    for direction, color in zip(lighting.directions, lighting.directional_colors, strict=True):
+        add(np.broadcast_to(direction, P.shape), color, 1.0)
+    for position, color, c in zip(
+        lighting.positions, lighting.point_colors, lighting.attenuations, strict=True
+    ):
+        to_light = position[None, :] - P
+        d = np.sqrt(np.einsum("ij,ij->i", to_light, to_light)) * lighting.distance_scale
+        denom = c[0] + d * (c[1] + d * c[2])
+        with np.errstate(divide="ignore", over="ignore"):
+            f_att = np.where(denom <= 1.0, 1.0, 1.0 / np.maximum(denom, 1.0))
+        add(_normalize(to_light, N), color, f_att)
+    return I
+
+
+def depth_cue(lighting: Lighting, I: np.ndarray, eye_depth: np.ndarray) -> np.ndarray:
+    if lighting.cue_color is None:
+        return I
+    front, back = lighting.cue_depth
+    t = np.clip((back - eye_depth) / (back - front), 0.0, 1.0)
+    s = (lighting.cue_s[1] + (lighting.cue_s[0] - lighting.cue_s[1]) * t)[:, None]
+    return s * I + (1.0 - s) * lighting.cue_color[None, :]
