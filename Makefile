@@ -41,12 +41,14 @@ GL_SUITES := tests/gpu tests/test_golden.py
 test: setup-dev
 	$(BIN)/ruff check app tests scripts
 	$(BIN)/mypy app
+	$(BIN)/lint-imports
 	FACET_GL_BACKEND=egl $(BIN)/python -m pytest -q
 	FACET_GL_BACKEND=osmesa $(BIN)/python -m pytest -q $(GL_SUITES)
 
 lint: setup-dev
 	$(BIN)/ruff check app tests scripts
 	$(BIN)/mypy app
+	$(BIN)/lint-imports
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info

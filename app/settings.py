@@ -16,6 +16,8 @@ from typing import Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+VERSION = "0.1.0"
+RENDERER_VERSION = f"facet-{VERSION}"  # part of every ETag: a new renderer invalidates cached images
 MiB = 1024 * 1024
 
 # -- formats

@@ -74,6 +74,89 @@ def _death_reason(exitcode: int | None) -> str:
     return f"the render worker died (exit status {exitcode})"
 
 
+class _Supervisor:
+    """The parent's loop: feed the workers, collect results, replace the dead and the silent."""
+
+    def __init__(self, jobs: list[FileJob], scenes: dict[str, Scene], on_result: OnResult, workers: int,
+                 backend: str | None, max_triangles: int, timeout: float):
+        self.ctx = multiprocessing.get_context("spawn")
+        self.args = (scenes, backend, max_triangles)
+        self.on_result, self.timeout = on_result, timeout
+        self.pending: deque[FileJob] = deque(jobs)
+        self.suspects: deque[FileJob] = deque()
+        self.pool = [_Worker(self.ctx, self.args) for _ in range(max(1, min(workers, len(jobs))))]
+        self.startup_deaths = 0
+
+    def busy(self) -> bool:
+        return bool(self.pending or self.suspects or any(w.outstanding for w in self.pool))
+
+    def replace(self, worker: _Worker, reason: str) -> None:
+        held = worker.outstanding
+        if not worker.ready:  # it died starting up: not the fault of the files it was given
+            (self.suspects if worker.isolated else self.pending).extendleft(reversed(held))
+        elif held and (worker.isolated or len(held) == 1):
+            self.on_result(held[0], failed(held[0], reason))
+            self.suspects.extend(held[1:])
+        else:
+            self.suspects.extend(held)
+        self.startup_deaths = 0 if worker.ready else self.startup_deaths + 1
+        if self.startup_deaths >= MAX_STARTUP_DEATHS:
+            raise GLUnavailable(f"render workers die while starting: {reason}")
+        worker.outstanding = []
+        worker.stop(timeout=1.0)
+        self.pool[self.pool.index(worker)] = _Worker(self.ctx, self.args)
+
+    def feed(self) -> None:
+        for w in self.pool:
+            if not w.outstanding and self.suspects:
+                w.isolated = True
+                w.give(self.suspects.popleft())
+            elif not w.isolated:
+                while self.pending and len(w.outstanding) < JOBS_AHEAD:
+                    w.give(self.pending.popleft())
+
+    def collect(self) -> None:
+        """Wait up to a second for results or deaths; handle them."""
+        by_conn = {w.results: w for w in self.pool}
+        by_sentinel = {w.process.sentinel: w for w in self.pool}
+        dead: list[_Worker] = []
+        for item in wait([*by_conn, *by_sentinel], timeout=1.0):
+            worker = by_conn.get(item)  # type: ignore[call-overload]
+            if worker is None:
+                dead.append(by_sentinel[item])  # type: ignore[index]
+                continue
+            try:
+                while worker.results.poll():
+                    _handle(worker, worker.results.recv(), self.on_result)
+            except (EOFError, OSError):
+                dead.append(worker)
+        for worker in dict.fromkeys(dead):
+            try:  # what it sent before dying still counts
+                while worker.results.poll():
+                    _handle(worker, worker.results.recv(), self.on_result)
+            except (EOFError, OSError):
+                pass
+            worker.process.join(timeout=5)
+            self.replace(worker, _death_reason(worker.process.exitcode))
+
+    def check_deadlines(self) -> None:
+        now = time.monotonic()
+        for worker in list(self.pool):
+            if not worker.ready and now - worker.last_activity > max(self.timeout, STARTUP_TIMEOUT):
+                reason = f"the render worker did not start within {STARTUP_TIMEOUT:g} s"
+            elif worker.ready and worker.outstanding and now - worker.last_activity > self.timeout:
+                reason = f"timed out: no result within {self.timeout:g} s"
+            else:
+                continue
+            worker.process.kill()
+            worker.process.join()
+            self.replace(worker, reason)
+
+    def stop(self, timeout: float = 10.0) -> None:
+        for w in self.pool:
+            w.stop(timeout=timeout)
+
+
 def run_local(
     jobs: list[FileJob],
     scenes: dict[str, Scene],
@@ -86,77 +169,16 @@ def run_local(
     """Render ``jobs``; ``on_result`` is called in the parent once per job, in completion order."""
     if not jobs:
         return
-    ctx = multiprocessing.get_context("spawn")
-    args = (scenes, backend, max_triangles)
-    pending: deque[FileJob] = deque(jobs)
-    suspects: deque[FileJob] = deque()
-    pool = [_Worker(ctx, args) for _ in range(max(1, min(workers, len(jobs))))]
-    startup_deaths = 0
-
-    def replace(worker: _Worker, reason: str) -> None:
-        nonlocal startup_deaths
-        held = worker.outstanding
-        if not worker.ready:  # it died starting up: not the fault of the files it was given
-            (suspects if worker.isolated else pending).extendleft(reversed(held))
-        elif held and (worker.isolated or len(held) == 1):
-            on_result(held[0], failed(held[0], reason))
-            suspects.extend(held[1:])
-        else:
-            suspects.extend(held)
-        startup_deaths = 0 if worker.ready else startup_deaths + 1
-        if startup_deaths >= MAX_STARTUP_DEATHS:
-            raise GLUnavailable(f"render workers die while starting: {reason}")
-        worker.outstanding = []
-        worker.stop(timeout=1.0)
-        pool[pool.index(worker)] = _Worker(ctx, args)
-
+    run = _Supervisor(jobs, scenes, on_result, workers, backend, max_triangles, timeout)
     try:
-        while pending or suspects or any(w.outstanding for w in pool):
-            for w in pool:
-                if not w.outstanding and suspects:
-                    w.isolated = True
-                    w.give(suspects.popleft())
-                elif not w.isolated:
-                    while pending and len(w.outstanding) < JOBS_AHEAD:
-                        w.give(pending.popleft())
-            by_conn = {w.results: w for w in pool}
-            by_sentinel = {w.process.sentinel: w for w in pool}
-            ready = wait([*by_conn, *by_sentinel], timeout=1.0)
-            dead: list[_Worker] = []
-            for item in ready:
-                worker = by_conn.get(item)  # type: ignore[call-overload]
-                if worker is None:
-                    dead.append(by_sentinel[item])  # type: ignore[index]
-                    continue
-                try:
-                    while worker.results.poll():
-                        _handle(worker, worker.results.recv(), on_result)
-                except (EOFError, OSError):
-                    dead.append(worker)
-            for worker in dict.fromkeys(dead):
-                try:  # what it sent before dying still counts
-                    while worker.results.poll():
-                        _handle(worker, worker.results.recv(), on_result)
-                except (EOFError, OSError):
-                    pass
-                worker.process.join(timeout=5)
-                replace(worker, _death_reason(worker.process.exitcode))
-            now = time.monotonic()
-            for worker in list(pool):
-                if not worker.ready and now - worker.last_activity > max(timeout, STARTUP_TIMEOUT):
-                    worker.process.kill()
-                    worker.process.join()
-                    replace(worker, f"the render worker did not start within {STARTUP_TIMEOUT:g} s")
-                elif worker.ready and worker.outstanding and now - worker.last_activity > timeout:
-                    worker.process.kill()
-                    worker.process.join()
-                    replace(worker, f"timed out: no result within {timeout:g} s")
+        while run.busy():
+            run.feed()
+            run.collect()
+            run.check_deadlines()
     except BaseException:  # Ctrl-C, or no GL: what the workers hold would go unrecorded anyway
-        for w in pool:
-            w.stop(timeout=0)
+        run.stop(timeout=0)
         raise
-    for w in pool:
-        w.stop()
+    run.stop()
 
 
 def _handle(worker: _Worker, message: tuple[Any, ...], on_result: OnResult) -> None:

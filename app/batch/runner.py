@@ -145,6 +145,31 @@ def _record(job: FileJob, result: Result, engine: str) -> Record:
     )
 
 
+@dataclass
+class _Recorder:
+    """Called once per finished file (in the parent): manifest records, counts, the progress bar."""
+
+    writer: ManifestWriter
+    bar: Any  # tqdm
+    summary: Summary
+    engine: str
+
+    def __call__(self, job: FileJob, results: list[Result]) -> None:
+        summary = self.summary
+        for result in results:
+            self.writer.append(_record(job, result, self.engine))
+            if result.status == "ok":
+                summary.succeeded += 1
+            else:
+                summary.failed += 1
+                summary.failures.append(
+                    Failure(job.source, result.output.rel, result.output.view, result.reason or "")
+                )
+        self.bar.update(1)
+        if summary.failed:
+            self.bar.set_postfix(failed=summary.failed, refresh=False)
+
+
 def thumbnails(
     paths: str | os.PathLike[str] | Iterable[str | os.PathLike[str]],
     outdir: str | os.PathLike[str],
@@ -194,21 +219,7 @@ def thumbnails(
         with ManifestWriter(manifest_path) as writer, tqdm(
             total=len(todo), unit="file", disable=not show, dynamic_ncols=True, desc="thumbs"
         ) as bar:
-
-            def on_result(job: FileJob, results: list[Result]) -> None:
-                for result in results:
-                    writer.append(_record(job, result, engine))
-                    if result.status == "ok":
-                        summary.succeeded += 1
-                    else:
-                        summary.failed += 1
-                        summary.failures.append(
-                            Failure(job.source, result.output.rel, result.output.view, result.reason or "")
-                        )
-                bar.update(1)
-                if summary.failed:
-                    bar.set_postfix(failed=summary.failed, refresh=False)
-
+            on_result = _Recorder(writer, bar, summary, engine)
             if engine == "local":
                 run_local(todo, scenes, on_result, jobs, backend, max_triangles, timeout)
             else:

@@ -14,6 +14,7 @@ Result with its reason; only the death of the process itself is left to the supe
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import queue
@@ -81,6 +82,103 @@ def write_png(path: str, data: bytes, mode: int | None = None) -> None:
     write_atomic(path, data, file_mode() if mode is None else mode)
 
 
+@dataclass
+class _Loaded:
+    """A job after the loader: its mesh, or the exception that stopped it."""
+
+    job: FileJob
+    digest: str | None
+    mesh: Any  # Mesh | BaseException
+    timings: dict[str, float]
+
+
+class _Stages:
+    """The three stages of one worker's run_pipeline and the queues between them."""
+
+    def __init__(self, fetch: Callable[[FileJob], bytes], renderer: GLRenderer, scenes: dict[str, Scene],
+                 store: Callable[[Thumbnail, bytes], None] | None,
+                 finish: Callable[[FileJob, list[Result]], None], max_triangles: int):
+        self.fetch, self.renderer, self.store, self.finish = fetch, renderer, store, finish
+        self.max_triangles = max_triangles
+        self.by_label = {o_view.partition(":")[0]: s for o_view, s in scenes.items()}
+        self.parsed: queue.Queue[Any] = queue.Queue(maxsize=1)
+        self.rendered: queue.Queue[Any] = queue.Queue(maxsize=2)
+        self.errors: list[BaseException] = []
+
+    def load(self, jobs: Iterable[FileJob]) -> None:
+        """Loader thread: read, hash once, parse."""
+        try:
+            for job in jobs:
+                t0 = time.perf_counter()
+                digest = None
+                try:
+                    data = self.fetch(job)
+                    digest = hashlib.sha256(data).hexdigest()
+                    t1 = time.perf_counter()
+                    mesh = load_mesh(data, file_type=Path(job.source).suffix, name=Path(job.source).stem,
+                                     max_triangles=self.max_triangles, content_hash=digest)
+                    timings = {"read": t1 - t0, "parse": time.perf_counter() - t1}
+                    self.parsed.put(_Loaded(job, digest, mesh, timings))
+                except Exception as exc:  # one bad file must not stop the batch
+                    self.parsed.put(_Loaded(job, digest, exc, {"read": time.perf_counter() - t0}))
+        except BaseException as exc:  # the job source itself failed (lost connection)
+            self.errors.append(exc)
+        finally:
+            self.parsed.put(_END)
+
+    def draw(self) -> None:
+        """GL thread (the caller's): plan and draw every view of every parsed job."""
+        while not self.errors and (item := self.parsed.get()) is not _END:
+            job, mesh = item.job, item.mesh
+            if isinstance(mesh, BaseException):
+                reason = _describe(mesh)
+                self.rendered.put((item, job.outputs[0], failed(job, reason, item.digest, **item.timings)))
+            else:
+                for output in job.outputs:
+                    try:
+                        drawn = pipeline.draw(self.renderer, self.by_label[output.view], mesh)
+                        self.rendered.put((item, output, drawn))
+                    except Exception as exc:
+                        self.rendered.put((item, output, exc))
+            self.rendered.put((item, None, None))
+
+    def write(self) -> None:
+        """Writer thread: pixels, PNG, store; one ``finish`` call per job."""
+        results: list[Result] = []
+        while (entry := self.rendered.get()) is not _END:
+            item, output, payload = entry
+            if output is None:  # the job is complete
+                try:
+                    self.finish(item.job, results)
+                except BaseException as exc:  # keep draining, or the GL thread would block
+                    self.errors.append(exc)
+                results = []
+            elif isinstance(payload, list):  # the whole job failed before rendering
+                results.extend(payload)
+            elif isinstance(payload, BaseException):
+                reason = _describe(payload)
+                results.append(Result(output, "failed", reason, item.digest, timings=item.timings))
+            else:
+                results.append(self._encode(item, output, payload))
+
+    def _encode(self, item: _Loaded, output: Thumbnail, drawn: pipeline.Drawn) -> Result:
+        try:
+            t0 = time.perf_counter()
+            image = pipeline.finish(drawn)
+            t1 = time.perf_counter()
+            if self.store is not None:
+                self.store(output, image.png)
+            t2 = time.perf_counter()
+        except Exception as exc:
+            return Result(output, "failed", _describe(exc), item.digest, timings=item.timings)
+        timings = {**item.timings, "render": drawn.seconds, "encode": t1 - t0, "write": t2 - t1}
+        return Result(
+            output, "ok", image.reason, item.digest, image.width, image.height, len(image.png),
+            hashlib.sha256(image.png).hexdigest(), image.variant, timings,
+            None if self.store is not None else image.png,
+        )
+
+
 def run_pipeline(
     jobs: Iterable[FileJob],
     fetch: Callable[[FileJob], bytes],
@@ -94,92 +192,19 @@ def run_pipeline(
 
     ``store`` writes one PNG (local engine); with None the bytes travel back in Result.data.
     Must be called on the thread that created ``renderer``."""
-
-    by_label = {o_view.partition(":")[0]: s for o_view, s in scenes.items()}
-    parsed: queue.Queue[Any] = queue.Queue(maxsize=1)
-    rendered: queue.Queue[Any] = queue.Queue(maxsize=2)
-    errors: list[BaseException] = []
-
-    def loader() -> None:
-        try:
-            for job in jobs:
-                t0 = time.perf_counter()
-                digest = None
-                try:
-                    data = fetch(job)
-                    digest = hashlib.sha256(data).hexdigest()
-                    t1 = time.perf_counter()
-                    mesh = load_mesh(data, file_type=Path(job.source).suffix, name=Path(job.source).stem,
-                                     max_triangles=max_triangles, content_hash=digest)
-                    t2 = time.perf_counter()
-                    parsed.put((job, digest, mesh, {"read": t1 - t0, "parse": t2 - t1}))
-                except Exception as exc:  # one bad file must not stop the batch
-                    parsed.put((job, digest, exc, {"read": time.perf_counter() - t0}))
-        except BaseException as exc:  # the job source itself failed (lost connection)
-            errors.append(exc)
-        finally:
-            parsed.put(_END)
-
-    def writer() -> None:
-        results: list[Result] = []
-        while (item := rendered.get()) is not _END:
-            job, output, payload, common = item
-            if output is None:  # the job is complete
-                try:
-                    finish(job, results)
-                except BaseException as exc:  # keep draining, or the GL thread would block
-                    errors.append(exc)
-                results = []
-                continue
-            if isinstance(payload, list):  # the whole job failed before rendering
-                results.extend(payload)
-                continue
-            if isinstance(payload, BaseException):
-                reason = _describe(payload)
-                results.append(Result(output, "failed", reason, common["sha"], timings=common["t"]))
-                continue
-            drawn = payload
-            try:
-                t0 = time.perf_counter()
-                image = pipeline.finish(drawn)
-                t1 = time.perf_counter()
-                if store is not None:
-                    store(output, image.png)
-                t2 = time.perf_counter()
-                timings = {**common["t"], "render": drawn.seconds, "encode": t1 - t0, "write": t2 - t1}
-                results.append(Result(
-                    output, "ok", image.reason, common["sha"], image.width, image.height, len(image.png),
-                    hashlib.sha256(image.png).hexdigest(), image.variant, timings,
-                    None if store is not None else image.png,
-                ))
-            except Exception as exc:
-                results.append(Result(output, "failed", _describe(exc), common["sha"], timings=common["t"]))
-
-    load_thread = threading.Thread(target=loader, name="facet-load", daemon=True)
-    write_thread = threading.Thread(target=writer, name="facet-write", daemon=True)
+    stages = _Stages(fetch, renderer, scenes, store, finish, max_triangles)
+    load_thread = threading.Thread(target=stages.load, args=(jobs,), name="facet-load", daemon=True)
+    write_thread = threading.Thread(target=stages.write, name="facet-write", daemon=True)
     load_thread.start()
     write_thread.start()
     try:
-        while not errors and (item := parsed.get()) is not _END:
-            job, digest, mesh, timings = item
-            common = {"sha": digest, "t": timings}
-            if isinstance(mesh, BaseException):
-                rendered.put((job, job.outputs[0], failed(job, _describe(mesh), digest, **timings), common))
-            else:
-                for output in job.outputs:
-                    try:
-                        rendered.put(
-                            (job, output, pipeline.draw(renderer, by_label[output.view], mesh), common)
-                        )
-                    except Exception as exc:
-                        rendered.put((job, output, exc, common))
-            rendered.put((job, None, None, common))
+        stages.draw()
     finally:
-        rendered.put(_END)
+        stages.rendered.put(_END)
         write_thread.join()
         load_thread.join(timeout=5)
-    if errors:
-        raise errors[0]
+    if stages.errors:
+        raise stages.errors[0]
 
 
 # --------------------------------------------------------------------- the local worker process
@@ -188,8 +213,6 @@ def run_pipeline(
 def _die_with_parent() -> None:
     """Linux: get SIGKILL when the parent dies, so a killed batch leaves no orphan writing files."""
     if sys.platform.startswith("linux"):
-        import ctypes
-
         try:
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):

@@ -40,6 +40,7 @@ from app.bench._common import (
     to_levels,
     write_results,
 )
+from app.common import resources
 from app.gpu import GLRenderer
 from app.mesh import Mesh, load_builtin, mesh_from_arrays
 from app.oracle import (
@@ -130,10 +131,8 @@ def fine_teapot(n: int) -> Mesh:
     """The built-in teapot's Bezier patches at n x n quads per patch (meshes/make_builtins.py);
     without that script, the built-in teapot loop-subdivided (trimesh) to a similar count."""
     try:
-        from app.mesh_data.make_builtins import teapot  # type: ignore[import-not-found]
-
-        vertices, faces = teapot(n)
-    except ImportError:
+        vertices, faces = resources.load_script("meshes", "make_builtins.py").teapot(n)
+    except (ImportError, OSError):
         import trimesh
 
         base = load_builtin("teapot")

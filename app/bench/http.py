@@ -22,6 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from app.bench._common import add_common_args, format_table, frames_for, machine_info, write_results
+from app.gpu import GLRenderer
+from app.mesh import load_builtin
+from app.pipeline import render_png
+from app.scene import Scene
 
 
 def _free_port() -> int:
@@ -40,11 +44,6 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def in_process(mesh_name: str, params: dict[str, Any], frames: int, backend: str | None) -> dict[str, Any]:
-    from app.gpu import GLRenderer
-    from app.mesh import load_builtin
-    from app.pipeline import render_png
-    from app.scene import Scene
-
     renderer = GLRenderer(backend)
     scene = Scene.model_validate({"output": params})
     mesh = load_builtin(mesh_name)

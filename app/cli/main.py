@@ -17,7 +17,9 @@ from app.cli.flags import add_render_flags, mesh_from_arg, scene_from_args
 from app.common.errors import FacetError
 from app.common.files import write_atomic
 from app.gpu import BACKENDS, GLRenderer, GLUnavailable
+from app.gpu.context import internals_report as gl_internals
 from app.mesh import builtin_info
+from app.mesh.load import internals_report as mesh_internals
 from app.pipeline import render_png
 from app.scene import Scene
 
@@ -46,6 +48,8 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 def cmd_info(args: argparse.Namespace) -> int:
     info = GLRenderer(backend=args.backend).info()
+    missing = gl_internals() + mesh_internals()
+    info["internals"] = "ok" if not missing else "missing (degraded, see SECURITY.md): " + ", ".join(missing)
     if args.json:
         print(json.dumps(info, indent=2, default=str))
     else:

@@ -7,6 +7,13 @@ import argparse
 import ipaddress
 import sys
 
+import uvicorn
+from pydantic import ValidationError
+
+from app.service import create_app
+from app.service.http_guard import http_protocol
+from app.settings import Settings
+
 
 def is_loopback(host: str) -> bool:
     if host == "localhost":
@@ -28,10 +35,6 @@ def bind_refusal(host: str, token: str | None, insecure: bool) -> str | None:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    from pydantic import ValidationError
-
-    from app.settings import Settings
-
     try:
         overrides = {"workers": args.workers} if args.workers is not None else {}
         settings = Settings(**overrides)
@@ -43,12 +46,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
     if refusal:
         print(f"facet: error: {refusal}", file=sys.stderr)
         return 2
-
-    import uvicorn
-
-    from app.service.app import create_app
-    from app.service.http_guard import http_protocol
-
     app = create_app(settings)
     uvicorn.run(
         app,

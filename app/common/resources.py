@@ -9,8 +9,10 @@ installed wheel they are the package data ``app.glsl`` and ``app.mesh_data`` (py
 from __future__ import annotations
 
 import functools
+import importlib.util
 from importlib import resources
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 _CHECKOUT = Path(__file__).resolve().parents[2]  # the folder above app/
@@ -32,3 +34,15 @@ def read_text(folder: str, name: str) -> str:
 
 def read_bytes(folder: str, name: str) -> bytes:
     return bytes(data_folder(folder).joinpath(name).read_bytes())
+
+
+def load_script(folder: str, name: str) -> ModuleType:
+    """A Python file of a data folder as a module (e.g. meshes/make_builtins.py for the benchmarks);
+    ImportError if it is not there (an installed wheel ships no scripts)."""
+    path = data_folder(folder).joinpath(name)
+    spec = importlib.util.spec_from_file_location(f"facet_{folder}_{name.removesuffix('.py')}", str(path))
+    if spec is None or spec.loader is None or not path.is_file():
+        raise ImportError(f"{folder}/{name} is not installed")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

@@ -70,7 +70,34 @@ def _sniff(data: bytes) -> str:
     raise MeshError(f"could not recognise the mesh format; name the file type ({names})", 415)
 
 
-def _collect(scene: Any, max_triangles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def stored_vertex_normals(geom: Any) -> np.ndarray | None:
+    """The vertex normals a trimesh loader read from the file, or None if the file had none.
+
+    trimesh keeps them in its private cache, ``geom._cache.cache["vertex_normals"]``: the public
+    ``geom.vertex_normals`` would compute them where the file has none (in Python, without scipy)
+    and re-hash the arrays. This internal is checked (``internals_report``, tests/mesh); without it
+    the file's normals are recomputed, never an error."""
+    cache = getattr(getattr(geom, "_cache", None), "cache", None)
+    normals = cache.get("vertex_normals") if isinstance(cache, dict) else None
+    return None if normals is None else np.asarray(normals, dtype=np.float64)
+
+
+def internals_report() -> list[str]:
+    """The trimesh internals this module relies on that the installed trimesh lacks."""
+    import trimesh  # only when asked (facet info, the service's start-up)
+
+    probe = trimesh.Trimesh(
+        vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]], vertex_normals=[[0, 0, 1]] * 3,
+        process=False,
+    )
+    if stored_vertex_normals(probe) is not None:
+        return []
+    return ["trimesh Trimesh._cache.cache['vertex_normals']"]
+
+
+def scene_arrays(
+    scene: Any, max_triangles: int = MAX_TRIANGLES
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """All triangle geometry of a trimesh Scene as one mesh, scene-graph transforms applied.
     Normals only if every part had normals from the file (read from trimesh's cache, where the
     loaders put them; the property itself would compute them)."""
@@ -89,9 +116,7 @@ def _collect(scene: Any, max_triangles: int) -> tuple[np.ndarray, np.ndarray, np
             continue  # point clouds, paths
         v = np.asarray(geom.vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-        # the raw cache dict: Cache.__getitem__ would re-hash the arrays (slow, and pointless here)
-        n = getattr(getattr(geom, "_cache", None), "cache", {}).get("vertex_normals")
-        n = None if n is None else np.asarray(n, dtype=np.float64)
+        n = stored_vertex_normals(geom)
         m = np.asarray(transform, dtype=np.float64)
         if not np.array_equal(m, np.eye(4)):
             a = m[:3, :3]
@@ -133,7 +158,7 @@ def _load_trimesh(
         scene = trimesh.load_scene(
             io.BytesIO(payload), file_type=ftype, resolver=resolver, process=False, skip_materials=True
         )
-        return _collect(scene, max_triangles)
+        return scene_arrays(scene, max_triangles)
     except MeshError:
         raise
     except Exception as exc:  # any parser failure (truncated, garbage, hostile) is bad input

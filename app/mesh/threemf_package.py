@@ -1,4 +1,5 @@
-"""The untrusted half of reading a 3MF file (app/mesh/threemf.py): the OPC package (a ZIP) and its XML.
+"""The untrusted half of reading a 3MF file (app/mesh/threemf.py): the OPC package (a ZIP), its XML
+and the values in it.
 
 ZIP: judged from its central directory before anything is inflated, never extracted to disk (the
 entry names are never used as paths). Refused: not a ZIP or a damaged one, more than
@@ -7,13 +8,19 @@ those), two parts whose names differ only in case, declared sizes over ``MAX_TOT
 over ``model_cap(max_triangles)`` for the model part, and an entry over ``RATIO_FLOOR`` bytes that
 claims to inflate more than ``MAX_RATIO`` times (a zip bomb). A header that lies about the size
 changes nothing: a part is read in chunks with a cap (zipfile also stops at the declared size and
-then fails the CRC check), so at most the cap is ever inflated, and never all at once.
+then fails the CRC check), so at most the cap is ever inflated, and never all at once. Only the
+model part and _rels/.rels are ever inflated, so entries sharing compressed data (overlapping-entry
+bombs) multiply nothing.
 
 XML: defusedxml's ``DefusedXMLParser(forbid_dtd=True)`` supplies the expat parser with its refusing
 handlers: a ``<!DOCTYPE`` stops the parse where it starts, before any entity can be declared (billion
 laughs, quadratic blow-up), and entity declarations and external references (XXE) are refused too.
 Only the element handlers are replaced by the caller's, called straight from expat: the pure-Python
-ElementTree layer between them cost about 1.1 s more per million triangles (see threemf.py).
+ElementTree layer between them cost about 1.2 s more per million triangles (see threemf.py).
+
+Values: ids and indices are decimal integers below 2^31, coordinates finite numbers (a batch is
+converted by numpy at once; only a failing batch is searched for the string to name), transforms
+twelve finite numbers, colours #RRGGBB[AA] (converted from sRGB to linear).
 """
 
 from __future__ import annotations
@@ -47,6 +54,7 @@ COLOR = re.compile(r"#([0-9a-fA-F]{6})([0-9a-fA-F]{2})?")
 MODEL_RELATIONSHIP = "http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"
 RELS_NS = "http://schemas.openxmlformats.org/package/2006/relationships"
 DEFAULT_MODEL_PART = "3d/3dmodel.model"
+
 
 def model_cap(max_triangles: int) -> int:
     """The most XML bytes a model part may hold for a given triangle limit."""

@@ -21,7 +21,9 @@ import trimesh
 from app.common.errors import FacetError
 from app.common.lru import ByteLRU
 from app.gpu import GLRenderer
+from app.gpu.context import internals_report as gl_internals
 from app.mesh import Mesh, load_builtin, load_mesh, sandbox
+from app.mesh.load import internals_report as mesh_internals
 from app.pipeline import draw, pixels_of, render_png, render_sheet
 from app.pool.messages import (
     Failed,
@@ -97,6 +99,10 @@ class RenderWorker:
                 load_mesh(data.encode() if isinstance(data, str) else data, kind)
         except Exception:  # a missing built-in must not stop the worker; the probe reports real trouble
             log.exception("warm-up failed")
+        for missing in gl_internals() + mesh_internals():
+            log.warning(
+                "a library internal Facet relies on is missing (degraded, see SECURITY.md): %s", missing
+            )
 
     def _mesh(self, ref: MeshRef, data: bytes | None) -> tuple[Mesh, bool]:
         if ref.kind == "builtin":

@@ -16,13 +16,12 @@ from starlette.datastructures import UploadFile
 from starlette.requests import Request
 from starlette.responses import Response
 
-from app import RENDERER_VERSION
 from app.common.errors import FacetError
 from app.common.lru import ByteLRU
 from app.mesh import builtin_info, load_builtin
 from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
 from app.scene import Scene
-from app.settings import FORMATS, Settings
+from app.settings import FORMATS, RENDERER_VERSION, Settings
 
 HASH_RE = re.compile(r"[0-9a-f]{64}")
 PNG = "image/png"

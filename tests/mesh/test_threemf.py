@@ -16,10 +16,12 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from app.common.errors import MeshError
+from app.mesh import threemf_package
 from app.mesh.parsed import FileMaterial
 from app.mesh.sandbox import guard
-from app.mesh.threemf import MAX_DEPTH, read_3mf
+from app.mesh.threemf import read_3mf
 from app.mesh.threemf_package import MAX_ENTRIES
+from app.mesh.threemf_reader import MAX_DEPTH, MAX_OTHER_ELEMENTS
 
 CORE = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
 MAT = "http://schemas.microsoft.com/3dmanufacturing/material/2015/02"
@@ -153,12 +155,13 @@ def test_geometry_matches_trimesh():
                  + '<object id="3" type="model"><components><component objectid="2" '
                    'transform="0 0 1 0 1 0 -1 0 0 1 2 3"/></components></object>')
     items = ('<item objectid="1" transform="0.5 0 0 0 0.5 0 0 0 0.5 -1 0 2"/>'
+             '<item objectid="1" transform="-0.5 0 0 0 0.5 0 0 0 0.5 -1 0 2"/>'
              '<item objectid="2" transform="0.36 0.48 -0.8 -0.8 0.6 0 0.48 0.64 0.6 4 5 6"/>'
              '<item objectid="3" transform="1 0 0 0 1 0 0 0 1 0 0 9"/>')
     data = package(model(resources, items))
     ours = read_3mf(data, LIMIT)
     theirs = trimesh.load(io.BytesIO(data), file_type="3mf").to_mesh()
-    assert len(ours.faces) == len(theirs.faces) == 4 + 30 + 30
+    assert len(ours.faces) == len(theirs.faces) == 4 + 4 + 30 + 30
 
     def triangles(v: np.ndarray, f: np.ndarray) -> np.ndarray:
         """Each triangle's corners, rotated (winding kept) to start at its smallest, then sorted."""
@@ -253,7 +256,7 @@ def test_texture_triangles_take_their_objects_colour_and_are_noted():
     (mesh_object(1).replace('x="1.0"', 'x="nan"'), '<item objectid="1"/>', "not a finite number: 'nan'"),
     (mesh_object(1).replace('x="1.0"', 'x="1e999"'), '<item objectid="1"/>', "not a finite number"),
     (mesh_object(1).replace('x="1.0"', 'x="one"'), '<item objectid="1"/>', "not a finite number: 'one'"),
-    (mesh_object(1).replace('v1="1"', 'v1="1.5"'), '<item objectid="1"/>', "vertex index"),
+    (mesh_object(1).replace('v1="1"', 'v1="1.5"'), '<item objectid="1"/>', "vertex index is not an integer"),
     (mesh_object(1).replace(' z="1.0"', ""), '<item objectid="1"/>', "lacks its required 'z' attribute"),
     (mesh_object(1), '<item objectid="99"/>', "object id 99"),
     (mesh_object(1), '<item/>', "lacks its required 'objectid'"),
@@ -296,6 +299,16 @@ def test_component_depth_and_fan_out_are_bounded_without_expanding():
         f'<object id="{i}"><components><component objectid="{i - 1}"/></components></object>'
         for i in range(2, MAX_DEPTH + 3))
     assert "nest more than" in refused(package(model(chain, f'<item objectid="{MAX_DEPTH + 2}"/>'))).message
+    long_chain = mesh_object(1) + "".join(  # deeper than Python's recursion limit
+        f'<object id="{i}"><components><component objectid="{i + 1}"/></components></object>'
+        for i in range(2, 5000))
+    long_chain += '<object id="5000"><components><component objectid="1"/></components></object>'
+    assert "nest more than" in refused(package(model(long_chain, '<item objectid="2"/>'))).message
+    empty_fan = '<object id="1"><components/></object>' + "".join(  # 2^30 empty placements
+        f'<object id="{i}"><components><component objectid="{i - 1}"/><component objectid="{i - 1}"/>'
+        '</components></object>' for i in range(2, 32))
+    error = refused(package(model(empty_fan, '<item objectid="31"/>')))
+    assert error.status == 413 and "objects (components included)" in error.message
     fan = mesh_object(1) + "".join(  # 2^30 tetrahedra if expanded
         f'<object id="{i}"><components><component objectid="{i - 1}"/><component objectid="{i - 1}"/>'
         '</components></object>' for i in range(2, 32))
@@ -313,6 +326,12 @@ def test_too_many_triangles_is_a_413_and_parsing_stops_at_the_limit():
     broken = model(mesh_object(1, faces=faces), "").replace("</triangles>", "<triangle v1=</triangles>")
     error = refused(package(broken), max_triangles=100)
     assert error.status == 413
+
+
+def test_elements_besides_geometry_are_bounded():
+    junk = "".join(f"<x{i}/>" for i in range(MAX_OTHER_ELEMENTS + 4 * 10 + 1))
+    error = refused(package(model(mesh_object(1).replace("<vertices>", f"<vertices>{junk}"), "")), 10)
+    assert error.status == 413 and "besides vertices and triangles" in error.message
 
 
 # ----------------------------------------------------------------------------------- hostile files
@@ -343,6 +362,9 @@ def test_external_entities_and_dtds_are_refused_without_opening_anything(doctype
                                          "?><", f"?>{doctype.replace('model', 'Relationships', 1)}<")))
     assert watch.violations == []
     assert "DTD" in error.message and "DTD" in rels_error.message
+    with guard(enforce=False) as control:  # the audit hook does see an open of /etc/passwd
+        open("/etc/passwd", "rb").close()
+    assert [event for event, _ in control.violations] == ["open"]
 
 
 def test_zip_bomb_runs_of_zeros_are_refused_before_inflating():
@@ -372,13 +394,24 @@ def _patch_central(data: bytes, offset: int, fmt: str, value: int,
 
 def test_lying_zip_headers_are_refused():
     good = package(model(mesh_object(1), '<item objectid="1"/>') + " " * 100_000)
-    smaller = _patch_central(good, 24, "<I", 1000)  # inflates to far more than it claims
-    error = refused(smaller)
-    assert error.status == 422 and "damaged" in error.message
+    # inflates to far more than it claims: zipfile stops at the claimed 1000 bytes and fails the CRC
+    error = refused(_patch_central(good, 24, "<I", 1000))
+    assert error.status == 422 and "damaged" in error.message and "CRC" in error.message
     larger = _patch_central(good, 24, "<I", 0xFFFFFFF0)  # claims 4 GiB
     assert refused(larger).status == 413
     encrypted = _patch_central(good, 8, "<H", 0x1)
     assert "encrypted" in refused(encrypted).message
+
+
+def test_a_part_is_read_with_a_cap_whatever_its_header_says():
+    data = package(model(mesh_object(1), '<item objectid="1"/>'))
+    archive = zipfile.ZipFile(io.BytesIO(data))
+    info = archive.getinfo("3D/3dmodel.model")
+    assert b"".join(threemf_package.read_part(archive, info, info.file_size)) == archive.read(info)
+    with pytest.raises(MeshError) as caught:
+        for _ in threemf_package.read_part(archive, info, 500):
+            pass
+    assert caught.value.status == 413 and "inflates past 500 bytes" in caught.value.message
 
 
 def test_truncated_and_non_zip_data_are_refused():
