@@ -102,7 +102,9 @@ class Settings(BaseSettings):
 
     # -- health, auth, logs
     readiness_interval_s: float = Field(10.0, gt=0, description="a probe image is rendered this often")
-    api_token: SecretStr | None = Field(None, description="bearer token required on all but /healthz")
+    api_token: SecretStr | None = Field(
+        None, description="bearer token required on every endpoint but the public pages (SECURITY.md)"
+    )
     access_log: bool = True
 
     @field_validator("gl_backend", "api_token", "egl_device", mode="before")
