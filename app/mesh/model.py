@@ -18,6 +18,7 @@ import numpy as np
 from app.common.errors import MeshError
 from app.common.lru import ByteLRU
 from app.mesh.normals import face_normals, vertex_normals
+from app.mesh.parsed import FileMaterial
 from app.scene import Normals
 from app.settings import MAX_TRIANGLES, MiB
 
@@ -43,6 +44,43 @@ _vertex_normals: ByteLRU[VertexNormals] = ByteLRU(NORMALS_CACHE_BYTES)
 
 
 @dataclass(frozen=True, eq=False)
+class MeshMaterials:
+    """The materials a file gives its triangles (DESIGN.md §3, "Materials from the file")."""
+
+    parts: tuple[FileMaterial, ...]  # one per part, at least one
+    face_parts: np.ndarray  # (F,) int32: the part of each triangle
+    corner_colors: np.ndarray | None = None  # (F, 3, 3) float32 in [0, 1]: linear multipliers of Od
+
+    @property
+    def names(self) -> list[str]:
+        return [part.name for part in self.parts]
+
+    def nbytes(self) -> int:
+        return int(self.face_parts.nbytes + (0 if self.corner_colors is None else self.corner_colors.nbytes))
+
+
+def validate_materials(
+    parts: tuple[FileMaterial, ...],
+    face_parts: np.ndarray | None,
+    corner_colors: np.ndarray | None,
+    faces: int,
+) -> MeshMaterials | None:
+    """The file's materials checked against the triangle count; None where the file has none."""
+    if not parts:
+        return None
+    index = np.zeros(faces, np.int32) if face_parts is None else np.asarray(face_parts, dtype=np.int32)
+    if index.shape != (faces,) or (faces and (index.min() < 0 or index.max() >= len(parts))):
+        raise MeshError("the mesh's materials do not match its triangles")
+    colors = None
+    if corner_colors is not None:
+        colors = np.asarray(corner_colors, dtype=np.float32)
+        if colors.shape != (faces, 3, 3) or not np.isfinite(colors).all():
+            raise MeshError("the mesh's colours do not match its triangles")
+        colors = np.clip(colors, 0.0, 1.0)
+    return MeshMaterials(tuple(parts), index, colors)
+
+
+@dataclass(frozen=True, eq=False)
 class Mesh:
     """A validated triangle mesh in normalised space (bounding sphere: centre 0, radius 1).
 
@@ -56,9 +94,14 @@ class Mesh:
     radius: float  # bounding-sphere radius in the file's units (> 0)
     content_hash: str  # sha256 hex of the source bytes
     closed: bool  # watertight and consistently wound
+    materials: MeshMaterials | None = None  # the file's own materials, None: it has none
+    notes: tuple[str, ...] = ()  # what the loader could not honour (e.g. "textures are not sampled")
 
     def __post_init__(self) -> None:
-        for arr in (self.vertices, self.faces, self.normals, self.center):
+        arrays = [self.vertices, self.faces, self.normals, self.center]
+        if self.materials is not None:
+            arrays += [self.materials.face_parts, self.materials.corner_colors]
+        for arr in arrays:
             if arr is not None:
                 arr.flags.writeable = False
 
@@ -97,7 +140,8 @@ class Mesh:
     @property
     def nbytes(self) -> int:
         """Bytes held by the arrays (for caches bounded by bytes)."""
-        return sum(a.nbytes for a in (self.vertices, self.faces, self.normals) if a is not None)
+        held = sum(a.nbytes for a in (self.vertices, self.faces, self.normals) if a is not None)
+        return held + (self.materials.nbytes() if self.materials is not None else 0)
 
 
 def validate_arrays(v: np.ndarray, f: np.ndarray, max_triangles: int) -> None:
@@ -141,7 +185,15 @@ def _is_closed(f: np.ndarray, nv: int) -> bool:
     return bool(np.array_equal(keys, np.sort(b * nv + a)))
 
 
-def build_mesh(name: str, v: np.ndarray, f: np.ndarray, normals: np.ndarray | None, digest: str) -> Mesh:
+def build_mesh(
+    name: str,
+    v: np.ndarray,
+    f: np.ndarray,
+    normals: np.ndarray | None,
+    digest: str,
+    materials: MeshMaterials | None = None,
+    notes: tuple[str, ...] = (),
+) -> Mesh:
     """Normalise validated arrays (file units) into a Mesh whose content hash is ``digest``."""
     lo, hi = v.min(axis=0), v.max(axis=0)
     center = 0.5 * lo + 0.5 * hi
@@ -162,6 +214,8 @@ def build_mesh(name: str, v: np.ndarray, f: np.ndarray, normals: np.ndarray | No
         radius=radius,
         content_hash=digest,
         closed=_is_closed(f, len(v)),
+        materials=materials,
+        notes=notes,
     )
 
 
