@@ -30,6 +30,7 @@ MAX_SIDE = 8192  # pixels per image side
 MAX_PIXELS = 4096 * 4096  # width * height of one image
 MAX_SAMPLES = 8
 MAX_EXPONENT = 1e9  # specular exponent m
+MAX_PARTS = 4096  # parts of a mesh with their own material (and per-part overrides in a scene)
 
 # -- local files (CLI, batch, Python API): the user trusts them more than an upload
 MAX_TRIANGLES = 5_000_000

@@ -13,5 +13,5 @@ void main() {
     vec3 P = u_inputs[3u * i].xyz;
     vec4 geometric = u_inputs[3u * i + 2u];
     vec3 N = shading_normal(u_inputs[3u * i + 1u].xyz, geometric.xyz, geometric.w > 0.5);
-    u_outputs[i] = vec4(illuminate(P, N), 0.0);
+    u_outputs[i] = vec4(illuminate(P, N, scene_surface()), 0.0);
 }

@@ -4,6 +4,7 @@
 //   SPECULAR_PHONG | SPECULAR_BLINN specular term (absent when Ks = 0 or there are no lights)
 //   NAIVE_SPECULAR                  pow(cos, m): kept only to prove the stable form is needed
 //   VIEWER_LOCAL                    V per point (else constant u_view_dir)
+//   MATERIALS                       per-part materials: rows of a table, picked per vertex
 //   UBER                            evaluate every term for every light slot at runtime (benchmark)
 
 struct Light {
@@ -16,10 +17,39 @@ layout(std430, binding = 0) readonly buffer LightBlock { Light u_lights[]; };
 
 uniform int u_num_directional;   // lights [0, u_num_directional) are directional,
 uniform int u_num_point;         // the next u_num_point are point lights
+
+// The material at a point: the model's effective colours (Od folded in) and the exponent.
+struct Surface {
+    vec3 ambient;   // Ia * Ka * Od
+    vec3 diffuse;   // Kd * Od
+    vec3 specular;  // Ks * Os
+    float m;        // specular exponent, >= 0
+};
+
+#ifdef MATERIALS
+struct MaterialRow {
+    vec4 ambient;     // rgb = Ia * Ka * Od of the part
+    vec4 diffuse;     // rgb = Kd * Od
+    vec4 specular_m;  // rgb = Ks * Os, w = m
+};
+layout(std430, binding = 7) readonly buffer MaterialBlock { MaterialRow u_materials[]; };
+
+// The part's row (``index``: the row number, exact in a float) with the corner colour ``tint``
+// multiplying Od (so the ambient and diffuse colours).
+Surface part_surface(float index, vec3 tint) {
+    MaterialRow row = u_materials[int(index + 0.5)];
+    return Surface(row.ambient.rgb * tint, row.diffuse.rgb * tint, row.specular_m.rgb, row.specular_m.w);
+}
+#else
 uniform vec3 u_ambient_term;     // Ia * Ka * Od
 uniform vec3 u_diffuse_color;    // Kd * Od
 uniform vec3 u_specular_color;   // Ks * Os
 uniform float u_m;               // specular exponent, >= 0
+
+Surface scene_surface() {
+    return Surface(u_ambient_term, u_diffuse_color, u_specular_color, u_m);
+}
+#endif
 uniform vec3 u_eye;              // viewer position (local viewer)
 uniform vec3 u_view_dir;         // unit vector towards the viewer (infinite viewer)
 uniform float u_distance_scale;  // normalised distance -> attenuation units
@@ -55,39 +85,39 @@ float log1m(float x) {
 }
 
 // cos^m of the angle between two unit vectors a, b, from x = 1 - cos = |a - b|^2 / 2.
-float cos_power(vec3 a, vec3 b) {
+float cos_power(vec3 a, vec3 b, float m) {
 #ifdef NAIVE_SPECULAR
     float c = dot(a, b);
-    return c > 0.0 ? pow(c, u_m) : 0.0;
+    return c > 0.0 ? pow(c, m) : 0.0;
 #else
     vec3 d = a - b;
     float x = 0.5 * dot(d, d);
     if (x >= 1.0) return 0.0;           // angle >= 90 degrees
-    return exp(u_m * log1m(x));         // m = 0: exp(0) = 1, log1m(x) is finite for x < 1
+    return exp(m * log1m(x));           // m = 0: exp(0) = 1, log1m(x) is finite for x < 1
 #endif
 }
 
-float specular_factor(vec3 N, vec3 L, vec3 V, float n_dot_l, bool blinn) {
+float specular_factor(vec3 N, vec3 L, vec3 V, float n_dot_l, bool blinn, float m) {
     if (blinn) {
         vec3 h = L + V;
         if (dot(h, h) <= 1e-12) return 0.0;  // L = -V: no half-vector
-        return cos_power(N, normalize(h));
+        return cos_power(N, normalize(h), m);
     }
     vec3 R = 2.0 * n_dot_l * N - L;
-    return cos_power(R, V);
+    return cos_power(R, V, m);
 }
 
 // Diffuse + specular of one light with unit direction L and intensity Ip (attenuation applied).
-vec3 light_contribution(vec3 N, vec3 L, vec3 V, vec3 Ip) {
+vec3 light_contribution(vec3 N, vec3 L, vec3 V, vec3 Ip, Surface S) {
     float n_dot_l = dot(N, L);
     if (n_dot_l <= 0.0) return vec3(0.0);
-    vec3 c = u_diffuse_color * n_dot_l;
+    vec3 c = S.diffuse * n_dot_l;
 #ifdef UBER
-    if ((u_uber_flags & 1) != 0) c += u_specular_color * specular_factor(N, L, V, n_dot_l, (u_uber_flags & 2) != 0);
+    if ((u_uber_flags & 1) != 0) c += S.specular * specular_factor(N, L, V, n_dot_l, (u_uber_flags & 2) != 0, S.m);
 #elif defined(SPECULAR_PHONG)
-    c += u_specular_color * specular_factor(N, L, V, n_dot_l, false);
+    c += S.specular * specular_factor(N, L, V, n_dot_l, false, S.m);
 #elif defined(SPECULAR_BLINN)
-    c += u_specular_color * specular_factor(N, L, V, n_dot_l, true);
+    c += S.specular * specular_factor(N, L, V, n_dot_l, true, S.m);
 #endif
     return Ip * c;
 }
@@ -99,8 +129,8 @@ float attenuation(vec3 c, float d) {
 }
 
 // I = Ia Ka Od + sum_i f_att,i Ip,i [Kd Od max(N.L, 0) + Ks Os spec_i]; P, N in normalised space, N unit.
-vec3 illuminate(vec3 P, vec3 N) {
-    vec3 I = u_ambient_term;
+vec3 illuminate(vec3 P, vec3 N, Surface S) {
+    vec3 I = S.ambient;
     vec3 V = u_view_dir;
 #if defined(UBER)
     if ((u_uber_flags & 4) != 0) V = safe_normalize(u_eye - P, N);
@@ -114,12 +144,12 @@ vec3 illuminate(vec3 P, vec3 N) {
         float d = length(to_light);
         vec3 L = safe_normalize(to_light, N);
         float f = light.position.w > 0.5 ? attenuation(light.attenuation.xyz, d * u_distance_scale) : 1.0;
-        I += f * light_contribution(N, L, V, light.color.rgb);
+        I += f * light_contribution(N, L, V, light.color.rgb, S);
     }
 #else
 #ifdef HAS_DIRECTIONAL
     for (int i = 0; i < u_num_directional; ++i) {
-        I += light_contribution(N, u_lights[i].position.xyz, V, u_lights[i].color.rgb);
+        I += light_contribution(N, u_lights[i].position.xyz, V, u_lights[i].color.rgb, S);
     }
 #endif
 #ifdef HAS_POINT
@@ -128,7 +158,7 @@ vec3 illuminate(vec3 P, vec3 N) {
         float d = length(to_light);
         vec3 L = safe_normalize(to_light, N);  // a light on the surface shines along N
         float f = attenuation(u_lights[i].attenuation.xyz, d * u_distance_scale);
-        I += f * light_contribution(N, L, V, u_lights[i].color.rgb);
+        I += f * light_contribution(N, L, V, u_lights[i].color.rgb, S);
     }
 #endif
 #endif

@@ -3,6 +3,10 @@
 #if defined(SHADING_PHONG)
 in vec3 v_position;
 in vec3 v_normal;
+#ifdef MATERIALS
+flat in float v_material;
+in vec3 v_tint;
+#endif
 #elif defined(SHADING_GOURAUD)
 noperspective in vec3 v_color;
 #ifdef TWO_SIDED
@@ -27,7 +31,12 @@ layout(location = 0) out vec4 frag_color;
 void main() {
 #if defined(SHADING_PHONG)
     vec3 geometric = cross(dFdx(v_position), dFdy(v_position));   // faces the viewer
-    vec3 I = illuminate(v_position, shading_normal(v_normal, geometric, gl_FrontFacing));
+#ifdef MATERIALS
+    Surface S = part_surface(v_material, v_tint);
+#else
+    Surface S = scene_surface();
+#endif
+    vec3 I = illuminate(v_position, shading_normal(v_normal, geometric, gl_FrontFacing), S);
 #elif defined(TWO_SIDED)
     vec3 I = gl_FrontFacing ? v_color : v_color_back;
 #else

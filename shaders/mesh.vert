@@ -1,5 +1,6 @@
-// Vertex stage. SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG; TWO_SIDED; DEPTH_CUE.
+// Vertex stage. SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG; TWO_SIDED; DEPTH_CUE; MATERIALS.
 // Flat: in_normal is the face normal and in_centroid the triangle's centroid (one intensity per face).
+// MATERIALS: in_material is the vertex's row of the material table, in_tint its multiplier of Od.
 
 uniform mat4 u_mvp;
 uniform mat4 u_view;
@@ -9,10 +10,18 @@ in vec3 in_normal;
 #ifdef SHADING_FLAT
 in vec3 in_centroid;
 #endif
+#ifdef MATERIALS
+in float in_material;
+in vec3 in_tint;
+#endif
 
 #if defined(SHADING_PHONG)
 out vec3 v_position;
 out vec3 v_normal;
+#ifdef MATERIALS
+flat out float v_material;           // one part per triangle: vertices are split where parts meet
+out vec3 v_tint;
+#endif
 #elif defined(SHADING_GOURAUD)
 noperspective out vec3 v_color;      // the lecture's scanline interpolation is linear in screen space
 #ifdef TWO_SIDED
@@ -36,15 +45,24 @@ void main() {
 #if defined(SHADING_PHONG)
     v_position = in_position;
     v_normal = in_normal;
+#ifdef MATERIALS
+    v_material = in_material;
+    v_tint = in_tint;
+#endif
 #else
 #ifdef SHADING_FLAT
     vec3 P = in_centroid;
 #else
     vec3 P = in_position;
 #endif
-    v_color = illuminate(P, in_normal);
+#ifdef MATERIALS
+    Surface S = part_surface(in_material, in_tint);
+#else
+    Surface S = scene_surface();
+#endif
+    v_color = illuminate(P, in_normal, S);
 #ifdef TWO_SIDED
-    v_color_back = illuminate(P, -in_normal);
+    v_color_back = illuminate(P, -in_normal, S);
 #endif
 #endif
 }

@@ -12,7 +12,6 @@ that is an error, reported before anything is rendered.
 from __future__ import annotations
 
 import fnmatch
-import math
 import os
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
@@ -22,12 +21,12 @@ from pathlib import Path, PurePosixPath
 from app.batch.manifest import Record, png_complete, sha256_file
 from app.common.errors import UsageError
 from app.scene import Scene
+from app.scene.presets import ISO_AZIMUTH, ISO_ELEVATION
 from app.settings import FORMATS
 
 MESH_SUFFIXES = tuple(f".{kind}" for kind in FORMATS)
-ISO_ELEVATION = math.degrees(math.atan(1.0 / math.sqrt(2.0)))  # 35.26 degrees: the true isometric view
 VIEW_ANGLES: dict[str, tuple[float, float]] = {  # (azimuth, elevation) in degrees
-    "iso": (45.0, ISO_ELEVATION),
+    "iso": (ISO_AZIMUTH, ISO_ELEVATION),
     "front": (0.0, 0.0),
     "side": (90.0, 0.0),
     "top": (0.0, 90.0),

@@ -20,7 +20,7 @@ class GpuMesh:
     ibo: Any
     vertex_count: int
     nbytes: int
-    layout: tuple[str, ...]
+    layout: tuple[tuple[str, int], ...]  # (attribute, floats) in row order
     vaos: dict[VariantKey, Any] = field(default_factory=dict)
 
     def release(self) -> None:
@@ -67,8 +67,8 @@ class GpuMeshes:
     def vertex_array(self, gpu: GpuMesh, key: VariantKey, program: Any) -> Any:
         vao = gpu.vaos.get(key)
         if vao is None:
-            used = [name for name in gpu.layout if name in program]  # the compiler drops unused inputs
-            fmt = " ".join("3f" if name in used else "3x4" for name in gpu.layout)
+            used = [name for name, _ in gpu.layout if name in program]  # the compiler drops unused inputs
+            fmt = " ".join(f"{width}f" if name in used else f"{width}x4" for name, width in gpu.layout)
             vao = self.ctx.vertex_array(
                 program, [(gpu.vbo, fmt, *used)], index_buffer=gpu.ibo, index_element_size=4
             )

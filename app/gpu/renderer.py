@@ -87,6 +87,7 @@ class GLRenderer:
         self.programs = ProgramCache(self.ctx, self.gl.make_current)
         self.meshes = GpuMeshes(self.ctx, mesh_cache_bytes)
         self._light_buffer = self.ctx.buffer(reserve=48)
+        self._material_buffer = self.ctx.buffer(reserve=48)
         self._readback = bytearray()
         self._clamp8 = Clamp8Readback(self.ctx, self.programs)
         self.targets = RenderTargets(self.ctx, on_release=self._clamp8.release)
@@ -170,13 +171,21 @@ class GLRenderer:
         for name, value in values.items():
             if name in program:  # the compiler drops uniforms a variant does not use
                 program[name].value = value
-        data = plan.lighting.light_buffer().tobytes() or bytes(48)
-        if len(data) > self._light_buffer.size:
-            size = max(len(data), 2 * self._light_buffer.size)
-            self._light_buffer.release()
-            self._light_buffer = self.ctx.buffer(reserve=size)
-        self._light_buffer.write(data)
-        self._light_buffer.bind_to_storage_buffer(0)
+        self._light_buffer = self._storage(self._light_buffer, plan.lighting.light_buffer().tobytes(), 0)
+        surfaces = plan.lighting.surfaces
+        if surfaces is not None:
+            self._material_buffer = self._storage(self._material_buffer, surfaces.rows().tobytes(), 7)
+
+    def _storage(self, buffer: Any, data: bytes, binding: int) -> Any:
+        """``data`` in ``buffer`` (grown when too small) bound to storage binding ``binding``."""
+        data = data or bytes(48)
+        if len(data) > buffer.size:
+            size = max(len(data), 2 * buffer.size)
+            buffer.release()
+            buffer = self.ctx.buffer(reserve=size)
+        buffer.write(data)
+        buffer.bind_to_storage_buffer(binding)
+        return buffer
 
     def _read_float(self, drawn: _Drawn) -> tuple[np.ndarray, np.ndarray]:
         """The resolved image as straight RGB and alpha, top row first."""

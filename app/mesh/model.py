@@ -226,9 +226,13 @@ def mesh_from_arrays(
     normals: Any = None,
     *,
     max_triangles: int = MAX_TRIANGLES,
+    parts: tuple[FileMaterial, ...] = (),
+    face_parts: Any = None,
+    corner_colors: Any = None,
 ) -> Mesh:
-    """A Mesh from arrays (validated and normalised like a file; vertices are not merged).
-    content_hash is the sha256 of the float64 vertex, int64 face (and normal) bytes."""
+    """A Mesh from arrays (validated and normalised like a file; vertices are not merged), with
+    optional per-part materials (``parts``, ``face_parts`` (F,), ``corner_colors`` (F, 3, 3) linear).
+    content_hash is the sha256 of the float64 vertex, int64 face (and normal, material) bytes."""
     try:
         v = np.ascontiguousarray(vertices, dtype=np.float64)
         f = np.asarray(faces)
@@ -244,8 +248,15 @@ def mesh_from_arrays(
         n = unit_normals(np.asarray(normals, dtype=np.float64), len(v))
         if n is None:
             raise MeshError("normals must be finite, non-zero and one per vertex")
+    materials = validate_materials(tuple(parts), face_parts, corner_colors, len(f))
     h = hashlib.sha256(b"facet-arrays-v1")
-    for arr in (v, f) if n is None else (v, f, n):
+    arrays = [v, f] if n is None else [v, f, n]
+    if materials is not None:
+        h.update(repr(materials.parts).encode())
+        arrays.append(materials.face_parts)
+        if materials.corner_colors is not None:
+            arrays.append(materials.corner_colors)
+    for arr in arrays:
         h.update(repr(arr.shape).encode())
         h.update(arr.tobytes())
-    return build_mesh(name, v, f, n, h.hexdigest())
+    return build_mesh(name, v, f, n, h.hexdigest(), materials)

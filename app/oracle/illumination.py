@@ -3,11 +3,23 @@ oracle's equations, evaluated on the same resolved ``Lighting`` as the shaders."
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from app.plan import Lighting
 
 TINY2 = 1e-30
+
+
+@dataclass(frozen=True)
+class Surfaces:
+    """The material per point (n rows), for meshes with per-part materials."""
+
+    ambient: np.ndarray  # (n, 3) Ia * Ka * Od
+    diffuse: np.ndarray  # (n, 3) Kd * Od
+    specular: np.ndarray  # (n, 3) Ks * Os
+    m: np.ndarray  # (n,)
 
 
 def _normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
@@ -18,46 +30,58 @@ def _normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     return out
 
 
-def cos_power(a: np.ndarray, b: np.ndarray, m: float) -> np.ndarray:
-    """cos^m of the angle between unit rows of a and b, 0 beyond 90 degrees; cos^0 = 1."""
+def cos_power(a: np.ndarray, b: np.ndarray, m: float | np.ndarray) -> np.ndarray:
+    """cos^m of the angle between unit rows of a and b, 0 beyond 90 degrees; cos^0 = 1. ``m``: one
+    exponent, or one per row."""
     d = a - b
     x = 0.5 * np.einsum("ij,ij->i", d, d)
     inside = x < 1.0
     out = np.zeros(len(x))
-    if m == 0.0:
+    if np.ndim(m) == 0 and m == 0.0:
         out[inside] = 1.0
     else:
-        out[inside] = np.exp(m * np.log1p(-x[inside]))
+        exponent = m if np.ndim(m) == 0 else np.asarray(m)[inside]
+        out[inside] = np.exp(exponent * np.log1p(-x[inside]))  # m = 0 rows: exp(0) = 1
     return out
 
 
-def _specular(N, L, V, n_dot_l, model: str, m: float) -> np.ndarray:
+def _specular(N, L, V, n_dot_l, model: str, m: float | np.ndarray) -> np.ndarray:
     if model == "blinn":
         h = L + V
         h2 = np.einsum("ij,ij->i", h, h)
         out = np.zeros(len(N))
         ok = h2 > 1e-12
-        out[ok] = cos_power(N[ok], h[ok] / np.sqrt(h2[ok])[:, None], m)
+        exponent = m[ok] if isinstance(m, np.ndarray) else m
+        out[ok] = cos_power(N[ok], h[ok] / np.sqrt(h2[ok])[:, None], exponent)
         return out
     R = 2.0 * n_dot_l[:, None] * N - L
     return cos_power(R, V, m)
 
 
-def illuminate(lighting: Lighting, P: np.ndarray, N: np.ndarray) -> np.ndarray:
-    """Intensity (n, 3) at points P (n, 3) with unit normals N (n, 3), normalised space."""
+def illuminate(
+    lighting: Lighting, P: np.ndarray, N: np.ndarray, surfaces: Surfaces | None = None
+) -> np.ndarray:
+    """Intensity (n, 3) at points P (n, 3) with unit normals N (n, 3), normalised space; the
+    material of ``lighting``, or per point from ``surfaces``."""
     if lighting.viewer_local:
         V = _normalize(lighting.eye[None, :] - P, N)
     else:
         V = np.broadcast_to(lighting.view_dir, P.shape)
-    I = np.tile(lighting.ambient_term, (len(P), 1))
+    m: float | np.ndarray
+    if surfaces is None:
+        ambient, diffuse = lighting.ambient_term[None, :], lighting.diffuse_color[None, :]
+        specular, m = lighting.specular_color[None, :], lighting.m
+    else:
+        ambient, diffuse, specular, m = surfaces.ambient, surfaces.diffuse, surfaces.specular, surfaces.m
+    I = np.array(np.broadcast_to(ambient, P.shape), dtype=np.float64)
 
     def add(L: np.ndarray, color: np.ndarray, f_att: np.ndarray | float) -> None:
         n_dot_l = np.einsum("ij,ij->i", N, L)
         lit = n_dot_l > 0.0
-        term = lighting.diffuse_color[None, :] * n_dot_l[:, None]
+        term = diffuse * n_dot_l[:, None]
         if lighting.specular:
-            spec = _specular(N, L, V, n_dot_l, lighting.specular_model, lighting.m)
-            term = term + lighting.specular_color[None, :] * spec[:, None]
+            spec = _specular(N, L, V, n_dot_l, lighting.specular_model, m)
+            term = term + specular * spec[:, None]
         contribution = np.where(lit[:, None], term, 0.0) * color[None, :]
         I[...] += contribution * (f_att[:, None] if isinstance(f_att, np.ndarray) else f_att)
 

@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.mesh import Mesh
-from app.oracle.illumination import TINY2, _normalize, depth_cue, illuminate
+from app.oracle.illumination import TINY2, Surfaces, _normalize, depth_cue, illuminate
 from app.oracle.raster import rasterize_chunks, to_window
 from app.plan import FramePlan, Shading, build_plan
+from app.plan.vertex_data import corner_tints
 from app.scene import Scene
 
 
@@ -34,11 +35,27 @@ def render_reference(scene: Scene, mesh: Mesh, shading: Shading | None = None) -
     return reference_image(build_plan(scene, mesh, shading=shading, readback="float"), mesh)
 
 
+def _corner_surfaces(plan: FramePlan) -> Surfaces | None:
+    """The material of every triangle corner, rows face by face (F * 3), or None."""
+    table = plan.lighting.surfaces
+    if table is None:
+        return None
+    ambient, diffuse, specular, m = table.corner_surfaces()
+    return Surfaces(ambient.reshape(-1, 3), diffuse.reshape(-1, 3), specular.reshape(-1, 3), m.reshape(-1))
+
+
+def _face_surfaces(corners: Surfaces, faces: int) -> Surfaces:
+    """Flat shading's material per face: the part's, with the corner colours' mean (at the centroid)."""
+    mean = lambda a: a.reshape(faces, 3, -1).mean(axis=1)  # noqa: E731
+    return Surfaces(mean(corners.ambient), mean(corners.diffuse), mean(corners.specular), corners.m[::3])
+
+
 def _vertex_attributes(plan: FramePlan, mesh: Mesh, front: np.ndarray, sign: np.ndarray) -> np.ndarray:
     """(F, 3, k) attributes per triangle corner to interpolate: intensities (flat, Gouraud) or
-    [1/w, P/w, N/w, depth/w] (Phong), with [1/w, depth/w] appended for the depth cue."""
+    [1/w, P/w, N/w, depth/w (, tint/w)] (Phong), with [1/w, depth/w] appended for the depth cue."""
     lighting, view, mode = plan.lighting, plan.view, plan.shading
     fn, _ = mesh.face_normals
+    corners = _corner_surfaces(plan)
     if mode == "flat":
         positions, faces, normals = mesh.vertices, mesh.faces, mesh.vertices  # normals unused when flat
     else:
@@ -50,20 +67,40 @@ def _vertex_attributes(plan: FramePlan, mesh: Mesh, front: np.ndarray, sign: np.
         w_v if not view.orthographic else -(np.c_[positions, np.ones(len(positions))] @ view.view.T)[:, 2]
     )
     if mode == "flat":
-        colors = illuminate(lighting, positions[faces].mean(axis=1), fn * sign)
+        surfaces = None if corners is None else _face_surfaces(corners, len(faces))
+        colors = illuminate(lighting, positions[faces].mean(axis=1), fn * sign, surfaces)
         attrs = np.repeat(colors[:, None, :], 3, axis=1)
-    elif mode == "gouraud":
-        front_colors = illuminate(lighting, positions, normals)
-        back_colors = illuminate(lighting, positions, -normals)
-        attrs = np.where(front[:, None, None], front_colors[faces], back_colors[faces])
+    elif mode == "gouraud":  # corner by corner: a vertex may belong to several parts
+        P, Nc = positions[faces].reshape(-1, 3), normals[faces].reshape(-1, 3)
+        front_colors = illuminate(lighting, P, Nc, corners).reshape(-1, 3, 3)
+        back_colors = illuminate(lighting, P, -Nc, corners).reshape(-1, 3, 3)
+        attrs = np.where(front[:, None, None], front_colors, back_colors)
     else:
         inv_w = 1.0 / w_v
         per_vertex = np.c_[inv_w, positions * inv_w[:, None], normals * inv_w[:, None], eye_depth_v * inv_w]
         attrs = per_vertex[faces]
+        if corners is not None:  # the tint, interpolated perspective-correctly as the shader's
+            tint = corner_tints(mesh, plan.vertex_data.tinted)
+            attrs = np.concatenate([attrs, tint * inv_w[faces][:, :, None]], axis=2)
     if lighting.cue_color is not None and mode != "phong":
         inv_w = 1.0 / w_v
         attrs = np.concatenate([attrs, np.c_[inv_w, eye_depth_v * inv_w][faces]], axis=2)
     return attrs
+
+
+def _pixel_surfaces(plan: FramePlan, frag: np.ndarray, winner: np.ndarray) -> Surfaces | None:
+    """Phong: each covered pixel's material from its triangle's part and the interpolated tint."""
+    table = plan.lighting.surfaces
+    if table is None:
+        return None
+    part = table.face_parts[winner]
+    tint = frag[:, 8:11] / frag[:, 0:1]
+    return Surfaces(
+        table.ambient[part] * tint,
+        table.diffuse[part] * tint,
+        table.specular[part],
+        table.m[part],
+    )
 
 
 def _shade_fragments(
@@ -81,7 +118,7 @@ def _shade_fragments(
         N = _normalize(n_raw, np.zeros(3))
         degenerate = np.einsum("ij,ij->i", n_raw, n_raw) <= TINY2
         N = np.where(degenerate[:, None], toward_viewer, N * flip)
-        I = illuminate(lighting, P, N)
+        I = illuminate(lighting, P, N, _pixel_surfaces(plan, frag, winner))
         eye_depth = frag[:, 7] / frag[:, 0]
     else:
         I = frag[:, :3]

@@ -189,6 +189,17 @@ def _turns(lighting: Lighting, centroids: np.ndarray, radius: np.ndarray) -> tup
     return turn_l, turn_v
 
 
+def _amplitudes(lighting: Lighting) -> tuple[float, float, float]:
+    """(max Kd·Od, max Ks·Os, m) of the material, or of the parts (m of the shiniest part)."""
+    surfaces = lighting.surfaces
+    if surfaces is None:
+        ks = float(lighting.specular_color.max()) if lighting.specular else 0.0
+        return float(lighting.diffuse_color.max()), ks, lighting.m
+    shiniest = int(np.argmax(surfaces.specular.max(axis=1)))
+    ks = float(surfaces.specular.max()) if lighting.specular else 0.0
+    return float(surfaces.diffuse.max()), ks, float(surfaces.m[shiniest])
+
+
 def predict(scene: Scene, mesh: Mesh, view: View, lighting: Lighting) -> Prediction:
     """The RMSE each mode is predicted to make for ``scene`` (its view and lighting resolved)."""
     feats = mesh_features(mesh, scene.normals)
@@ -197,10 +208,8 @@ def predict(scene: Scene, mesh: Mesh, view: View, lighting: Lighting) -> Predict
     visible = weight > 0
     if not visible.any():
         return Prediction({m: 0.0 for m in MODES}, 0.0, 0.0, 0.0, 0)
-    mat = scene.material
-    kd = mat.kd * max(mat.diffuse_color)
-    ks = mat.ks * max(mat.specular_color) if lighting.specular else 0.0
-    m_eff = mat.m * (BLINN_EXPONENT_SCALE if lighting.specular_model == "blinn" else 1.0)
+    kd, ks, m = _amplitudes(lighting)
+    m_eff = m * (BLINN_EXPONENT_SCALE if lighting.specular_model == "blinn" else 1.0)
     w_dir, w_pt = _light_weights(lighting)
     w_all = w_dir + w_pt
     theta, theta_err = feats.theta_geo[idx], feats.theta_err[idx]

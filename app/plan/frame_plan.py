@@ -4,6 +4,7 @@ GL call, and used alike by the GPU renderer (app/gpu) and the float64 oracle (ap
 - the shading mode (``auto`` chooses here, with its reason; nothing downstream looks at
   ``scene.shading`` again),
 - the view (camera matrices) and the lighting resolved to numbers in normalised space,
+- the materials per part where the mesh has its own (app/plan/surfaces.py),
 - the vertex data the mode needs (and the normal options it is computed with),
 - the shader variant key: only the terms the scene uses,
 - the framebuffer: its precision and how it is read back.
@@ -18,6 +19,7 @@ from app.image.tone import plain_8bit
 from app.mesh import Mesh
 from app.plan.auto import choose_shading
 from app.plan.lighting import Lighting, resolve_lighting
+from app.plan.surfaces import material_of, resolve_surfaces
 from app.plan.variants import Shading, VariantKey, variant_for
 from app.plan.vertex_data import VertexData
 from app.plan.view import View, make_view
@@ -64,14 +66,16 @@ def build_plan(
     output is the plain 8-bit default)."""
     out = scene.output
     view = make_view(scene.camera, out.width, out.height, mesh.to_normalized)
-    lighting = resolve_lighting(scene, view, mesh.center, mesh.radius)
+    surfaces = resolve_surfaces(scene, mesh)
+    material = material_of(scene, mesh) if surfaces is None else None
+    lighting = resolve_lighting(scene, view, mesh.center, mesh.radius, material, surfaces)
     if shading is not None or scene.shading != "auto":
         mode: Shading = shading or scene.shading  # type: ignore[assignment]
         reason = "requested"
     else:
         mode, reason = choose_shading(scene, mesh, view, lighting)
     if uber:
-        variant = VariantKey(shading=mode, uber=True)
+        variant = VariantKey(shading=mode, uber=True, materials=surfaces is not None)
     else:
         variant = variant_for(lighting, mode, mesh.closed, naive_specular)
     return FramePlan(
@@ -80,7 +84,7 @@ def build_plan(
         reason=reason,
         view=view,
         lighting=lighting,
-        vertex_data=VertexData.for_shading(mode, scene.normals),
+        vertex_data=VertexData.for_shading(mode, scene.normals, surfaces),
         variant=variant,
         precision="float32",
         readback=readback or ("clamp8" if plain_8bit(out) else "float"),

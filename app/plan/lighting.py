@@ -12,14 +12,22 @@ from typing import Literal
 
 import numpy as np
 
+from app.plan.surfaces import SurfaceTable
 from app.plan.view import View
-from app.scene import Scene
+from app.scene import Material, Scene
 
 
-def uses_specular(scene: Scene) -> bool:
-    """Whether the scene's specular term can be non-zero: Ks > 0, Os not black, some light."""
-    mat = scene.material
-    return mat.ks > 0.0 and max(mat.specular_color) > 0.0 and bool(scene.lights)
+def uses_specular(
+    scene: Scene, material: Material | None = None, surfaces: SurfaceTable | None = None
+) -> bool:
+    """Whether the specular term can be non-zero: some light, and Ks > 0 with Os not black (in
+    ``material``, default the scene's, or in any part of ``surfaces``)."""
+    if not scene.lights:
+        return False
+    if surfaces is not None:
+        return surfaces.uses_specular
+    mat = material or scene.material
+    return mat.ks > 0.0 and max(mat.specular_color) > 0.0
 
 
 @dataclass(frozen=True)
@@ -42,6 +50,7 @@ class Lighting:
     cue_color: np.ndarray | None  # (3,) I_dc, None when depth cueing is off
     cue_depth: tuple[float, float]  # eye-space depths of s_front and s_back
     cue_s: tuple[float, float]  # s_front, s_back
+    surfaces: SurfaceTable | None = None  # per-part materials (then the colours above are unused)
 
     def light_buffer(self) -> np.ndarray:
         """(n, 12) float32 rows: position/direction (w = 1 for points), colour, attenuation."""
@@ -60,9 +69,17 @@ def _rows(values: list[tuple[float, float, float]]) -> np.ndarray:
     return np.asarray(values, dtype=np.float64).reshape(-1, 3)
 
 
-def resolve_lighting(scene: Scene, view: View, center: np.ndarray, radius: float) -> Lighting:
-    """``center``/``radius``: the mesh's bounding sphere in file units (for coordinates="mesh")."""
-    mat = scene.material
+def resolve_lighting(
+    scene: Scene,
+    view: View,
+    center: np.ndarray,
+    radius: float,
+    material: Material | None = None,
+    surfaces: SurfaceTable | None = None,
+) -> Lighting:
+    """``center``/``radius``: the mesh's bounding sphere in file units (for coordinates="mesh");
+    ``material``: the one material of the mesh (default the scene's), or ``surfaces`` per part."""
+    mat = material or scene.material
     od, os_ = np.asarray(mat.diffuse_color), np.asarray(mat.specular_color)
     in_mesh_units = scene.coordinates == "mesh"
     directional = [light for light in scene.lights if light.type == "directional"]
@@ -82,7 +99,7 @@ def resolve_lighting(scene: Scene, view: View, center: np.ndarray, radius: float
     else:
         cue_depth, cue_s = (near, far), (1.0, 1.0)
     return Lighting(
-        specular=uses_specular(scene),
+        specular=uses_specular(scene, mat, surfaces),
         specular_model=scene.specular_model,
         viewer_local=scene.viewer == "local",
         ambient_term=np.asarray(scene.ambient) * mat.ka * od,
@@ -100,4 +117,5 @@ def resolve_lighting(scene: Scene, view: View, center: np.ndarray, radius: float
         cue_color=np.asarray(cue.color, dtype=np.float64) if cue is not None else None,
         cue_depth=cue_depth,
         cue_s=cue_s,
+        surfaces=surfaces,
     )

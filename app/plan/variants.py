@@ -33,10 +33,11 @@ class VariantKey:
     two_sided: bool = True
     naive_specular: bool = False
     uber: bool = False
+    materials: bool = False  # per-part materials from a table, per vertex (MATERIALS)
 
     def defines(self) -> list[str]:
         """The ``#define`` names of this variant, in a fixed order."""
-        names = [f"SHADING_{self.shading.upper()}"]
+        names = [f"SHADING_{self.shading.upper()}"] + ["MATERIALS"] * self.materials
         if self.uber:
             return [*names, "UBER", "HAS_DIRECTIONAL", "HAS_POINT", "VIEWER_LOCAL", "DEPTH_CUE", "TWO_SIDED"]
         if self.specular:
@@ -55,13 +56,14 @@ class VariantKey:
     def label(self) -> str:
         """Short human-readable name, e.g. ``phong+blinn+dir+local``."""
         if self.uber:
-            return f"{self.shading}+uber"
+            return f"{self.shading}+uber" + "+parts" * self.materials
         parts: list[str] = [self.shading]
         parts += [self.specular] if self.specular else ["nospec"]
         parts += ["dir"] * self.directional + ["point"] * self.point
         parts += ["local" if self.viewer_local else "infinite"] if self.specular else []
         parts += ["cue"] * self.depth_cue + ["2side"] * self.two_sided
         parts += ["naive"] * (self.naive_specular and bool(self.specular))
+        parts += ["parts"] * self.materials
         return "+".join(parts)
 
 
@@ -79,6 +81,7 @@ def variant_for(
         depth_cue=lighting.cue_color is not None,
         two_sided=not mesh_closed and shading != "phong",  # Phong flips N per pixel anyway
         naive_specular=naive_specular and specular,
+        materials=lighting.surfaces is not None,
     )
 
 

@@ -4,6 +4,10 @@ which arrays a plan needs (the GPU caches uploaded buffers by mesh content and t
 Flat shading draws every triangle with its own three vertices carrying the face normal and the
 centroid, so the vertex stage evaluates one intensity per face at its centroid. Gouraud and Phong
 shading share indexed vertices with vertex normals (``Mesh.vertex_normals``, cached).
+
+With per-part materials every vertex also carries its part's row of the material table
+(``in_material``) and its colour multiplier of Od (``in_tint``): vertices are split where parts or
+corner colours meet, so that flat uses the face's part, Gouraud and Phong interpolate within one.
 """
 
 from __future__ import annotations
@@ -14,14 +18,16 @@ from typing import Literal
 import numpy as np
 
 from app.mesh import Mesh
+from app.mesh.normals import group_rows
+from app.plan.surfaces import SurfaceTable
 from app.scene import Normals
 
 
 @dataclass(frozen=True)
 class Geometry:
-    attributes: np.ndarray  # (n, k) float64 rows: position, normal[, centroid]
+    attributes: np.ndarray  # (n, k) float64 rows: position, normal[, centroid][, material, tint]
     indices: np.ndarray | None  # (F, 3) int64, None for a non-indexed (flat) draw
-    layout: tuple[str, ...]  # attribute names in row order, 3 floats each
+    layout: tuple[tuple[str, int], ...]  # (attribute name, floats) in row order
 
     @property
     def nbytes(self) -> int:
@@ -31,20 +37,28 @@ class Geometry:
 
 @dataclass(frozen=True)
 class VertexData:
-    """Which vertex arrays a render needs: per-face (flat) or smooth with these normal options."""
+    """Which vertex arrays a render needs: per-face (flat) or smooth with these normal options,
+    and whether they carry the material table's row and the corner colours."""
 
     kind: Literal["flat", "smooth"]
     normals: Normals | None = None  # the options of smooth vertex normals
+    parts: bool = False  # in_material and in_tint
+    tinted: bool = False  # in_tint from the file's corner colours (else 1)
 
     @classmethod
-    def for_shading(cls, shading: str, normals: Normals) -> VertexData:
-        return cls("flat") if shading == "flat" else cls("smooth", normals)
+    def for_shading(cls, shading: str, normals: Normals, surfaces: SurfaceTable | None = None) -> VertexData:
+        parts, tinted = surfaces is not None, surfaces is not None and surfaces.corner_colors is not None
+        if shading == "flat":
+            return cls("flat", None, parts, tinted)
+        return cls("smooth", normals, parts, tinted)
 
     def build(self, mesh: Mesh) -> Geometry:
-        if self.kind == "flat":
-            return flat_geometry(mesh)
+        geometry = flat_geometry(mesh) if self.kind == "flat" else smooth_geometry(mesh, self._normals())
+        return with_materials(geometry, mesh, self) if self.parts else geometry
+
+    def _normals(self) -> Normals:
         assert self.normals is not None
-        return smooth_geometry(mesh, self.normals)
+        return self.normals
 
 
 def flat_geometry(mesh: Mesh) -> Geometry:
@@ -55,10 +69,34 @@ def flat_geometry(mesh: Mesh) -> Geometry:
         [corners, np.repeat(normals[:, None, :], 3, axis=1), np.repeat(centroids[:, None, :], 3, axis=1)],
         axis=2,
     ).reshape(-1, 9)
-    return Geometry(rows, None, ("in_position", "in_normal", "in_centroid"))
+    return Geometry(rows, None, (("in_position", 3), ("in_normal", 3), ("in_centroid", 3)))
 
 
 def smooth_geometry(mesh: Mesh, options: Normals) -> Geometry:
     smooth = mesh.vertex_normals(options)
     rows = np.concatenate([smooth.positions, smooth.normals], axis=1)
-    return Geometry(rows, smooth.faces, ("in_position", "in_normal"))
+    return Geometry(rows, smooth.faces, (("in_position", 3), ("in_normal", 3)))
+
+
+def corner_tints(mesh: Mesh, tinted: bool) -> np.ndarray:
+    """(F, 3, 3) colour multipliers of Od per triangle corner (1 where the file gives none)."""
+    colors = mesh.materials.corner_colors if mesh.materials is not None and tinted else None
+    return np.ones((mesh.triangle_count, 3, 3)) if colors is None else colors.astype(np.float64)
+
+
+def with_materials(geometry: Geometry, mesh: Mesh, data: VertexData) -> Geometry:
+    """``geometry`` with each vertex's material row and tint; indexed vertices are split where the
+    corners that share one differ in either."""
+    assert mesh.materials is not None
+    parts = mesh.materials.face_parts.astype(np.float64)
+    tints = corner_tints(mesh, data.tinted)
+    layout = (*geometry.layout, ("in_material", 1), ("in_tint", 3))
+    if geometry.indices is None:  # flat: one vertex per corner; the face's tint at its centroid
+        extra = np.c_[parts, tints.mean(axis=1)]
+        rows = np.c_[geometry.attributes, np.repeat(extra, 3, axis=0)]
+        return Geometry(rows, None, layout)
+    corner_vertex = geometry.indices.reshape(-1)
+    keys = np.c_[corner_vertex, np.repeat(parts, 3), tints.reshape(-1, 3)]
+    first, inverse = group_rows(keys)
+    rows = np.c_[geometry.attributes[corner_vertex[first]], keys[first, 1:]]
+    return Geometry(rows, inverse.reshape(-1, 3), layout)

@@ -9,6 +9,7 @@ from app.scene.contract import (
     Material,
     Normals,
     Output,
+    PartMaterial,
     PointLight,
     Scene,
     parse_scene,
@@ -27,6 +28,7 @@ from app.scene.overrides import (
 
 __all__ = [
     "ALIASES", "DOTTED_PATH", "Camera", "DepthCue", "DirectionalLight", "Light", "Material", "Normals",
-    "Output", "PointLight", "Scene", "apply_overrides", "build_scene", "deep_merge", "nested", "parse_light",
+    "Output", "PartMaterial", "PointLight", "Scene", "apply_overrides", "build_scene", "deep_merge", "nested",
+    "parse_light",
     "parse_scene", "parse_size", "validation_message",
 ]

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from app.settings import MAX_EXPONENT, MAX_LIGHTS, MAX_PIXELS, MAX_SAMPLES, MAX_SIDE
+from app.scene.presets import apply_preset
+from app.settings import MAX_EXPONENT, MAX_LIGHTS, MAX_PARTS, MAX_PIXELS, MAX_SAMPLES, MAX_SIDE
 
 Unit = Annotated[float, Field(ge=0.0, le=1.0)]
 NonNegative = Annotated[float, Field(ge=0.0, le=1e30)]
@@ -52,6 +53,23 @@ class Material(_Model):
     )
     diffuse_color: Color = Field((0.8, 0.8, 0.8), description="object diffuse colour Od")
     specular_color: Color = Field((1.0, 1.0, 1.0), description="object specular colour Os")
+    source: Literal["file", "scene"] = Field(
+        "file",
+        description="file: a mesh's own materials where its file has them (OBJ+MTL, glTF, PLY/OFF/STL/3MF "
+        "colours), these values for everything the file leaves out; scene: these values everywhere",
+    )
+
+
+class PartMaterial(_Model):
+    """An override of one part's material (by the part's name in the file): only the fields given
+    replace the part's (the file's, or the scene material's where the file gives none)."""
+
+    ka: Unit | None = None
+    kd: Unit | None = None
+    ks: Unit | None = None
+    m: float | None = Field(None, ge=0.0, le=MAX_EXPONENT)
+    diffuse_color: Color | None = None
+    specular_color: Color | None = None
 
 
 class DirectionalLight(_Model):
@@ -192,6 +210,20 @@ class Scene(_Model):
     depth_cue: DepthCue | None = None
     normals: Normals = Normals()
     coordinates: Literal["normalized", "mesh"] = "normalized"
+    parts: dict[Annotated[str, Field(min_length=1, max_length=200)], PartMaterial] = Field(
+        default_factory=dict, max_length=MAX_PARTS,
+        description="per-part material overrides by part name (facet info FILE lists the parts)",
+    )
+    preset: Literal["studio"] | None = Field(
+        None,
+        description="studio: a key/fill/rim light rig whose intensities cannot clip with the default "
+        "material, seen from the isometric view; fields given explicitly win",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _preset(cls, data: Any) -> Any:
+        return apply_preset(data)
 
     def canonical_json(self) -> str:
         """Sorted, compact JSON of every field (defaults included): equal scenes, equal text."""

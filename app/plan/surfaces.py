@@ -1,0 +1,101 @@
+"""The materials of one render resolved to the model's effective colours, per part of the mesh:
+ambient term Ia·Ka·Od, diffuse Cd = Kd·Od, specular Cs = Ks·Os and the exponent m
+(``../shared/DESIGN.md`` §3, "Materials from the file").
+
+A part's material is, field by field: the scene's per-part override (``scene.parts[name]``), else
+the file's value (with ``material.source: "file"``), else the scene's ``Material``. Per-corner
+colours of the file (glTF COLOR_0, PLY/OFF/STL/3MF colours) multiply Od (so the ambient and
+diffuse terms) corner by corner. A mesh whose parts all resolve to one material, without corner
+colours, needs no table: it renders with the scene's uniforms and pays nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.mesh import FileMaterial, Mesh
+from app.scene import Material, PartMaterial, Scene
+
+FIELDS = ("ka", "kd", "ks", "m", "diffuse_color", "specular_color")
+
+
+@dataclass(frozen=True)
+class SurfaceTable:
+    """One row per part: what the shaders' material buffer holds (float64 here)."""
+
+    names: tuple[str, ...]
+    ambient: np.ndarray  # (P, 3) Ia * Ka * Od
+    diffuse: np.ndarray  # (P, 3) Kd * Od
+    specular: np.ndarray  # (P, 3) Ks * Os
+    m: np.ndarray  # (P,)
+    face_parts: np.ndarray  # (F,) int32: the row of each triangle
+    corner_colors: np.ndarray | None  # (F, 3, 3) float32 multipliers of Od, None: all 1
+
+    @property
+    def uses_specular(self) -> bool:
+        return bool((self.specular.max(axis=1) > 0.0).any())
+
+    def rows(self) -> np.ndarray:
+        """(P, 12) float32 rows for the GPU: ambient, diffuse, specular (each padded to 4), m last."""
+        out = np.zeros((len(self.names), 12), dtype=np.float64)
+        out[:, 0:3], out[:, 4:7], out[:, 8:11], out[:, 11] = self.ambient, self.diffuse, self.specular, self.m
+        return out.astype(np.float32)
+
+    def corner_surfaces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per triangle corner (F, 3, ...): ambient, diffuse, specular colours and m (for the oracle)."""
+        parts = self.face_parts
+        tint = np.ones((len(parts), 3, 3))
+        if self.corner_colors is not None:
+            tint = self.corner_colors.astype(np.float64)
+        ambient = self.ambient[parts][:, None, :] * tint
+        diffuse = self.diffuse[parts][:, None, :] * tint
+        specular = np.repeat(self.specular[parts][:, None, :], 3, axis=1)
+        return ambient, diffuse, specular, np.repeat(self.m[parts][:, None], 3, axis=1)
+
+
+def part_material(scene: Scene, part: FileMaterial | None, override: PartMaterial | None) -> Material:
+    """The effective material of one part (field by field: override, file, scene)."""
+    base = scene.material
+    values = {}
+    for name in FIELDS:
+        value = getattr(override, name) if override is not None else None
+        if value is None and part is not None and scene.material.source == "file":
+            value = getattr(part, name)
+        values[name] = getattr(base, name) if value is None else value
+    return base.model_copy(update=values)
+
+
+def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable | None:
+    """The per-part table of ``mesh`` under ``scene``, or None where one material covers the mesh."""
+    files = mesh.materials
+    from_file = files is not None and scene.material.source == "file"
+    if files is None or (not from_file and not scene.parts):
+        return None
+    materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
+    tinted = from_file and files.corner_colors is not None
+    if not tinted and all(m == materials[0] for m in materials):
+        return None
+    ia = np.asarray(scene.ambient, dtype=np.float64)
+    od = np.array([m.diffuse_color for m in materials], dtype=np.float64)
+    os_ = np.array([m.specular_color for m in materials], dtype=np.float64)
+    column = lambda name: np.array([getattr(m, name) for m in materials], dtype=np.float64)  # noqa: E731
+    return SurfaceTable(
+        names=tuple(part.name for part in files.parts),
+        ambient=ia * column("ka")[:, None] * od,
+        diffuse=column("kd")[:, None] * od,
+        specular=column("ks")[:, None] * os_,
+        m=column("m"),
+        face_parts=files.face_parts,
+        corner_colors=files.corner_colors if tinted else None,
+    )
+
+
+def material_of(scene: Scene, mesh: Mesh) -> Material:
+    """The one material of a mesh that needs no table (its single part's, or the scene's)."""
+    files = mesh.materials
+    if files is None:
+        return scene.material
+    part = files.parts[0]
+    return part_material(scene, part, scene.parts.get(part.name))
