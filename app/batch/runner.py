@@ -79,11 +79,12 @@ class Summary:
 def base_scene(
     scene: Scene | Mapping[str, Any] | None, size: int | tuple[int, int] | None, shading: str | None
 ) -> Scene:
-    """The scene with the size and shading overrides applied (validated)."""
+    """The scene with the size and shading overrides applied (validated). Without a scene: the
+    studio preset (thumbnails that read well on their own; app/scene/presets.py)."""
     if isinstance(scene, Scene):
         data = scene.model_dump()
     else:
-        data = dict(scene or {})
+        data = dict(scene) if scene is not None else {"preset": "studio"}
     if size is not None:
         width, height = (size, size) if isinstance(size, int) else size
         data["output"] = {**dict(data.get("output") or {}), "width": width, "height": height}

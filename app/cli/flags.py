@@ -12,6 +12,7 @@ from typing import Any
 from app.common.errors import UsageError
 from app.mesh import Mesh, builtin_names, load_builtin, load_mesh
 from app.scene import Scene, build_scene
+from app.scene.presets import PRESETS
 from app.settings import GL_BACKENDS
 
 SCENE_FLAGS = ("ka", "kd", "ks", "m", "size", "samples", "tone", "bits", "azimuth", "elevation", "shading",
@@ -34,13 +35,20 @@ def add_render_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transparent", action="store_true")
     p.add_argument("--azimuth", type=float)
     p.add_argument("--elevation", type=float)
+    p.add_argument("--preset", choices=[*PRESETS, "none"],
+                   help="studio: key/fill/rim lights from the iso view (flags and --scene fields win)")
+    p.add_argument("--material-source", choices=["file", "scene"],
+                   help="file (default): the mesh file's own materials where it has them; scene: ignore them")
+    p.add_argument("--crease", metavar="DEGREES|none",
+                   help="crease angle of vertex normals (none: the lecture's plain average everywhere)")
     p.add_argument(
         "--backend", choices=list(GL_BACKENDS), help="default: $FACET_GL_BACKEND, else EGL then OSMesa"
     )
 
 
-def scene_from_args(args: argparse.Namespace) -> Scene:
-    """The scene file (if any) with the command-line flags applied on top, validated."""
+def scene_from_args(args: argparse.Namespace, default_preset: str | None = None) -> Scene:
+    """The scene file (if any) with the command-line flags applied on top, validated.
+    ``default_preset``: the preset when neither ``--preset`` nor the scene file names one."""
     data: Any = {}
     if args.scene:
         try:
@@ -51,7 +59,23 @@ def scene_from_args(args: argparse.Namespace) -> Scene:
             raise UsageError(f"--scene {args.scene}: expected a JSON object")
     overrides = {name: getattr(args, name) for name in SCENE_FLAGS}
     overrides["transparent"] = True if args.transparent else None
+    if args.preset is not None or "preset" not in data:
+        preset = args.preset or default_preset
+        data["preset"] = None if preset == "none" else preset
+    if args.material_source is not None:
+        data.setdefault("material", {})["source"] = args.material_source
+    if args.crease is not None:
+        data.setdefault("normals", {})["crease_angle"] = _crease(args.crease)
     return build_scene(data, **overrides)
+
+
+def _crease(text: str) -> float | None:
+    if text == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(f"--crease: expected an angle in degrees or none, got {text!r}") from None
 
 
 def mesh_from_arg(name: str) -> Mesh:

@@ -46,7 +46,28 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_mesh(args: argparse.Namespace) -> int:
+    info = mesh_from_arg(args.mesh).describe()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"{info['name']}: {info['triangles']} triangles, {info['vertices']} vertices, "
+          f"{'closed' if info['closed'] else 'open'}, sha256 {info['hash']}")
+    if not info["parts"]:
+        print("parts: none in the file (the scene's material is used)")
+    for part in info["parts"]:
+        given = ", ".join(
+            f"{k} {v}" for k, v in part.items() if k not in ("name", "triangles") and v not in (None, False)
+        )
+        print(f"part {part['name']!r}: {part['triangles']} triangles; {given or 'no material values'}")
+    for note in info["notes"]:
+        print(f"note: {note}")
+    return 0
+
+
 def cmd_info(args: argparse.Namespace) -> int:
+    if args.mesh:
+        return _print_mesh(args)
     info = GLRenderer(backend=args.backend).info()
     missing = gl_internals() + mesh_internals()
     info["internals"] = "ok" if not missing else "missing (degraded, see SECURITY.md): " + ", ".join(missing)
@@ -83,7 +104,8 @@ def make_parser(extensions: bool = True) -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true")
     add_render_flags(p)
     p.set_defaults(func=cmd_render)
-    p = sub.add_parser("info", help="GL backend, renderer, version and limits")
+    p = sub.add_parser("info", help="GL backend, renderer, version and limits; or a mesh file's parts")
+    p.add_argument("mesh", nargs="?", help="a mesh file or built-in: its counts, parts and materials")
     p.add_argument("--backend", choices=list(BACKENDS))
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_info)

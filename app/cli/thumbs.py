@@ -18,7 +18,7 @@ MAX_LISTED_FAILURES = 20
 
 
 def cmd_thumbs(args: argparse.Namespace) -> int:
-    scene = scene_from_args(args)
+    scene = scene_from_args(args, default_preset="studio")
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
     summary = thumbnails(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -136,6 +136,22 @@ class Mesh:
             return VertexNormals(positions, normals, faces)
 
         return _vertex_normals.get_or_make(key, make, lambda v: v.nbytes)
+
+    def describe(self) -> dict[str, Any]:
+        """What ``facet info FILE`` and ``GET /v1/meshes/{hash}`` show: counts, hash, the parts with
+        their materials as the file gives them (None: the scene's value is used), notes."""
+        parts = []
+        if self.materials is not None:
+            counts = np.bincount(self.materials.face_parts, minlength=len(self.materials.parts))
+            colored = self.materials.corner_colors is not None
+            for part, count in zip(self.materials.parts, counts, strict=True):
+                fields = {k: v for k, v in asdict(part).items() if k != "name"}
+                parts.append({"name": part.name, "triangles": int(count), "corner_colors": colored, **fields})
+        return {
+            "name": self.name, "hash": self.content_hash, "triangles": self.triangle_count,
+            "vertices": int(len(self.vertices)), "closed": self.closed, "parts": parts,
+            "notes": list(self.notes),
+        }
 
     @property
     def nbytes(self) -> int:

@@ -149,13 +149,7 @@ class RenderWorker:
             return self._reply(
                 request, Failed(500, f"render failed: {type(exc).__name__}: {exc}", fault=True)
             )
-        info = MeshInfo(
-            mesh.content_hash,
-            mesh.name,
-            mesh.triangle_count,
-            int(len(mesh.vertices)),
-            mesh.closed,
-        )
+        info = MeshInfo.of(mesh)
         gpu_cached = self.renderer.meshes.hits > hits if not isinstance(request.work, ParseWork) else None
         return self._reply(request, outcome, info, cached, gpu_cached)
 

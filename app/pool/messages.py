@@ -8,9 +8,10 @@ from __future__ import annotations
 import asyncio
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from app.common.errors import FacetError
+from app.mesh import Mesh
 from app.scene import Scene
 
 
@@ -121,11 +122,21 @@ Outcome = Image | Parsed | Probed | NeedMesh | Failed
 
 @dataclass(frozen=True)
 class MeshInfo:
+    """What ``Mesh.describe`` says of the mesh a job rendered (its parts with their materials)."""
+
     hash: str
     name: str
     triangles: int
     vertices: int
     closed: bool
+    parts: tuple[dict[str, Any], ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @classmethod
+    def of(cls, mesh: Mesh) -> MeshInfo:
+        info = mesh.describe()
+        return cls(info["hash"], info["name"], info["triangles"], info["vertices"], info["closed"],
+                   tuple(info["parts"]), tuple(info["notes"]))
 
 
 @dataclass

@@ -33,7 +33,12 @@ ALIASES = {
         for k in ("width", "height", "samples", "tone", "log_k", "bits", "transparent", "srgb")
     },
     "background": "output.background",
-    **{k: k for k in ("ambient", "shading", "specular_model", "viewer", "error_budget", "coordinates")},
+    **{
+        k: k
+        for k in ("ambient", "shading", "specular_model", "viewer", "error_budget", "coordinates", "preset")
+    },
+    "material_source": "material.source",
+    "crease_angle": "normals.crease_angle",
 }
 
 

@@ -24,7 +24,7 @@ from app.service.middleware import BodyAborted, authorized
 from app.service.openapi import MESH_FILE, MESH_FORMAT, json_text, request_body
 from app.service.query import QUERY_DOC, query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
-from app.service.state import ResolvedMesh, Service, etag, if_none_match
+from app.service.state import HASH_RE, ResolvedMesh, Service, etag, if_none_match
 from app.settings import FORMATS, VERSION
 
 
@@ -182,6 +182,21 @@ async def list_meshes(request: Request) -> JSONResponse:
     return JSONResponse({"builtin": builtin, "uploaded": uploaded, "formats": list(FORMATS)})
 
 
+async def mesh_info(request: Request) -> JSONResponse:
+    """One mesh: a built-in (by name or hash) or an upload (by hash), with its parts and materials."""
+    service: Service = request.app.state.service
+    key = request.path_params["mesh"]
+    for digest, item in service.builtins.values():
+        if key in (item["name"], digest):
+            return JSONResponse({**item, "hash": digest, "format": "ply", "parts": [], "notes": []})
+    upload = service.uploads.get(key) if HASH_RE.fullmatch(key) else None
+    if upload is None:
+        raise FacetError(
+            f"unknown mesh {json.dumps(key[:64])}: not a built-in nor an uploaded hash", 404, "mesh"
+        )
+    return JSONResponse({**asdict(upload.info), "format": upload.file_type, "bytes": len(upload.data)})
+
+
 async def healthz(request: Request) -> JSONResponse:
     return JSONResponse({"status": "ok", "version": VERSION})
 
@@ -243,6 +258,7 @@ def route_table() -> list[Route]:
             get_params,
         ),
         ("/v1/meshes", list_meshes, "GET", "meshes", "Built-in and uploaded meshes", None),
+        ("/v1/meshes/{mesh}", mesh_info, "GET", "meshes", "A mesh's counts, parts and materials", None),
         (
             "/v1/meshes",
             upload_mesh,

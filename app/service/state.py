@@ -181,4 +181,6 @@ class Service:
             "X-Mesh-Hash": reply.mesh.hash,
             "X-Retried": "1" if reply.retried else "0",
         }
+        if reply.mesh.notes:  # what the file has that Facet does not draw (e.g. textures)
+            headers["X-Mesh-Notes"] = "; ".join(reply.mesh.notes)[:1000]
         return Response(image.png, media_type=PNG, headers=headers)
