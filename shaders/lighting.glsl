@@ -1,6 +1,9 @@
 // The illumination model of DESIGN.md section 2, shared by both stages.
 // Variant defines (only what the scene needs is compiled):
 //   HAS_DIRECTIONAL, HAS_POINT      light kinds present (point lights carry attenuation)
+//   LIGHTS_UNIFORM                  NUM_DIR_LIGHTS, NUM_POINT_LIGHTS are constants (<= 8 each), the
+//                                   lights a uniform block: loops the compiler can unroll
+//   LIGHTS_STORAGE                  more lights of a kind: counted at run time, a storage buffer
 //   SPECULAR_PHONG | SPECULAR_BLINN specular term (absent when Ks = 0 or there are no lights)
 //   NAIVE_SPECULAR                  pow(cos, m): kept only to prove the stable form is needed
 //   VIEWER_LOCAL                    V per point (else constant u_view_dir)
@@ -13,10 +16,18 @@ struct Light {
     vec4 attenuation; // c1, c2, c3 (point lights)
 };
 
+// lights [0, DIR_COUNT) are directional, the next POINT_COUNT are point lights
+#if defined(LIGHTS_UNIFORM)
+layout(std140, binding = 0) uniform LightBlock { Light u_lights[NUM_DIR_LIGHTS + NUM_POINT_LIGHTS]; };
+#define DIR_COUNT NUM_DIR_LIGHTS
+#define POINT_COUNT NUM_POINT_LIGHTS
+#elif defined(LIGHTS_STORAGE)
 layout(std430, binding = 0) readonly buffer LightBlock { Light u_lights[]; };
-
-uniform int u_num_directional;   // lights [0, u_num_directional) are directional,
-uniform int u_num_point;         // the next u_num_point are point lights
+uniform int u_num_directional;
+uniform int u_num_point;
+#define DIR_COUNT u_num_directional
+#define POINT_COUNT u_num_point
+#endif
 
 // The material at a point: the model's effective colours (Od folded in) and the exponent.
 struct Surface {
@@ -138,7 +149,7 @@ vec3 illuminate(vec3 P, vec3 N, Surface S) {
     V = safe_normalize(u_eye - P, N);
 #endif
 #if defined(UBER)
-    for (int i = 0; i < u_num_directional + u_num_point; ++i) {
+    for (int i = 0; i < DIR_COUNT + POINT_COUNT; ++i) {
         Light light = u_lights[i];
         vec3 to_light = light.position.xyz - P * light.position.w;
         float d = length(to_light);
@@ -148,12 +159,12 @@ vec3 illuminate(vec3 P, vec3 N, Surface S) {
     }
 #else
 #ifdef HAS_DIRECTIONAL
-    for (int i = 0; i < u_num_directional; ++i) {
+    for (int i = 0; i < DIR_COUNT; ++i) {
         I += light_contribution(N, u_lights[i].position.xyz, V, u_lights[i].color.rgb, S);
     }
 #endif
 #ifdef HAS_POINT
-    for (int i = u_num_directional; i < u_num_directional + u_num_point; ++i) {
+    for (int i = DIR_COUNT; i < DIR_COUNT + POINT_COUNT; ++i) {
         vec3 to_light = u_lights[i].position.xyz - P;
         float d = length(to_light);
         vec3 L = safe_normalize(to_light, N);  // a light on the surface shines along N

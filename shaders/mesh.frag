@@ -8,9 +8,9 @@ flat in float v_material;
 in vec3 v_tint;
 #endif
 #elif defined(SHADING_GOURAUD)
-noperspective in vec3 v_color;
+centroid noperspective in vec3 v_color;
 #ifdef TWO_SIDED
-noperspective in vec3 v_color_back;
+centroid noperspective in vec3 v_color_back;
 #endif
 #else
 flat in vec3 v_color;

@@ -23,9 +23,11 @@ flat out float v_material;           // one part per triangle: vertices are spli
 out vec3 v_tint;
 #endif
 #elif defined(SHADING_GOURAUD)
-noperspective out vec3 v_color;      // the lecture's scanline interpolation is linear in screen space
+// the lecture's scanline interpolation is linear in screen space; centroid: with MSAA, a pixel on an
+// edge is shaded inside its triangle, never extrapolated past the vertex colours
+centroid noperspective out vec3 v_color;
 #ifdef TWO_SIDED
-noperspective out vec3 v_color_back;
+centroid noperspective out vec3 v_color_back;
 #endif
 #else
 flat out vec3 v_color;

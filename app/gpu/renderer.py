@@ -29,6 +29,7 @@ from app.scene import Scene
 from app.settings import MiB
 
 DEFAULT_MESH_CACHE_BYTES = 512 * MiB
+GL_FRAMEBUFFER_SRGB = 0x8DB9
 
 
 class WrongThread(RuntimeError):
@@ -105,6 +106,8 @@ class GLRenderer:
         """Draw ``plan`` and read it back as it says: the GPU 8-bit image (``clamp8``) or the float
         image."""
         drawn = self._draw(plan, mesh)
+        if plan.readback == "bytes":
+            return self._read_bytes(drawn)
         if plan.readback == "clamp8":
             return self._read_8bit(drawn)
         return self._frame(drawn)
@@ -144,6 +147,20 @@ class GLRenderer:
         plan = drawn.plan
         return Frame8(rgb8, plan.shading, plan.variant, drawn.samples, drawn.timings)
 
+    def _read_bytes(self, drawn: _Drawn) -> Frame8:
+        """An 8-bit target: the driver resolves the samples (a blit), its RGB bytes are the image."""
+        t0 = time.perf_counter()
+        source = drawn.draw
+        if drawn.resolve is not None:
+            self.ctx.copy_framebuffer(drawn.resolve, drawn.draw)
+            source = drawn.resolve
+        width, height = source.size
+        data = source.read(components=3, alignment=1)
+        rgb8 = np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1]
+        drawn.timings["readback"] = time.perf_counter() - t0
+        plan = drawn.plan
+        return Frame8(rgb8, plan.shading, plan.variant, drawn.samples, drawn.timings)
+
     def _draw(self, plan: FramePlan, mesh: Mesh) -> _Drawn:
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
@@ -156,12 +173,19 @@ class GLRenderer:
         vao = self.meshes.vertex_array(gpu, plan.variant, program)
         t2 = time.perf_counter()
         self._set_uniforms(program, plan)
-        draw, resolve = self.targets.get(out.width, out.height, samples)
+        draw, resolve = self.targets.get(out.width, out.height, samples, plan.precision)
         draw.use()
         self.ctx.viewport = (0, 0, out.width, out.height)
         self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.enable(moderngl.DEPTH_TEST)
-        draw.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        if plan.precision == "srgb8":  # writes, blends and the clear colour are encoded to sRGB
+            self.ctx.enable_direct(GL_FRAMEBUFFER_SRGB)
+        else:
+            self.ctx.disable_direct(GL_FRAMEBUFFER_SRGB)
+        if plan.readback == "bytes":  # the background is the clear colour (linear; composited by coverage)
+            draw.clear(*out.background, 0.0, depth=1.0)
+        else:
+            draw.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         vao.render(moderngl.TRIANGLES, vertices=gpu.vertex_count)
         timings.update(setup=t1 - t0, upload=t2 - t1, draw=time.perf_counter() - t2)
         return _Drawn(draw, resolve, plan, samples, timings)
@@ -172,6 +196,7 @@ class GLRenderer:
             if name in program:  # the compiler drops uniforms a variant does not use
                 program[name].value = value
         self._light_buffer = self._storage(self._light_buffer, plan.lighting.light_buffer().tobytes(), 0)
+        self._light_buffer.bind_to_uniform_block(0)  # the compiled-count variants read a uniform block
         surfaces = plan.lighting.surfaces
         if surfaces is not None:
             self._material_buffer = self._storage(self._material_buffer, surfaces.rows().tobytes(), 7)

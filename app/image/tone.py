@@ -55,10 +55,11 @@ def quantize(image: np.ndarray, bits: int) -> np.ndarray:
 
 
 def plain_8bit(output: Output) -> bool:
-    """The default output: tone clamp, 8 bits, black background, no sRGB, no alpha channel (the
-    case ``clamp_to_8bit`` and the renderer's GPU read back are for)."""
+    """The default output: tone clamp (or fit, which is clamp after scaling the coefficients), 8
+    bits, black background, no sRGB, no alpha channel (the case ``clamp_to_8bit`` and the
+    renderer's GPU read back are for)."""
     return (
-        output.tone == "clamp"
+        output.tone in ("clamp", "fit")
         and output.bits == 8
         and not (output.srgb or output.transparent or any(output.background))
     )

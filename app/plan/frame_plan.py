@@ -18,15 +18,48 @@ from typing import Literal
 from app.image.tone import plain_8bit
 from app.mesh import Mesh
 from app.plan.auto import choose_shading
-from app.plan.lighting import Lighting, resolve_lighting
+from app.plan.lighting import Lighting, fit_to_one, resolve_lighting
 from app.plan.surfaces import material_of, resolve_surfaces
 from app.plan.variants import Shading, VariantKey, variant_for
 from app.plan.vertex_data import VertexData
 from app.plan.view import View, make_view
 from app.scene import Output, Scene
 
-Readback = Literal["clamp8", "float"]
-Precision = Literal["float32"]
+Readback = Literal["bytes", "clamp8", "float"]
+Precision = Literal["unorm8", "srgb8", "float16", "float32"]
+# An SRGB8_ALPHA8 target is exact with one sample but Mesa's llvmpipe resolves its MSAA samples
+# without linearising them (EGL and OSMesa alike: up to 59 levels off on 229 of 16,384 pixels of a
+# 128² teapot; tests/gpu/test_precision.py): sRGB output takes float16 instead.
+SRGB_TARGET = False
+
+
+def choose_target(out: Output, readback: Readback | None = None) -> tuple[Precision, Readback]:
+    """The framebuffer an output needs (``output.precision: auto``), and how it is read back.
+
+    - tone clamp or fit, 8 bits, no alpha channel: an 8-bit target (sRGB8 for sRGB output),
+      resolved by the driver, its RGB bytes read back;
+    - normalize or log with 8 bits: float16 (its 11-bit mantissa is 0.12 levels at the top of
+      an 8-bit image: measured in docs/speed-accuracy.md);
+    - 16 bits: float32.
+    An explicit ``output.precision`` is honoured (float32 with the plain 8-bit output is the GPU
+    tone clamp of app/gpu/readback8.py, bit for bit the host's). A forced ``readback`` ("float",
+    "clamp8": tests, benchmarks) draws into the float target."""
+    eight = out.tone in ("clamp", "fit") and out.bits == 8 and not out.transparent
+    precision: Precision
+    if readback is not None:  # a float read back, forced: the float target of the output
+        return ("float16" if out.precision == "float16" else "float32"), readback
+    if out.precision == "auto":
+        if eight:
+            precision = "srgb8" if out.srgb and SRGB_TARGET else ("float16" if out.srgb else "unorm8")
+        else:
+            precision = "float32" if out.bits == 16 else "float16"
+    elif out.precision == "unorm8":
+        precision = "srgb8" if out.srgb else "unorm8"
+    else:
+        precision = out.precision
+    if precision in ("unorm8", "srgb8"):
+        return precision, "bytes"
+    return precision, "clamp8" if precision == "float32" and plain_8bit(out) else "float"
 
 
 @dataclass(frozen=True)
@@ -39,7 +72,7 @@ class FramePlan:
     vertex_data: VertexData
     variant: VariantKey
     precision: Precision  # of the colour target the frame is drawn into
-    readback: Readback  # clamp8: tone clamp + 8-bit quantisation on the GPU; float: the float image
+    readback: Readback  # bytes: an 8-bit target's RGB; clamp8: GPU tone clamp + quantisation; float
 
     @property
     def output(self) -> Output:
@@ -47,8 +80,9 @@ class FramePlan:
 
     @property
     def label(self) -> str:
-        """The variant label reported with an image (X-Variant, manifest, ``facet render -v``)."""
-        return self.variant.label()
+        """The variant label reported with an image (X-Variant, manifest, ``facet render -v``):
+        the shader variant and the framebuffer's precision."""
+        return f"{self.variant.label()}+{self.precision}"
 
 
 def build_plan(
@@ -62,13 +96,14 @@ def build_plan(
 ) -> FramePlan:
     """Resolve ``scene`` for ``mesh``. ``shading`` forces a mode (benchmarks, tests; default: the
     scene's, ``auto`` chosen here); ``naive_specular`` and ``uber`` pick the benchmark's reference
-    variants; ``readback`` forces the float image (default: the GPU 8-bit read back where the
-    output is the plain 8-bit default)."""
+    variants; ``readback`` forces a float read back (default: what ``choose_target`` picks)."""
     out = scene.output
     view = make_view(scene.camera, out.width, out.height, mesh.to_normalized)
     surfaces = resolve_surfaces(scene, mesh)
     material = material_of(scene, mesh) if surfaces is None else None
     lighting = resolve_lighting(scene, view, mesh.center, mesh.radius, material, surfaces)
+    if out.tone == "fit":
+        lighting = fit_to_one(lighting)
     if shading is not None or scene.shading != "auto":
         mode: Shading = shading or scene.shading  # type: ignore[assignment]
         reason = "requested"
@@ -78,6 +113,7 @@ def build_plan(
         variant = VariantKey(shading=mode, uber=True, materials=surfaces is not None)
     else:
         variant = variant_for(lighting, mode, mesh.closed, naive_specular)
+    precision, target_readback = choose_target(out, readback)
     return FramePlan(
         scene=scene,
         shading=mode,
@@ -86,6 +122,6 @@ def build_plan(
         lighting=lighting,
         vertex_data=VertexData.for_shading(mode, scene.normals, surfaces),
         variant=variant,
-        precision="float32",
-        readback=readback or ("clamp8" if plain_8bit(out) else "float"),
+        precision=precision,
+        readback=target_readback,
     )

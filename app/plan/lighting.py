@@ -7,7 +7,7 @@ Directional lights come first, then point lights (the shader loops over each kin
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -51,6 +51,7 @@ class Lighting:
     cue_depth: tuple[float, float]  # eye-space depths of s_front and s_back
     cue_s: tuple[float, float]  # s_front, s_back
     surfaces: SurfaceTable | None = None  # per-part materials (then the colours above are unused)
+    fit_factor: np.ndarray | None = None  # (3,) tone "fit": the colours were scaled by this
 
     def light_buffer(self) -> np.ndarray:
         """(n, 12) float32 rows: position/direction (w = 1 for points), colour, attenuation."""
@@ -118,4 +119,43 @@ def resolve_lighting(
         cue_depth=cue_depth,
         cue_s=cue_s,
         surfaces=surfaces,
+    )
+
+
+def intensity_bound(lighting: Lighting) -> np.ndarray:
+    """(3,) per channel, the largest intensity the scene can produce anywhere on the mesh's
+    bounding sphere: Ia·Ka·Od + Σ max f_att·Ip·(Kd·Od + Ks·Os), the largest over the parts (corner
+    colours only darken: they are at most 1). Point lights attenuate least at the sphere's nearest
+    point to them."""
+    table = lighting.surfaces
+    if table is not None:
+        ambient, diffuse, specular = table.ambient, table.diffuse, table.specular
+    else:
+        ambient = lighting.ambient_term[None, :]
+        diffuse, specular = lighting.diffuse_color[None, :], lighting.specular_color[None, :]
+    reflect = diffuse + (specular if lighting.specular else 0.0)  # (P, 3)
+    nearest = np.maximum(np.linalg.norm(lighting.positions, axis=1) - 1.0, 0.0) * lighting.distance_scale
+    c = lighting.attenuations
+    denom = c[:, 0] + nearest * (c[:, 1] + nearest * c[:, 2])
+    f_att = np.where(denom <= 1.0, 1.0, 1.0 / np.maximum(denom, 1.0))
+    light = lighting.directional_colors.sum(axis=0) + (lighting.point_colors * f_att[:, None]).sum(axis=0)
+    return np.asarray((ambient + reflect * light[None, :]).max(axis=0), dtype=np.float64)
+
+
+def fit_to_one(lighting: Lighting) -> Lighting:
+    """Tone ``fit``, the lecture's "choose the coefficients appropriately": the colours scaled per
+    channel so that ``intensity_bound`` is 1 (where it is positive)."""
+    bound = intensity_bound(lighting)
+    factor = np.where(bound > 0.0, 1.0 / np.where(bound > 0.0, bound, 1.0), 1.0)
+    surfaces = lighting.surfaces
+    if surfaces is not None:
+        surfaces = replace(surfaces, ambient=surfaces.ambient * factor, diffuse=surfaces.diffuse * factor,
+                           specular=surfaces.specular * factor)
+    return replace(
+        lighting,
+        ambient_term=lighting.ambient_term * factor,
+        diffuse_color=lighting.diffuse_color * factor,
+        specular_color=lighting.specular_color * factor,
+        surfaces=surfaces,
+        fit_factor=factor,
     )

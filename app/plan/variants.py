@@ -4,7 +4,8 @@ and caches the programs).
 One source per stage (``mesh.vert``, ``mesh.frag``) plus the shared ``lighting.glsl`` chunk;
 variants differ only in their ``#define`` lines, and a variant contains only the terms a scene
 needs (no specular code when Ks = 0, no attenuation without point lights, constant V for an
-infinite viewer, no depth cue when it is off). Light counts are data (a storage buffer).
+infinite viewer, no depth cue when it is off). Up to 8 lights of a kind their counts are constants
+of the variant (data in a uniform block); above that one variant loops over a storage buffer.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from app.common import resources
 from app.plan.lighting import Lighting
 
 GLSL_VERSION = "#version 430 core"
+MAX_COMPILED_LIGHTS = 8  # lights of a kind compiled in as constants; more: a storage buffer
+RUNTIME = -1  # a light count read at run time (the storage-buffer variant)
 Shading = Literal["flat", "gouraud", "phong"]
 
 
@@ -26,8 +29,8 @@ class VariantKey:
 
     shading: Shading
     specular: Literal["phong", "blinn"] | None = None
-    directional: bool = False
-    point: bool = False
+    directional: int = 0  # directional lights compiled in (1..MAX_COMPILED_LIGHTS), RUNTIME, or 0
+    point: int = 0  # point lights, the same
     viewer_local: bool = False
     depth_cue: bool = False
     two_sided: bool = True
@@ -39,12 +42,13 @@ class VariantKey:
         """The ``#define`` names of this variant, in a fixed order."""
         names = [f"SHADING_{self.shading.upper()}"] + ["MATERIALS"] * self.materials
         if self.uber:
-            return [*names, "UBER", "HAS_DIRECTIONAL", "HAS_POINT", "VIEWER_LOCAL", "DEPTH_CUE", "TWO_SIDED"]
+            every = ["UBER", "HAS_DIRECTIONAL", "HAS_POINT", "LIGHTS_STORAGE", "VIEWER_LOCAL", "DEPTH_CUE"]
+            return [*names, *every, "TWO_SIDED"]
         if self.specular:
             names.append(f"SPECULAR_{self.specular.upper()}")
             if self.naive_specular:
                 names.append("NAIVE_SPECULAR")
-        names += [n for n, on in (("HAS_DIRECTIONAL", self.directional), ("HAS_POINT", self.point)) if on]
+        names += self._light_defines()
         if self.viewer_local and self.specular:
             names.append("VIEWER_LOCAL")
         if self.depth_cue:
@@ -53,13 +57,24 @@ class VariantKey:
             names.append("TWO_SIDED")
         return names
 
+    def _light_defines(self) -> list[str]:
+        """Up to MAX_COMPILED_LIGHTS of each kind the counts are constants (loops the compiler can
+        unroll, data in a uniform block); with more of either kind, one storage-buffer variant."""
+        names = [n for n, on in (("HAS_DIRECTIONAL", self.directional), ("HAS_POINT", self.point)) if on]
+        if RUNTIME in (self.directional, self.point):
+            return [*names, "LIGHTS_STORAGE"]
+        if names:
+            names.append("LIGHTS_UNIFORM")
+        return names + [f"NUM_DIR_LIGHTS {self.directional}", f"NUM_POINT_LIGHTS {self.point}"] * bool(names)
+
     def label(self) -> str:
-        """Short human-readable name, e.g. ``phong+blinn+dir+local``."""
+        """Short human-readable name, e.g. ``phong+blinn+dir1+local`` (``dir*``: counted at run time)."""
         if self.uber:
             return f"{self.shading}+uber" + "+parts" * self.materials
         parts: list[str] = [self.shading]
         parts += [self.specular] if self.specular else ["nospec"]
-        parts += ["dir"] * self.directional + ["point"] * self.point
+        parts += [f"{kind}{'*' if count == RUNTIME else count}"
+                  for kind, count in (("dir", self.directional), ("point", self.point)) if count]
         parts += ["local" if self.viewer_local else "infinite"] if self.specular else []
         parts += ["cue"] * self.depth_cue + ["2side"] * self.two_sided
         parts += ["naive"] * (self.naive_specular and bool(self.specular))
@@ -72,11 +87,14 @@ def variant_for(
 ) -> VariantKey:
     """The smallest variant that renders ``lighting`` exactly."""
     specular = lighting.specular
+    directional, point = len(lighting.directions), len(lighting.positions)
+    if max(directional, point) > MAX_COMPILED_LIGHTS:  # one storage-buffer variant for any count
+        directional, point = RUNTIME if directional else 0, RUNTIME if point else 0
     return VariantKey(
         shading=shading,
         specular=lighting.specular_model if specular else None,
-        directional=len(lighting.directions) > 0,
-        point=len(lighting.positions) > 0,
+        directional=directional,
+        point=point,
         viewer_local=lighting.viewer_local and specular,
         depth_cue=lighting.cue_color is not None,
         two_sided=not mesh_closed and shading != "phong",  # Phong flips N per pixel anyway

@@ -142,18 +142,35 @@ class Output(_Model):
     background: Color = (0.0, 0.0, 0.0)
     transparent: bool = Field(False, description="write an alpha channel; the background is transparent")
     samples: int = Field(4, ge=1, le=MAX_SAMPLES, description="MSAA samples per pixel")
-    tone: Literal["clamp", "normalize", "log"] = "clamp"
+    tone: Literal["clamp", "normalize", "log", "fit"] = Field(
+        "clamp",
+        description="clamp: min(I, 1); normalize: I / the image's maximum; log: log(1 + k I/W) / log(1 + k); "
+        "fit: the coefficients scaled before drawing so that the largest intensity the scene can "
+        "produce (an analytic bound per channel) is 1",
+    )
     log_k: float = Field(9.0, gt=0.0, le=1e6, description="k of log(1 + k I/W) / log(1 + k)")
     log_white: float | Literal["max"] = Field(
         1.0, description="W, the intensity the log tone maps to 1 (> 0), or 'max': the image's maximum"
     )
     bits: Literal[8, 16] = 8
     srgb: bool = Field(False, description="encode the output with the sRGB transfer curve")
+    precision: Literal["auto", "unorm8", "float16", "float32"] = Field(
+        "auto",
+        description="the framebuffer: auto picks the cheapest the output needs (unorm8 for tone clamp/fit "
+        "and 8 bits, float16 for normalize/log, float32 for 16 bits); unorm8 needs tone clamp or fit, "
+        "8 bits and no alpha channel",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> Output:
         if self.width * self.height > MAX_PIXELS:
             raise ValueError(f"width*height must be at most {MAX_PIXELS} pixels")
+        if self.precision == "unorm8" and (
+            self.tone not in ("clamp", "fit") or self.bits != 8 or self.transparent
+        ):
+            raise ValueError(
+                "precision unorm8 needs tone clamp or fit, 8 bits and no alpha channel (transparent)"
+            )
         if self.log_white != "max" and not 0.0 < self.log_white <= 1e30:
             raise ValueError("log_white must be > 0 (and at most 1e30) or 'max'")
         return self

@@ -30,7 +30,7 @@ ALIASES = {
     },
     **{
         k: f"output.{k}"
-        for k in ("width", "height", "samples", "tone", "log_k", "bits", "transparent", "srgb")
+        for k in ("width", "height", "samples", "tone", "log_k", "bits", "transparent", "srgb", "precision")
     },
     "background": "output.background",
     **{

@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.datastructures import UploadFile
 
 from app.common.errors import FacetError
+from app.plan.frame_plan import choose_target
 from app.pool import ParseWork, RenderWork, SheetWork
 from app.scene import Scene
 from app.service.errors import validation_error
@@ -103,7 +104,8 @@ async def render_post(request: Request) -> Response:
 
 async def _render(request: Request, service: Service, scene: Scene, mesh: ResolvedMesh) -> Response:
     service.check_limits(scene)
-    tag = etag(mesh.ref.hash, scene.canonical_json(), f"png-{service.settings.compress_level}")
+    precision = choose_target(scene.output)[0]  # the framebuffer is part of what the image is
+    tag = etag(mesh.ref.hash, scene.canonical_json(), f"png-{service.settings.compress_level}", precision)
     if if_none_match(request, tag):
         return service.not_modified(tag)
     reply = await service.run(request, RenderWork(scene), mesh)
@@ -149,7 +151,9 @@ async def render_sheet(request: Request) -> Response:
     scenes = sheet_scenes(sheet, service.settings.max_sheet_tiles, service.check_limits)
     columns = sheet_columns(sheet, scenes, service.settings.max_pixels)
     canonical = json.dumps([s.canonical_json() for s in scenes])
-    tag = etag(mesh.ref.hash, canonical, f"png-{service.settings.compress_level}", f"{columns},{sheet.gap}")
+    precision = choose_target(scenes[0].output)[0]
+    tag = etag(mesh.ref.hash, canonical, f"png-{service.settings.compress_level}", f"{columns},{sheet.gap}",
+               precision)
     if if_none_match(request, tag):
         return service.not_modified(tag)
     reply = await service.run(request, SheetWork(tuple(scenes), columns, sheet.gap), mesh)

@@ -84,4 +84,4 @@ def test_the_plan_reports_what_the_image_reports(renderer) -> None:
     plan = build_plan(scene, mesh)
     result = pipeline.render_png(renderer, scene, mesh)
     assert (result.shading, result.variant, result.precision) == (plan.shading, plan.label, plan.precision)
-    assert "nospec" in result.variant and plan.readback == "clamp8"
+    assert "nospec" in result.variant and (plan.precision, plan.readback) == ("unorm8", "bytes")

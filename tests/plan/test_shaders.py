@@ -50,10 +50,16 @@ def test_zero_lights_is_ambient_only() -> None:
     assert key.label() == "flat+nospec+2side"
 
 
-def test_light_count_is_data_not_a_recompile() -> None:
-    one = key_for(Scene(lights=[DirectionalLight()]), "phong")
-    many = key_for(Scene(lights=[DirectionalLight()] * 64), "phong")
-    assert one == many and hash(one) == hash(many)
+def test_up_to_eight_lights_of_a_kind_are_compiled_in_more_are_data() -> None:
+    keys = {n: key_for(Scene(lights=[DirectionalLight()] * n), "phong") for n in (1, 2, 8, 9, 64, 1024)}
+    assert keys[1] != keys[2] != keys[8]
+    assert {"LIGHTS_UNIFORM", "NUM_DIR_LIGHTS 2", "NUM_POINT_LIGHTS 0"} <= set(keys[2].defines())
+    assert keys[2].label().split("+")[2] == "dir2"
+    assert keys[9] == keys[64] == keys[1024] and hash(keys[9]) == hash(keys[1024])  # one storage variant
+    assert "LIGHTS_STORAGE" in keys[9].defines() and "NUM_DIR_LIGHTS" not in " ".join(keys[9].defines())
+    assert "dir*" in keys[9].label()
+    mixed = key_for(Scene(lights=[DirectionalLight()] * 2 + [PointLight()] * 9), "phong")
+    assert (mixed.directional, mixed.point) == (-1, -1)  # more than 8 of one kind: both counted at run time
 
 
 def test_closed_mesh_needs_no_back_faces() -> None:
@@ -63,7 +69,7 @@ def test_closed_mesh_needs_no_back_faces() -> None:
 
 
 def test_sources_start_with_version_and_share_one_lighting_chunk() -> None:
-    vertex, fragment = assemble(VariantKey(shading="phong", specular="phong", directional=True))
+    vertex, fragment = assemble(VariantKey(shading="phong", specular="phong", directional=1))
     assert vertex.startswith(GLSL_VERSION + "\n") and fragment.startswith(GLSL_VERSION + "\n")
     assert vertex.count("vec3 illuminate(") == 1 and fragment.count("vec3 illuminate(") == 1
 
@@ -77,7 +83,7 @@ def test_compiled_program_has_no_specular_uniforms(renderer) -> None:
 
 
 def test_program_cache_compiles_once(renderer) -> None:
-    key = VariantKey(shading="gouraud", specular="blinn", point=True, depth_cue=True)
+    key = VariantKey(shading="gouraud", specular="blinn", point=1, depth_cue=True)
     before = renderer.programs.misses
     first = renderer.programs.get(key)
     second = renderer.programs.get(key)
