@@ -16,7 +16,7 @@ from app.service.errors import ErrorBody, install_error_handlers
 from app.service.middleware import Edge, configure_access_log
 from app.service.openapi import install_openapi, responses_for
 from app.service.playground import mount_playground
-from app.service.routes import RenderRequest, route_table, upload_mesh
+from app.service.routes import ROUTES, RenderRequest, upload_mesh
 from app.service.sheet import SheetRequest
 from app.service.state import Service
 from app.settings import VERSION, Settings
@@ -43,7 +43,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.service = service
-    routes = route_table()
+    routes = ROUTES
     for path, endpoint, method, tag, summary, extra in routes:
         image = path.startswith("/v1/render")
         app.add_api_route(

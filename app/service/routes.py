@@ -221,64 +221,63 @@ async def metrics(request: Request) -> Response:
 Route = tuple[str, Any, str, str, str, dict[str, Any] | None]
 
 
-def route_table() -> list[Route]:
-    """Every route of the API with its OpenAPI description."""
-    get_params = {
-        "parameters": [
-            {"name": "mesh", "in": "path", "required": True, "schema": {"type": "string"}},
-            *QUERY_DOC,
-        ]
-    }
-    return [
-        (
-            "/v1/render",
-            render_post,
-            "POST",
-            "render",
-            "Render a mesh: an upload, a built-in or a hash",
-            request_body(
-                "RenderRequest", ["mesh"], mesh=MESH_FILE, scene=json_text("Scene"), format=MESH_FORMAT
-            ),
-        ),
-        (
-            "/v1/render/sheet",
-            render_sheet,
-            "POST",
-            "render",
-            "A contact sheet of several scenes of one mesh",
-            request_body(
-                "SheetRequest",
-                ["mesh", "sheet"],
-                mesh=MESH_FILE,
-                sheet=json_text("SheetRequest, without mesh"),
-            ),
-        ),
-        (
-            "/v1/render/{mesh}",
-            render_get,
-            "GET,HEAD",
-            "render",
-            "Render a built-in mesh (cacheable GET)",
-            get_params,
-        ),
-        ("/v1/meshes", list_meshes, "GET", "meshes", "Built-in and uploaded meshes", None),
-        ("/v1/meshes/{mesh}", mesh_info, "GET", "meshes", "A mesh's counts, parts and materials", None),
-        (
-            "/v1/meshes",
-            upload_mesh,
-            "POST",
-            "meshes",
-            "Upload a mesh; answers its hash",
-            request_body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT),
-        ),
-        ("/healthz", healthz, "GET", "ops", "The process is alive (no auth)", None),
-        (
-            "/readyz",
-            readyz,
-            "GET",
-            "ops",
-            "A worker rendered a non-blank probe image recently (no auth; its details need the token)",
-            None,
-        ),
-        ("/metrics", metrics, "GET", "ops", "Prometheus metrics", None),
+# every route of the API with its OpenAPI description
+_GET_PARAMS = {
+    "parameters": [
+        {"name": "mesh", "in": "path", "required": True, "schema": {"type": "string"}},
+        *QUERY_DOC,
     ]
+}
+ROUTES: list[Route] = [
+    (
+        "/v1/render",
+        render_post,
+        "POST",
+        "render",
+        "Render a mesh: an upload, a built-in or a hash",
+        request_body(
+            "RenderRequest", ["mesh"], mesh=MESH_FILE, scene=json_text("Scene"), format=MESH_FORMAT
+        ),
+    ),
+    (
+        "/v1/render/sheet",
+        render_sheet,
+        "POST",
+        "render",
+        "A contact sheet of several scenes of one mesh",
+        request_body(
+            "SheetRequest",
+            ["mesh", "sheet"],
+            mesh=MESH_FILE,
+            sheet=json_text("SheetRequest, without mesh"),
+        ),
+    ),
+    (
+        "/v1/render/{mesh}",
+        render_get,
+        "GET,HEAD",
+        "render",
+        "Render a built-in mesh (cacheable GET)",
+        _GET_PARAMS,
+    ),
+    ("/v1/meshes", list_meshes, "GET", "meshes", "Built-in and uploaded meshes", None),
+    ("/v1/meshes/{mesh}", mesh_info, "GET", "meshes", "A mesh's counts, parts and materials", None),
+    (
+        "/v1/meshes",
+        upload_mesh,
+        "POST",
+        "meshes",
+        "Upload a mesh; answers its hash",
+        request_body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT),
+    ),
+    ("/healthz", healthz, "GET", "ops", "The process is alive (no auth)", None),
+    (
+        "/readyz",
+        readyz,
+        "GET",
+        "ops",
+        "A worker rendered a non-blank probe image recently (no auth; its details need the token)",
+        None,
+    ),
+    ("/metrics", metrics, "GET", "ops", "Prometheus metrics", None),
+]
