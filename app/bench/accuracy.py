@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from app.bench import precision
 from app.bench._common import (
     add_common_args,
     describe_machine,
@@ -238,6 +239,8 @@ def best_configs(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.parts == "precision":
+        return run_precision(args)
     quick = args.quick
     levels = [0, 2, 4] if quick else list(range(7))
     sizes = [128] if quick else [256, 1024]
@@ -324,6 +327,19 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     print("wrote " + ", ".join(str(p) for p in paths))
+    return run_precision(args) if args.parts == "all" else 0
+
+
+def run_precision(args: argparse.Namespace) -> int:
+    """The precision axis (app/bench/precision.py): its own table and results file."""
+    renderer = GLRenderer(backend=args.backend)
+    machine = machine_info(renderer)
+    print(f"\nframebuffer precision, machine: {describe_machine(machine)}")
+    rows = precision.run_rows(renderer, sphere_truth, args.quick, frames_for(args))
+    print(format_table(rows, precision.COLUMNS))
+    paths = write_results(Path(args.out), "accuracy-precision", machine, {"quick": args.quick}, rows,
+                          units={"ms": "median ms per warm frame (no PNG)", "rmse": "8-bit levels"})
+    print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 
 
@@ -338,6 +354,8 @@ def register(kinds: Any) -> None:
     parser.add_argument(
         "--teapot-n", type=int, help="tessellation of the teapot reference (default 128; quick 24)"
     )
+    parser.add_argument("--parts", choices=["all", "modes", "precision"], default="all",
+                        help="modes: shading x tessellation x MSAA; precision: the framebuffer (default all)")
     parser.add_argument("--plot", help="Pareto plot PNG path (default OUT/accuracy_pareto.png)")
     parser.add_argument("--no-plot", action="store_true")
     parser.set_defaults(func=run)

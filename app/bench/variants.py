@@ -89,6 +89,27 @@ def _first_and_compile(renderer: GLRenderer, fn) -> tuple[float, float]:
     return time.perf_counter() - start, renderer.programs.compile_seconds - before
 
 
+LIGHT_MIX = (1, 1, 2, 1, 3, 1, 4, 2, 8, 1, 9, 16, 2, 64, 1, 256, 5, 1024)  # counts, cycled
+
+
+def light_mix(mesh: Any, renderer_backend: str | None, renders: int) -> dict[str, Any]:
+    """A fresh program cache over ``renders`` scenes whose light counts cycle through LIGHT_MIX (up to
+    8 of a kind compiled in, more in one storage-buffer variant): programs, hit rate, compile time."""
+    renderer = GLRenderer(backend=renderer_backend)
+    out = Output(width=64, height=64, samples=1)
+    start = time.perf_counter()
+    for i in range(renders):
+        renderer.render(
+            Scene(output=out, lights=_lights(LIGHT_MIX[i % len(LIGHT_MIX)])), mesh, shading="phong"
+        )
+    elapsed = time.perf_counter() - start
+    stats = renderer.programs.stats()
+    renderer.release()
+    return {"renders": renders, "light_counts": sorted(set(LIGHT_MIX)), "programs": int(stats["misses"]),
+            "hit_rate": stats["hit_rate"], "compile_ms": 1e3 * stats["compile_seconds"],
+            "ms_per_render": 1e3 * elapsed / renders}
+
+
 def run(args: argparse.Namespace) -> int:
     size = args.size or (128 if args.quick else 512)
     frames = frames_for(args)
@@ -134,6 +155,12 @@ def run(args: argparse.Namespace) -> int:
         f"\nprogram cache: {compiled} programs compiled, mean {mean_compile:.1f} ms each; "
         f"{int(stats['hits'])} hits, hit rate {stats['hit_rate']:.1%}"
     )
+    mix = light_mix(mesh, args.backend, 60 if args.quick else 400)
+    print(
+        f"light mix ({mix['renders']} renders, {len(mix['light_counts'])} light counts from 1 to 1024): "
+        f"{mix['programs']} programs, hit rate {mix['hit_rate']:.1%}, "
+        f"compile {mix['compile_ms']:.0f} ms in all"
+    )
     settings = {"quick": args.quick, "frames": frames, "size": size, "mesh": mesh.name, "modes": list(modes)}
     paths = write_results(
         Path(args.out),
@@ -142,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
         settings,
         rows,
         program_cache={**stats, "mean_compile_ms": mean_compile},
+        light_mix=mix,
     )
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0

@@ -60,6 +60,18 @@ def test_accuracy_quick(tmp_path: Path, capsys) -> None:
         assert (tmp_path / "accuracy_pareto.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     else:
         assert "matplotlib is not installed" in text
+    # the precision axis: each framebuffer against the analytic sphere, timed side by side
+    precision = json.loads((tmp_path / "accuracy-precision.json").read_text())["rows"]
+    clamp = [r for r in precision if r["tone"] == "clamp"]
+    assert {r["precision"] for r in clamp} == {"unorm8", "float16", "float32"}
+    assert {r["msaa"] for r in clamp} == {1, 4}
+    for msaa in (1, 4):
+        rmse = {r["precision"]: r["rmse"] for r in clamp if r["msaa"] == msaa}
+        assert abs(rmse["unorm8"] - rmse["float32"]) <= 0.1  # the acceptance of issue 15
+    heads = [re.split(r"\s{2,}", line.strip()) for line in text.splitlines() if line.startswith("size  msaa")]
+    assert heads and heads[0][:4] == ["size", "msaa", "precision", "tone"]
+    fit = [r for r in precision if r["tone"] == "fit"]
+    assert fit and all(r["brightest"] < 255 for r in fit)  # fit never clips (and is darker than normalize)
 
 
 def test_variants_quick(tmp_path: Path, capsys) -> None:
@@ -73,6 +85,8 @@ def test_variants_quick(tmp_path: Path, capsys) -> None:
         "uber/spec",
     ]
     assert "program cache:" in text and "hit rate" in text
+    mix = doc["light_mix"]  # 1-1024 lights: at most 8 compiled counts of a kind, then one storage variant
+    assert mix["programs"] <= 9 and mix["hit_rate"] > 0.8 and max(mix["light_counts"]) == 1024
     scenes = [r["scene"] for r in doc["rows"]]
     assert scenes == ["1 dir, Ks=0", "1 point", "8 lights", "64 lights", "depth cue"]
     for row in doc["rows"]:
