@@ -21,7 +21,7 @@ RENDERER_VERSION = f"facet-{VERSION}"  # part of every ETag: a new renderer inva
 MiB = 1024 * 1024
 
 # -- formats
-FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf")  # mesh file types read (by extension or sniffed)
+FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")  # mesh file types read (by extension or sniffed)
 TEXT_FORMATS = ("obj", "off", "gltf")
 
 # -- the scene contract's hard limits (a request over them is invalid whatever the settings)

@@ -1,5 +1,12 @@
-"""The local engine: N worker processes ("spawn"), each owning a GLRenderer for its whole life,
-fed a few jobs ahead over a pipe and supervised by the parent, which only schedules.
+"""The local engine: N worker processes, each owning a GLRenderer for its whole life, fed a few
+jobs ahead over a pipe and supervised by the parent, which only schedules.
+
+Workers are forked (on Linux; spawned elsewhere) from the parent, which has imported everything
+a worker runs and holds no GL context and no other thread at that point: a worker is up in
+milliseconds instead of re-importing numpy, moderngl and Facet. A process that has made a GL
+context (a notebook with a Renderer, the tests) starts them from a fork server instead. They
+are started before the parent plans the batch (walks the folders, hashes the sources, reads the
+manifest), and each compiles its first programs while the parent plans.
 
 Supervision: a worker that dies (native crash, OOM kill) or stays silent past the timeout is
 replaced. If it held one job, that file is recorded as failed with the reason; if it held
@@ -21,6 +28,7 @@ from typing import Any
 from app.batch.plan import FileJob
 from app.batch.stages import Result, failed, worker_main
 from app.gpu import GLUnavailable
+from app.gpu.context import gl_was_used
 from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 
@@ -34,7 +42,9 @@ class _Worker:
     def __init__(self, ctx: Any, args: tuple[Any, ...]):
         job_read, self.jobs = ctx.Pipe(duplex=False)
         self.results, result_write = ctx.Pipe(duplex=False)
-        self.process = ctx.Process(target=worker_main, args=(job_read, result_write, *args, os.getpid()),
+        # a fork server's child has the server as its parent, which outlives us only briefly
+        parent = 0 if ctx.get_start_method() == "forkserver" else os.getpid()
+        self.process = ctx.Process(target=worker_main, args=(job_read, result_write, *args, parent),
                                    name="facet-thumbs-worker", daemon=True)
         self.process.start()
         job_read.close()  # the child has its own copies; closing ours makes its death an EOF
@@ -74,18 +84,48 @@ def _death_reason(exitcode: int | None) -> str:
     return f"the render worker died (exit status {exitcode})"
 
 
-class _Supervisor:
-    """The parent's loop: feed the workers, collect results, replace the dead and the silent."""
+def start_method() -> str:
+    """fork where it is safe (Linux, and no GL context ever made in this process), else a fork
+    server (one fresh process that imports the worker's modules, then forks), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    if "fork" in methods and not gl_was_used():
+        return "fork"
+    return "forkserver" if "forkserver" in methods else "spawn"
 
-    def __init__(self, jobs: list[FileJob], scenes: dict[str, Scene], on_result: OnResult, workers: int,
-                 backend: str | None, max_triangles: int, timeout: float):
-        self.ctx = multiprocessing.get_context("spawn")
+
+class LocalEngine:
+    """The parent's side: start the workers (``LocalEngine(...)``), then ``run(jobs, on_result)``
+    feeds them, collects results and replaces the dead and the silent; ``stop()`` ends them."""
+
+    def __init__(self, scenes: dict[str, Scene], workers: int = 1, backend: str | None = None,
+                 max_triangles: int = MAX_TRIANGLES, timeout: float = BATCH_FILE_TIMEOUT_S):
+        self.ctx: Any = multiprocessing.get_context(start_method())
+        if self.ctx.get_start_method() == "forkserver":
+            self.ctx.set_forkserver_preload([worker_main.__module__])
         self.args = (scenes, backend, max_triangles)
-        self.on_result, self.timeout = on_result, timeout
-        self.pending: deque[FileJob] = deque(jobs)
+        self.timeout = timeout
+        self.on_result: OnResult = lambda job, results: None
+        self.pending: deque[FileJob] = deque()
         self.suspects: deque[FileJob] = deque()
-        self.pool = [_Worker(self.ctx, self.args) for _ in range(max(1, min(workers, len(jobs))))]
+        self.pool = [_Worker(self.ctx, self.args) for _ in range(max(1, workers))]
         self.startup_deaths = 0
+
+    def run(self, jobs: list[FileJob], on_result: OnResult) -> None:
+        """Render ``jobs``; ``on_result`` is called once per job, in completion order."""
+        self.on_result = on_result
+        self.pending.extend(jobs)
+        surplus = self.pool[max(1, len(jobs)):]  # fewer files than workers: the rest stop now
+        for worker in surplus:
+            worker.stop(timeout=0)
+            self.pool.remove(worker)
+        try:
+            while self.busy():
+                self.feed()
+                self.collect()
+                self.check_deadlines()
+        except BaseException:  # Ctrl-C, or no GL: what the workers hold would go unrecorded anyway
+            self.stop(timeout=0)
+            raise
 
     def busy(self) -> bool:
         return bool(self.pending or self.suspects or any(w.outstanding for w in self.pool))
@@ -169,16 +209,9 @@ def run_local(
     """Render ``jobs``; ``on_result`` is called in the parent once per job, in completion order."""
     if not jobs:
         return
-    run = _Supervisor(jobs, scenes, on_result, workers, backend, max_triangles, timeout)
-    try:
-        while run.busy():
-            run.feed()
-            run.collect()
-            run.check_deadlines()
-    except BaseException:  # Ctrl-C, or no GL: what the workers hold would go unrecorded anyway
-        run.stop(timeout=0)
-        raise
-    run.stop()
+    engine = LocalEngine(scenes, min(workers, len(jobs)), backend, max_triangles, timeout)
+    engine.run(jobs, on_result)
+    engine.stop()
 
 
 def _handle(worker: _Worker, message: tuple[Any, ...], on_result: OnResult) -> None:

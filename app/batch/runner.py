@@ -17,7 +17,7 @@ import os
 import re
 import sys
 import time
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +25,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from app.batch.local_engine import run_local
+from app.batch.local_engine import LocalEngine
 from app.batch.manifest import ManifestWriter, Record, now, read_records
 from app.batch.plan import BatchError, FileJob, discover, parse_views, plan, view_scene
 from app.batch.ray_engine import run_ray
@@ -146,6 +146,25 @@ def _record(job: FileJob, result: Result, engine: str) -> Record:
     )
 
 
+def _check(engine: str, jobs: int) -> None:
+    if engine not in ("local", "ray"):
+        raise BatchError(f"unknown engine {engine!r}: use local or ray")
+    if jobs < 1:
+        raise BatchError("jobs must be at least 1")
+
+
+def _run_recorded(
+    manifest_path: Path, count: int, progress: bool | None, summary: Summary,
+    render: Callable[[Callable[[FileJob, list[Result]], None]], None],
+) -> None:
+    """Run ``render``, recording each finished file in the manifest and on the progress bar."""
+    show = sys.stderr.isatty() if progress is None else progress
+    with ManifestWriter(manifest_path) as writer, tqdm(
+        total=count, unit="file", disable=not show, dynamic_ncols=True, desc="thumbs"
+    ) as bar:
+        render(_Recorder(writer, bar, summary, summary.engine))
+
+
 @dataclass
 class _Recorder:
     """Called once per finished file (in the parent): manifest records, counts, the progress bar."""
@@ -200,31 +219,33 @@ def thumbnails(
     ``progress``: None shows a bar only when stderr is a terminal.
     """
     start = time.perf_counter()
-    if engine not in ("local", "ray"):
-        raise BatchError(f"unknown engine {engine!r}: use local or ray")
-    if jobs < 1:
-        raise BatchError("jobs must be at least 1")
+    _check(engine, jobs)
     sources_given = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
     out = Path(outdir).absolute()
     base = base_scene(scene, size, shading)
     scenes = {view: view_scene(base, view) for view in parse_views(views)}
-    sources = discover(sources_given, include, exclude, skip=out.resolve())
-    manifest_path = Path(manifest).absolute() if manifest else out / MANIFEST_NAME
-    summary = Summary(manifest=str(manifest_path), engine=engine)
-    out.mkdir(parents=True, exist_ok=True)
-    with _locked(out):
-        remove_stale_temps(out)
-        todo, current = plan(sources, scenes, out, read_records(manifest_path))
-        summary.files, summary.skipped = len(sources), len(current)
-        show = sys.stderr.isatty() if progress is None else progress
-        with ManifestWriter(manifest_path) as writer, tqdm(
-            total=len(todo), unit="file", disable=not show, dynamic_ncols=True, desc="thumbs"
-        ) as bar:
-            on_result = _Recorder(writer, bar, summary, engine)
-            if engine == "local":
-                run_local(todo, scenes, on_result, jobs, backend, max_triangles, timeout)
-            else:
-                run_ray(todo, scenes, on_result, jobs, address, backend, max_triangles, timeout,
-                        gpus_per_actor, chunk_files)
+    # local workers start now, and compile their programs while the folders are walked and hashed
+    local = LocalEngine(scenes, jobs, backend, max_triangles, timeout) if engine == "local" else None
+    try:
+        sources = discover(sources_given, include, exclude, skip=out.resolve())
+        manifest_path = Path(manifest).absolute() if manifest else out / MANIFEST_NAME
+        summary = Summary(manifest=str(manifest_path), engine=engine)
+        out.mkdir(parents=True, exist_ok=True)
+        with _locked(out):
+            remove_stale_temps(out)
+            todo, current = plan(sources, scenes, out, read_records(manifest_path))
+            summary.files, summary.skipped = len(sources), len(current)
+
+            def render(on_result: Callable[[FileJob, list[Result]], None]) -> None:
+                if local is not None:
+                    local.run(todo, on_result)
+                else:
+                    run_ray(todo, scenes, on_result, jobs, address, backend, max_triangles, timeout,
+                            gpus_per_actor, chunk_files)
+
+            _run_recorded(manifest_path, len(todo), progress, summary, render)
+    finally:
+        if local is not None:
+            local.stop()
     summary.elapsed = time.perf_counter() - start
     return summary

@@ -32,11 +32,12 @@ from app.batch.plan import FileJob, Thumbnail
 from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, write_atomic
 from app.gpu import GLRenderer, GLUnavailable
-from app.mesh import load_mesh
+from app.mesh import load_builtin, load_mesh
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
 
 _END = object()
+WARM_MESH = "icosphere1"
 
 
 @dataclass
@@ -219,6 +220,17 @@ def _die_with_parent() -> None:
             pass
 
 
+def warm_up(renderer: GLRenderer, scenes: dict[str, Scene]) -> None:
+    """Compile the programs and allocate the targets of the batch's scenes on a small closed mesh
+    (most thumbnail files are closed), while the parent is still planning."""
+    try:
+        mesh = load_builtin(WARM_MESH)
+        for scene in scenes.values():
+            pipeline.finish(pipeline.draw(renderer, scene, mesh))
+    except Exception:  # a warm-up is an optimisation: the first file shows any real trouble
+        pass
+
+
 def worker_main(
     job_conn: Any,
     result_conn: Any,
@@ -230,7 +242,7 @@ def worker_main(
     """Entry point of one pool process: messages out are ("ready", pid), ("fatal", text),
     ("done", job index, results)."""
     _die_with_parent()
-    if os.getppid() != parent_pid:  # the parent died before prctl took effect
+    if parent_pid and os.getppid() != parent_pid:  # the parent died before prctl took effect
         return
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     try:
@@ -238,6 +250,7 @@ def worker_main(
     except GLUnavailable as exc:
         result_conn.send(("fatal", str(exc)))
         return
+    warm_up(renderer, scenes)
     result_conn.send(("ready", os.getpid()))
 
     def incoming() -> Iterator[FileJob]:

@@ -91,11 +91,13 @@ def cmd_meshes(args: argparse.Namespace) -> int:
 
 
 CORE_COMMANDS = ("render", "info", "schema", "meshes")
+EXTENSIONS = {"serve": "app.cli.serve", "thumbs": "app.cli.thumbs", "bench": "app.cli.bench"}
 
 
-def make_parser(extensions: bool = True) -> argparse.ArgumentParser:
-    """All sub-commands; ``extensions=False`` leaves out serve/thumbs/bench, whose modules import
-    much more (every benchmark, asyncio) than a single ``facet render`` needs."""
+def make_parser(extensions: bool | str = True) -> argparse.ArgumentParser:
+    """All sub-commands; ``extensions``: False leaves out serve/thumbs/bench, whose modules import
+    much more (FastAPI, Ray's driver, every benchmark) than a single ``facet render`` needs; a name
+    adds just that one."""
     parser = argparse.ArgumentParser(prog="facet", description="Headless Phong-model mesh renderer")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("render", help="render a mesh file or built-in to a PNG")
@@ -113,16 +115,17 @@ def make_parser(extensions: bool = True) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_schema)
     p = sub.add_parser("meshes", help="list the built-in meshes")
     p.set_defaults(func=cmd_meshes)
-    for register in _extensions() if extensions else []:
+    names = [extensions] if isinstance(extensions, str) else list(EXTENSIONS) if extensions else []
+    for register in _extensions(names):
         register(sub)
     return parser
 
 
-def _extensions() -> list:
+def _extensions(names: list[str]) -> list:
     """Sub-commands that live in their own modules (serve, thumbs, bench), imported here only when
-    the command line asks for one of them (or for help)."""
+    the command line asks for one of them (all of them for help or an unknown command)."""
     found = []
-    for module_name in ("app.cli.serve", "app.cli.thumbs", "app.cli.bench"):
+    for module_name in (EXTENSIONS[name] for name in names):
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
@@ -135,7 +138,9 @@ def _extensions() -> list:
 
 def main(argv: list[str] | None = None) -> int:
     words = sys.argv[1:] if argv is None else argv
-    args = make_parser(extensions=not (words and words[0] in CORE_COMMANDS)).parse_args(words)
+    first = words[0] if words else ""
+    wanted: bool | str = first if first in EXTENSIONS else first not in CORE_COMMANDS
+    args = make_parser(extensions=wanted).parse_args(words)
     try:
         return int(args.func(args))
     except FacetError as exc:

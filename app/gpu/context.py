@@ -46,6 +46,13 @@ class GLUnavailable(RuntimeError):
 
 
 _current = threading.local()  # the GLContext last made current on this thread
+_created = 0  # contexts created in this process (a fork of it would inherit a half-copied driver)
+
+
+def gl_was_used() -> bool:
+    """Whether this process ever created a GL context: then it must not fork workers that use GL
+    (the driver's threads are not copied; llvmpipe's children hang), only spawn them."""
+    return _created > 0
 
 
 @dataclass(eq=False)
@@ -57,6 +64,8 @@ class GLContext:
     keepalive: Any = None
 
     def __post_init__(self) -> None:
+        global _created
+        _created += 1
         _current.context = self  # creating a context makes it current
 
     def make_current(self) -> None:

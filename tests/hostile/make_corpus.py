@@ -1,18 +1,26 @@
-"""Writes the hostile-input corpus (tests/hostile/*.stl|obj|ply|off|glb|gltf) and expected.json.
+"""Writes the hostile-input corpus (tests/hostile/*.stl|obj|ply|off|glb|gltf|3mf) and expected.json.
 
 Each file is small (< 64 KiB) and deterministic (fixed seeds). Files that must be large to be what
-they are (an OBJ face line with 10^7 vertices, a glTF with 10^6 nodes) are not committed:
-``generated()`` builds them at test time; expected.json lists them with ``"generated": true``.
+they are (an OBJ face line with 10^7 vertices, a glTF with 10^6 nodes) or whose bytes depend on the
+zlib at hand (a deflated 3MF zip bomb) are not committed: ``generated()`` builds them at test time;
+expected.json lists them with ``"generated": true``.
+
+Every file is refused both ways it is replayed (tests/service/test_hostile.py): loaded by path (the
+files it names beside itself are looked for in its folder: app/mesh/siblings.py) and uploaded alone
+(self-contained). An OBJ whose ``mtllib`` points out of its folder is not refused by path (the MTL
+is ignored with a note), so those cases are tested in tests/mesh/test_siblings.py instead.
 
     .venv/bin/python tests/hostile/make_corpus.py      # rewrite the corpus (then commit it)
 """
 
 from __future__ import annotations
 
+import io
 import json
 import random
 import struct
 import sys
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -78,6 +86,43 @@ def triangle_gltf(**changes: object) -> tuple[dict, bytes]:
     }
     document.update(changes)
     return document, positions + indices
+
+
+THREEMF_CORE = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
+THREEMF_RELS = ('<?xml version="1.0" encoding="UTF-8"?><Relationships xmlns="http://schemas.openxmlformats.org/'
+                'package/2006/relationships"><Relationship Target="/3D/3dmodel.model" Id="rel0" Type="http://'
+                'schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>')
+BILLION_LAUGHS = ('<!DOCTYPE model [<!ENTITY lol0 "lol">'
+                  + "".join(f'<!ENTITY lol{i} "{f"&lol{i - 1};" * 10}">' for i in range(1, 10)) + "]>")
+
+
+def threemf_model(doctype: str = "", x: str = "0") -> bytes:
+    """A one-triangle 3MF model part, with an optional DOCTYPE and the first vertex's x."""
+    vertices = f'<vertex x="{x}" y="0" z="0"/><vertex x="1" y="0" z="0"/><vertex x="0" y="1" z="0"/>'
+    return (f'<?xml version="1.0" encoding="UTF-8"?>{doctype}<model unit="millimeter" xmlns="{THREEMF_CORE}">'
+            f'<resources><object id="1" type="model"><mesh><vertices>{vertices}</vertices><triangles>'
+            '<triangle v1="0" v2="1" v3="2"/></triangles></mesh></object></resources><build>'
+            '<item objectid="1"/></build></model>').encode()
+
+
+def threemf(model_part: bytes, compression: int = zipfile.ZIP_STORED) -> bytes:
+    """A 3MF package (ZIP) with fixed timestamps; stored entries unless ``compression``."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for name, data in (("_rels/.rels", THREEMF_RELS.encode()), ("3D/3dmodel.model", model_part)):
+            info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = compression
+            z.writestr(info, data)
+    return buf.getvalue()
+
+
+def threemf_zip_bomb() -> bytes:
+    """A model part of 48 MiB of spaces, deflated about 1000 times (the bytes depend on zlib)."""
+    return threemf(threemf_model()[:-8] + b" " * (48 << 20) + b"</model>", zipfile.ZIP_DEFLATED)
+
+
+def gltf_with_uri(uri: str) -> bytes:
+    return json.dumps(triangle_gltf(buffers=[{"byteLength": 44, "uri": uri}])[0]).encode()
 
 
 def triangle_glb(edit: Callable[[dict], None] | None = None) -> bytes:
@@ -181,15 +226,6 @@ CORPUS: dict[str, tuple[bytes, int, str, str]] = {
         (OBJ_TRIANGLE + "f -1 -2 -9\n").encode(), 422, "index",
         "a relative index reaching before the first vertex"),
     "obj_index_zero.obj": ((OBJ_TRIANGLE + "f 0 1 2\n").encode(), 422, "index 0", "a face uses index 0"),
-    "obj_mtllib_etc_passwd.obj": (
-        ("mtllib /etc/passwd\nusemtl root\n" + OBJ_TRIANGLE + "f 1 2 3\n").encode(), 422, "outside",
-        "OBJ whose mtllib is /etc/passwd"),
-    "obj_mtllib_dotdot.obj": (
-        ("mtllib ../../../../etc/shadow\n" + OBJ_TRIANGLE + "f 1 2 3\n").encode(), 422, "outside",
-        "OBJ whose mtllib climbs out with ../"),
-    "obj_mtllib_url.obj": (
-        ("mtllib http://127.0.0.1:9/x.mtl\n" + OBJ_TRIANGLE + "f 1 2 3\n").encode(), 422, "outside",
-        "OBJ whose mtllib is a loopback URL"),
     "obj_inf.obj": (b"v 0 0 inf\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", 422, "non-finite", "an infinite coordinate"),
     "obj_one_point.obj": (
         b"v 1 1 1\nv 1 1 1\nv 1 1 1\nf 1 2 3\n", 422, "one point", "all vertices at one point"),
@@ -229,6 +265,24 @@ CORPUS: dict[str, tuple[bytes, int, str, str]] = {
     "gltf_uri_dotdot.gltf": (
         json.dumps(triangle_gltf(buffers=[{"byteLength": 44, "uri": "../../etc/passwd"}])[0]).encode(),
         422, "external", "glTF whose buffer uri climbs out with ../"),
+    "gltf_uri_absolute.gltf": (
+        gltf_with_uri("/etc/passwd"), 422, "external", "glTF whose buffer uri is an absolute path"),
+    "gltf_uri_backslash.gltf": (
+        gltf_with_uri("..\\..\\etc\\passwd"), 422, "external", "glTF whose buffer uri climbs out with ..\\"),
+    "gltf_uri_percent_dotdot.gltf": (
+        gltf_with_uri("%2e%2e/%2e%2e/etc/passwd"), 422, "external",
+        "glTF whose buffer uri climbs out with percent-encoded ../"),
+    "gltf_uri_missing.gltf": (
+        gltf_with_uri("absent.bin"), 422, "external", "glTF whose buffer file is not beside it"),
+    "glb_uri_dotdot.glb": (
+        triangle_glb(_set("buffers.0.uri", "../../etc/passwd")), 422, "external",
+        "GLB whose buffer uri climbs out with ../"),
+    "3mf_billion_laughs.3mf": (
+        threemf(threemf_model(BILLION_LAUGHS, "&lol9;")), 422, "DTD", "3MF model part with an entity bomb"),
+    "3mf_xxe.3mf": (
+        threemf(threemf_model('<!DOCTYPE model [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>', "&xxe;")),
+        422, "DTD", "3MF model part with an external entity (XXE)"),
+    "3mf_random.3mf": (_random(b"PK\x03\x04", 4000, 7), 422, "3MF", "ZIP magic, then random bytes"),
     "glb_random.glb": (
         _random(struct.pack("<4sII", b"glTF", 2, 4012), 4000, 6), 422, "GLB", "GLB magic, then random bytes"),
     "glb_nan.glb": (nan_glb(), 422, "non-finite", "GLB with a NaN position"),
@@ -256,6 +310,7 @@ def flat_instances_gltf() -> bytes:
 GENERATED: dict[str, tuple[Callable[[], bytes], int, str, str]] = {
     "obj_face_line_1e7.obj": (huge_polygon_obj, 413, "limit", "one OBJ face line of 10^7 triangles (20 MB)"),
     "glb_flat_instances_1e6.glb": (flat_instances_gltf, 413, "JSON", "10^6 nodes instancing one triangle"),
+    "3mf_zip_bomb.3mf": (threemf_zip_bomb, 413, "zip bomb", "3MF model part inflating ~1000 times (48 MiB)"),
 }
 
 
@@ -274,7 +329,7 @@ def expected() -> dict[str, dict[str, object]]:
 
 def main() -> int:
     for old in HERE.iterdir():
-        if old.is_file() and old.suffix in (".stl", ".obj", ".ply", ".off", ".glb", ".gltf"):
+        if old.is_file() and old.suffix in (".stl", ".obj", ".ply", ".off", ".glb", ".gltf", ".3mf"):
             old.unlink()
     for name, (data, *_rest) in CORPUS.items():
         assert len(data) < 64 * 1024, name

@@ -23,6 +23,7 @@ from app.mesh import (
     load_builtin,
     load_mesh,
     mesh_from_arrays,
+    sandbox,
     vertex_normals,
 )
 from app.settings import FORMATS
@@ -227,17 +228,23 @@ def test_obj_with_several_objects_and_quads():
     assert_allclose(m.center * 2, [6.0, 6.0, 5.0])
 
 
-def test_path_input_never_reads_sibling_files(tmp_path):
+def test_path_input_reads_the_siblings_it_names_and_nothing_else(tmp_path):
     files = _scene().export(file_type="gltf")  # model.gltf + external .bin buffers
     for name, blob in files.items():
         (tmp_path / name).write_bytes(blob)
-    with pytest.raises(MeshError) as info:
-        load_mesh(tmp_path / "model.gltf")
+    m = load_mesh(tmp_path / "model.gltf")
+    assert m.triangle_count == 12 + 80 and m.materials is None
+    with pytest.raises(MeshError) as info:  # the same document as bytes alone: self-contained only
+        load_mesh(files["model.gltf"], "gltf")
     assert info.value.status == 422 and "external file" in str(info.value)
-    # an OBJ's mtllib next to it is ignored, not read
+    # an OBJ's mtllib next to it is read; its texture map is not (never opened)
     (tmp_path / "m.mtl").write_text("newmtl x\nKd 1 0 0\nmap_Kd /etc/passwd\n")
     (tmp_path / "m.obj").write_text("mtllib m.mtl\nusemtl x\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
-    assert load_mesh(tmp_path / "m.obj").triangle_count == 1
+    with sandbox.guard(enforce=False) as seen:
+        m = load_mesh(tmp_path / "m.obj")
+    assert m.triangle_count == 1 and m.materials is not None and m.materials.names == ["x"]
+    assert "textures are not sampled" in m.notes
+    assert not [d for _, d in seen.violations if "passwd" in d]
 
 
 # --------------------------------------------------------------------------------- bad inputs
@@ -272,7 +279,8 @@ def _stl_bytes() -> bytes:
         (b"{\"asset\": {\"version\": \"2.0\"}, \"buffers\": [{\"uri\": \"https://example.com/x.bin\", "
          b"\"byteLength\": 12}]}", "gltf", 422),
         (b"v 0 0 0\n", "xyz", 415),
-        (b"v 0 0 0\n", "3mf", 415),
+        (b"v 0 0 0\n", "3mf", 422),
+        (b"PK\x03\x04 not a package", None, 415),
     ],
 )
 def test_bad_input_raises_mesh_error(data, ftype, status):
@@ -568,4 +576,4 @@ def test_mesh_error_shape():
     e = MeshError("two\nlines", 415)
     assert str(e) == "two lines" and e.status == 415 and isinstance(e, ValueError)
     assert MeshError("x").status == 422
-    assert FORMATS == ("stl", "obj", "ply", "off", "glb", "gltf")
+    assert FORMATS == ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")

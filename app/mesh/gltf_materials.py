@@ -1,0 +1,126 @@
+"""glTF 2.0 materials as the model's (../shared/DESIGN.md §2), per primitive.
+
+The rule (``pbr_material``), for a material's ``pbrMetallicRoughness`` (glTF defaults where a
+factor is absent: base colour 1, metallic 1, roughness 1); factors are linear, clipped to [0, 1]:
+
+- Od = baseColorFactor (RGB), times COLOR_0 per corner (``corner_colors``; linear, alpha ignored;
+  unsigned byte/short colours normalised). ka and kd are the scene's: glTF has no ambient or
+  diffuse weight, and metallic does not darken the diffuse term (a Phong scene has no environment
+  for a metal to reflect).
+- Specular colour: the reflectance at normal incidence F0 = 0.04·(1 − metallic) + baseColor·metallic
+  (per channel): Os = F0 / max(F0), and ks = max(F0)·(1 − α) with α = roughness², so Ks·Os is F0 for
+  a mirror-smooth surface and fades to 0 for a fully rough one. The fade stands in for the energy a
+  rough lobe spreads out: the model's specular term has no N·L factor, so a broad lobe at full
+  strength would add one flat wash of colour to every lit point (glTF's defaults, metallic 1 and
+  roughness 1, would draw a white metal as a flat white).
+- Exponent: the Blinn–Phong exponent of the roughness, m = 2/α² − 2, clipped to [0, 1e9]
+  (roughness 0 gives 1e9, roughness 1 gives 0). It is a Blinn (N·H) exponent; under
+  ``specular_model: "phong"`` (R·V) the same m draws a narrower highlight.
+- Not read: textures (never sampled, noted "textures are not sampled"), emission, alpha and
+  ``alphaMode`` (no transparency), ``doubleSided``, material extensions (noted).
+
+A primitive without a material takes the scene's (a part "scene"), or, with COLOR_0, white times its
+colours (a part "colors"). A file without materials and colours has none (None).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from app.mesh.colors import COLORS_PART, SCENE_PART, split_color
+from app.mesh.mtl import TEXTURE_NOTE
+from app.mesh.parsed import FileMaterial
+from app.settings import MAX_EXPONENT
+
+_DTYPES = {5121: ("<u1", 255.0), 5123: ("<u2", 65535.0), 5126: ("<f4", 1.0)}
+DIELECTRIC_F0 = 0.04
+
+
+def _list(document: dict[str, Any], key: str) -> list[Any]:
+    value = document.get(key)
+    return value if isinstance(value, list) else []
+
+
+def _unit(value: Any, default: float) -> float:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return min(max(float(value), 0.0), 1.0) if ok else default
+
+
+def pbr_material(name: str, material: Any, notes: list[str]) -> FileMaterial:
+    """A glTF material as the model's fields, by the rule in the module docstring."""
+    pbr = material.get("pbrMetallicRoughness") if isinstance(material, dict) else None
+    pbr = pbr if isinstance(pbr, dict) else {}
+    factor = pbr.get("baseColorFactor", [1.0, 1.0, 1.0, 1.0])
+    if not (isinstance(factor, list) and len(factor) == 4):
+        notes.append(f"the baseColorFactor of glTF material {name[:60]!r} is not 4 numbers; white is used")
+        factor = [1.0, 1.0, 1.0, 1.0]
+    base = np.array([_unit(c, 1.0) for c in factor[:3]])
+    metallic, roughness = _unit(pbr.get("metallicFactor"), 1.0), _unit(pbr.get("roughnessFactor"), 1.0)
+    f0, os_ = split_color(DIELECTRIC_F0 * (1.0 - metallic) + base * metallic)
+    alpha = roughness * roughness
+    ks = f0 * (1.0 - alpha)
+    tiny = alpha * alpha * MAX_EXPONENT <= 2.0  # 2/α² − 2 at or past the limit (α = 0 included)
+    m = MAX_EXPONENT if tiny else min(2.0 / (alpha * alpha) - 2.0, MAX_EXPONENT)
+    od = (float(base[0]), float(base[1]), float(base[2]))
+    return FileMaterial(name, diffuse_color=od, specular_color=os_, ks=ks, m=max(m, 0.0))
+
+
+def texture_notes(document: dict[str, Any]) -> list[str]:
+    """Notes for what the file has that is not drawn: textures, material extensions."""
+    notes = []
+    materials = [m for m in _list(document, "materials") if isinstance(m, dict)]
+    textured = bool(document.get("textures") or document.get("images"))
+    for material in materials:
+        pbr = material.get("pbrMetallicRoughness")
+        keys = list(material) + (list(pbr) if isinstance(pbr, dict) else [])
+        textured = textured or any(str(k).endswith("Texture") for k in keys)
+    if textured:
+        notes.append(TEXTURE_NOTE)
+    extensions = sorted({str(k) for m in materials if isinstance(m.get("extensions"), dict)
+                         for k in m["extensions"]})
+    if extensions:
+        notes.append(f"glTF material extensions are not read ({', '.join(extensions)[:120]})")
+    return notes
+
+
+def read_colors(document: dict[str, Any], buffers: list[bytes], index: int) -> np.ndarray | None:
+    """A COLOR_0 accessor as (count, 3) linear RGB in [0, 1] (alpha dropped), or None if it is not
+    a colour accessor this reads (not VEC3/VEC4 of float, unsigned byte or short; sparse; not
+    within its buffer: app/mesh/gltf_check.py checked the rest)."""
+    accessor = document["accessors"][index]
+    component, kind = accessor.get("componentType"), accessor.get("type")
+    if component not in _DTYPES or kind not in ("VEC3", "VEC4") or "sparse" in accessor:
+        return None
+    width, (code, scale), count = (3 if kind == "VEC3" else 4), _DTYPES[component], int(accessor["count"])
+    if "bufferView" not in accessor:
+        return np.zeros((count, 3))
+    dtype = np.dtype(code)
+    view = document["bufferViews"][accessor["bufferView"]]
+    start = int(view.get("byteOffset", 0)) + int(accessor.get("byteOffset", 0))
+    item = dtype.itemsize * width
+    stride = int(view.get("byteStride") or item)
+    raw = np.frombuffer(buffers[view["buffer"]], np.uint8)
+    if count == 0 or start + (count - 1) * stride + item > len(raw):
+        return None  # never read past the buffer (a data URI shorter than its estimate)
+    rows = np.lib.stride_tricks.as_strided(raw[start:], shape=(count, item), strides=(stride, 1))
+    values = np.ascontiguousarray(rows).view(dtype).reshape(count, width)[:, :3].astype(np.float64) / scale
+    values[~np.isfinite(values)] = 0.0
+    return np.clip(values, 0.0, 1.0)
+
+
+def primitive_part(document: dict[str, Any], primitive: dict[str, Any], has_colors: bool,
+                   notes: list[str]) -> tuple[object, FileMaterial]:
+    """(a key shared by primitives of one part, the part's material) of a primitive."""
+    materials = _list(document, "materials")
+    index = primitive.get("material")
+    if index is not None:
+        if isinstance(index, int) and not isinstance(index, bool) and 0 <= index < len(materials):
+            material = materials[index]
+            name = material.get("name") if isinstance(material, dict) else None
+            return index, pbr_material(str(name) if name else f"material {index}", material, notes)
+        notes.append(f"a glTF primitive refers to material {str(index)[:20]}, which does not exist; it "
+                     "takes the scene's material")
+    return ("colors", COLORS_PART) if has_colors else ("scene", SCENE_PART)

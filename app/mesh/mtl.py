@@ -1,0 +1,128 @@
+"""Wavefront MTL materials as the model's (../shared/DESIGN.md §2): an MTL material *is* the Phong
+model, Ka/Kd/Ks colours and the exponent Ns.
+
+The rule (``file_material``), per material; colours are linear floats taken as written, clipped to
+[0, 1] (``Kd r`` alone is grey r; ``Kd spectral``/``Kd xyz`` are not read, with a note):
+
+- Od = Kd / max(Kd) and kd = max(Kd), so Kd·Od is exactly the file's Kd. Where Kd is missing or
+  black, Od comes from Ka the same way (kd = 0 for a black Kd; a missing Kd leaves the scene's kd).
+- ka = the least-squares scalar of Ka on Od, (Ka·Od)/(Od·Od), clipped to [0, 1]: Ka·Od is exact
+  whenever Ka is a multiple of Kd (Ka = Kd, Ka = 0, a grey Ka on a grey Kd); otherwise (e.g.
+  Blender's Ka 1 1 1 on a coloured Kd) the ambient term takes Kd's hue, with a note, since the model
+  has one object colour Od for the ambient and diffuse terms.
+- Os = Ks / max(Ks), ks = max(Ks): Ks·Os is exactly the file's Ks.
+- m = Ns (clipped to [0, 1e9]).
+- ``illum 0`` and ``illum 1`` have no specular term: ks = 0 (illum 0, "colour without lighting",
+  is drawn lit like 1). Other illum values are drawn as 2 (Phong highlights).
+- Not read: ``d``/``Tr`` (dissolve: there is no transparency; documented, not noted), ``Ke``
+  (emission), ``Ni``, ``Tf``, ``sharpness``; texture maps (``map_*``, ``bump``, ``disp``, ``decal``,
+  ``refl``) are not sampled: noted "textures are not sampled" and never read.
+
+What is not given stays None: the scene's ``Material`` fills it (app/mesh/parsed.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.mesh.colors import split_color
+from app.mesh.parsed import FileMaterial
+from app.settings import MAX_EXPONENT
+
+TEXTURE_NOTE = "textures are not sampled"
+_COLOR_KEYS = ("ka", "kd", "ks")
+_MAPS = ("map_", "bump", "disp", "decal", "refl")
+
+
+@dataclass
+class _Entry:
+    """One ``newmtl`` as written: colours, Ns, illum, and whether it has texture maps."""
+
+    name: str
+    colors: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    ns: float | None = None
+    illum: int | None = None
+    maps: bool = False
+
+
+def _color(words: list[str]) -> tuple[float, float, float] | None:
+    try:
+        values = [float(w) for w in words[:3]]
+    except ValueError:
+        return None
+    if len(values) == 1:
+        values *= 3
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        return None
+    clipped = [min(max(v, 0.0), 1.0) for v in values]
+    return clipped[0], clipped[1], clipped[2]
+
+
+def _number(words: list[str]) -> float | None:
+    try:
+        value = float(words[0])
+    except (ValueError, IndexError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _line(entry: _Entry, key: str, words: list[str], notes: list[str]) -> None:
+    if key in _COLOR_KEYS:
+        color = _color(words) if words[:1] not in (["spectral"], ["xyz"]) else None
+        if color is None:
+            notes.append(f"the MTL colour '{key.capitalize()} {' '.join(words)[:40]}' of material "
+                         f"{entry.name[:60]!r} is not read")
+        else:
+            entry.colors[key] = color
+    elif key == "ns":
+        entry.ns = _number(words)
+    elif key == "illum":
+        value = _number(words)
+        entry.illum = int(value) if value is not None else None
+    elif key.startswith(_MAPS):
+        entry.maps = True
+
+
+def parse_mtl(text: str) -> tuple[dict[str, _Entry], list[str]]:
+    """The materials of an MTL file by name (the first definition of a name wins), and notes."""
+    entries: dict[str, _Entry] = {}
+    notes: list[str] = []
+    entry: _Entry | None = None
+    for raw in text.splitlines():
+        words = raw.split("#", 1)[0].split()
+        if len(words) < 2:
+            continue
+        key = words[0].lower()
+        if key == "newmtl":
+            name = " ".join(words[1:])  # as trimesh names it
+            entry = None if name in entries else entries.setdefault(name, _Entry(name))
+        elif entry is not None:
+            _line(entry, key, words[1:], notes)
+    return entries, notes
+
+
+def file_material(entry: _Entry, notes: list[str]) -> FileMaterial:
+    """One MTL material as the model's fields, by the rule in the module docstring."""
+    ka_rgb, kd_rgb, ks_rgb = (entry.colors.get(k) for k in _COLOR_KEYS)
+    kd, od = split_color(kd_rgb) if kd_rgb is not None else (None, None)
+    if od is None and ka_rgb is not None:
+        _, od = split_color(ka_rgb)
+    ka = None
+    if ka_rgb is not None:
+        a = np.asarray(ka_rgb)
+        if od is None:
+            ka = float(a.max())
+        else:
+            o = np.asarray(od)
+            ka = float(np.clip(a @ o / (o @ o), 0.0, 1.0))
+            if not np.allclose(ka * o, a, rtol=0.0, atol=1e-6):
+                notes.append(f"the ambient colour Ka of material {entry.name[:60]!r} is not a multiple of "
+                             "its Kd: the ambient term takes Kd's hue")
+    ks, os_ = split_color(ks_rgb) if ks_rgb is not None else (None, None)
+    if entry.illum in (0, 1):
+        ks, os_ = 0.0, None
+    m = None if entry.ns is None else min(max(entry.ns, 0.0), MAX_EXPONENT)
+    return FileMaterial(entry.name, diffuse_color=od, specular_color=os_, ka=ka, kd=kd, ks=ks, m=m)

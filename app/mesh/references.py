@@ -1,0 +1,100 @@
+"""The names a mesh file gives other files (an OBJ's ``mtllib``, a glTF's buffer URIs), and whether
+such a name may be read: only a plain relative name inside the mesh's own folder is.
+
+Refused, with the reason said (``problem``): an empty name, a backslash (a Windows separator or an
+escape trick), control characters, an absolute path, a home folder (``~``), a scheme (``http:``,
+``file:``, ``data:`` is handled before this, a drive ``C:``), a ``..`` segment and empty segments.
+Sub-folders (``textures/a.bin``) are inside the folder and allowed; whether a symbolic link leaves
+the folder is checked where the file is read (app/mesh/siblings.py). glTF URIs are
+percent-decoded first (``%2e%2e/`` is ``../``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from urllib.parse import unquote
+
+MAX_NAME = 1024  # characters in one reference
+MAX_MTLLIBS = 64  # material files named by one OBJ
+
+_SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.\-]*:")
+_MTLLIB = re.compile(rb"(?m)^[ \t]*mtllib[ \t]+([^\r\n]*)")
+
+
+def problem(name: str) -> str | None:
+    """Why ``name`` is not a plain relative file name inside the mesh's folder; None if it is one."""
+    if not name.strip():
+        return "the name is empty"
+    if len(name) > MAX_NAME:
+        return f"the name is longer than {MAX_NAME} characters"
+    if "\\" in name:
+        return "the name contains a backslash"
+    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+        return "the name contains control characters"
+    if name.startswith("/"):
+        return "it is an absolute path"
+    if name.startswith("~"):
+        return "it names a home folder"
+    if _SCHEME.match(name):
+        return "it is a URL or names a drive (it starts with a scheme such as 'http:' or 'C:')"
+    segments = name.split("/")
+    if ".." in segments:
+        return "it climbs out of the mesh's folder with '..'"
+    if "" in segments:
+        return "it has an empty path segment"
+    return None
+
+
+def uri_name(uri: str) -> str:
+    """A glTF URI as a file name (percent-decoded)."""
+    return unquote(uri)
+
+
+def uri_problem(uri: str) -> str | None:
+    """``problem`` of a glTF URI, judged raw and percent-decoded."""
+    return problem(uri) or problem(uri_name(uri))
+
+
+def lookup(siblings: Mapping[str, bytes], name: str, *, uri: bool = False) -> bytes | None:
+    """The bytes given for ``name`` (as the mesh writes it; a URI also percent-decoded), or None."""
+    if name in siblings:
+        return siblings[name]
+    decoded = uri_name(name) if uri else name
+    return siblings.get(decoded)
+
+
+def is_data_uri(uri: object) -> bool:
+    return isinstance(uri, str) and uri.startswith("data:")
+
+
+def mtllib_names(data: bytes, exists: object = None) -> list[str]:
+    """The material files an OBJ names on its ``mtllib`` lines, in order, without repeats.
+
+    A line names several files separated by blanks; where the whole rest of the line is one name
+    that ``exists`` (a predicate, e.g. a file beside the mesh), that name is taken instead, so
+    ``mtllib my model.mtl`` works where such a file is there."""
+    names: list[str] = []
+    for match in _MTLLIB.finditer(data):
+        try:
+            rest = match.group(1).decode("utf-8").strip()
+        except UnicodeDecodeError:  # as the loader reads such an OBJ
+            rest = match.group(1).decode("latin-1").strip()
+        words = rest.split()
+        if len(words) > 1 and callable(exists) and exists(rest):
+            words = [rest]
+        for word in words:
+            if word not in names:
+                names.append(word)
+    return names[:MAX_MTLLIBS]
+
+
+def buffer_uris(document: Mapping[str, object]) -> list[tuple[int, str]]:
+    """(index, uri) of every glTF buffer that names a file (data: URIs and GLB chunks excluded)."""
+    buffers = document.get("buffers", [])
+    out = []
+    for i, buffer in enumerate(buffers if isinstance(buffers, list) else []):
+        uri = buffer.get("uri") if isinstance(buffer, dict) else None
+        if isinstance(uri, str) and not is_data_uri(uri):
+            out.append((i, uri))
+    return out
