@@ -32,6 +32,9 @@ MAX_SAMPLES = 8
 MAX_EXPONENT = 1e9  # specular exponent m
 MAX_PARTS = 4096  # parts of a mesh with their own material (and per-part overrides in a scene)
 
+# -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md
+DEFAULT_CREASE_ANGLE = 43.0
+
 # -- local files (CLI, batch, Python API): the user trusts them more than an upload
 MAX_TRIANGLES = 5_000_000
 BATCH_FILE_TIMEOUT_S = 300.0

@@ -12,7 +12,9 @@ _LIGHT = [{"type": "directional", "direction": [-0.5, 0.6, 0.8]}]
 
 
 def _scene(**kw) -> Scene:
-    base = {"output": _OUT, "lights": _LIGHT, "camera": {"azimuth": 0.0, "elevation": 0.0}}
+    # the lecture's plain average of the face normals around a vertex (no crease angle)
+    base = {"output": _OUT, "lights": _LIGHT, "camera": {"azimuth": 0.0, "elevation": 0.0},
+            "normals": {"crease_angle": None}}
     base.update(kw)
     return Scene.model_validate(base)
 

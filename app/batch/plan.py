@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from app.batch.manifest import Record, png_complete, sha256_file
-from app.common.errors import UsageError
+from app.common.errors import MeshError, UsageError
+from app.mesh import content_digest, gather
 from app.scene import Scene
 from app.scene.presets import ISO_AZIMUTH, ISO_ELEVATION
 from app.settings import FORMATS
@@ -177,6 +178,18 @@ def name_outputs(sources: Sequence[Source], views: Sequence[str]) -> list[dict[s
     return names
 
 
+def source_digest(path: Path) -> str:
+    """What a record's ``source_sha256`` is: the content digest of the file and the siblings it
+    names (an OBJ's MTL, a glTF's buffers), so editing an MTL re-renders its OBJ; "" if unreadable."""
+    try:
+        if path.suffix.lower() in (".obj", ".gltf", ".glb"):
+            data, siblings, _ = gather(path)
+            return content_digest(data, siblings)
+        return sha256_file(path)  # content_digest(data) without reading the whole file at once
+    except (OSError, MeshError):
+        return ""
+
+
 def plan(
     sources: Sequence[Source],
     scenes: dict[str, Scene],
@@ -197,10 +210,7 @@ def plan(
             if record is not None and record.status == "ok" and record.view == label:
                 if record.scene == digests[view]:
                     if source_hash is None:
-                        try:
-                            source_hash = sha256_file(source.path)
-                        except OSError:
-                            source_hash = ""
+                        source_hash = source_digest(source.path)
                     if record.source_sha256 == source_hash and png_complete(outdir / rel, record):
                         current.append(record)
                         continue

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.batch.plan import BatchError, FileJob
-from app.batch.stages import Result, failed, file_mode, run_pipeline, write_png
+from app.batch.stages import Result, Source, failed, file_mode, read_source, run_pipeline, write_png
+from app.common.errors import MeshError
 from app.gpu import GLRenderer, GLUnavailable
 from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES, Settings
@@ -58,7 +59,7 @@ class ThumbActor:
         self._renderer()
         return os.getpid()
 
-    def render(self, chunk: list[tuple[FileJob, bytes]]) -> list[tuple[int, list[Result]]]:
+    def render(self, chunk: list[tuple[FileJob, Source]]) -> list[tuple[int, list[Result]]]:
         data = {job.index: payload for job, payload in chunk}
         done: list[tuple[int, list[Result]]] = []
         run_pipeline(
@@ -175,10 +176,9 @@ class _Driver:
         payload = []
         for job in chunk:
             try:
-                with open(job.source, "rb") as handle:
-                    payload.append((job, handle.read()))
-            except OSError as exc:
-                self.on_result(job, failed(job, f"cannot read the file: {exc.strerror or exc}"))
+                payload.append((job, read_source(job)))  # the file and the siblings it names
+            except MeshError as exc:
+                self.on_result(job, failed(job, f"{exc.message} (status {exc.status})"))
         if payload:
             ahead = sum(len(t.jobs) for t in self.inflight.values() if t.actor == actor)  # queued before it
             ref = self.actors[actor].render.remote(payload)

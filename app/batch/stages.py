@@ -32,7 +32,7 @@ from app.batch.plan import FileJob, Thumbnail
 from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, write_atomic
 from app.gpu import GLRenderer, GLUnavailable
-from app.mesh import load_builtin, load_mesh
+from app.mesh import content_digest, gather, load_builtin, load_mesh
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
 
@@ -70,8 +70,13 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def read_file(job: FileJob) -> bytes:
-    return Path(job.source).read_bytes()
+Source = tuple[bytes, dict[str, bytes]]  # a mesh file's bytes and the files beside it it names
+
+
+def read_source(job: FileJob) -> Source:
+    """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py)."""
+    data, siblings, _warnings = gather(job.source)  # what is left out becomes a note of the mesh
+    return data, siblings
 
 
 def file_mode() -> int:
@@ -96,7 +101,7 @@ class _Loaded:
 class _Stages:
     """The three stages of one worker's run_pipeline and the queues between them."""
 
-    def __init__(self, fetch: Callable[[FileJob], bytes], renderer: GLRenderer, scenes: dict[str, Scene],
+    def __init__(self, fetch: Callable[[FileJob], Source], renderer: GLRenderer, scenes: dict[str, Scene],
                  store: Callable[[Thumbnail, bytes], None] | None,
                  finish: Callable[[FileJob, list[Result]], None], max_triangles: int):
         self.fetch, self.renderer, self.store, self.finish = fetch, renderer, store, finish
@@ -113,11 +118,11 @@ class _Stages:
                 t0 = time.perf_counter()
                 digest = None
                 try:
-                    data = self.fetch(job)
-                    digest = hashlib.sha256(data).hexdigest()
+                    data, siblings = self.fetch(job)
+                    digest = content_digest(data, siblings)  # the one hash of the file (and siblings)
                     t1 = time.perf_counter()
                     mesh = load_mesh(data, file_type=Path(job.source).suffix, name=Path(job.source).stem,
-                                     max_triangles=self.max_triangles, content_hash=digest)
+                                     max_triangles=self.max_triangles, content_hash=digest, siblings=siblings)
                     timings = {"read": t1 - t0, "parse": time.perf_counter() - t1}
                     self.parsed.put(_Loaded(job, digest, mesh, timings))
                 except Exception as exc:  # one bad file must not stop the batch
@@ -182,7 +187,7 @@ class _Stages:
 
 def run_pipeline(
     jobs: Iterable[FileJob],
-    fetch: Callable[[FileJob], bytes],
+    fetch: Callable[[FileJob], Source],
     renderer: GLRenderer,
     scenes: dict[str, Scene],
     store: Callable[[Thumbnail, bytes], None] | None,
@@ -272,7 +277,7 @@ def worker_main(
         result_conn.send(("done", job.index, results))
 
     try:
-        run_pipeline(incoming(), read_file, renderer, scenes, store, finish, max_triangles)
+        run_pipeline(incoming(), read_source, renderer, scenes, store, finish, max_triangles)
     except (BrokenPipeError, EOFError):  # the parent is gone
         pass
     finally:

@@ -135,14 +135,15 @@ def vertex_normals(
     lecture's method), "area" or "angle" (corner angle). crease_angle (degrees): a face only
     averages with the faces around the vertex whose normals are within that angle of its own, so
     vertices are split along hard edges. Normals stored in the file are returned as they are unless
-    recompute is true or a crease angle is given. Without a crease angle V' == V.
+    recompute is true (a file's normals already say which edges are hard: DESIGN.md §3). Without a
+    crease angle V' == V.
     """
     if weighting not in WEIGHTINGS:
         raise ValueError(f"weighting must be one of {', '.join(WEIGHTINGS)}, not {weighting!r}")
     if crease_angle is not None and not (math.isfinite(crease_angle) and crease_angle >= 0):
         raise ValueError("crease_angle must be a finite number of degrees >= 0")
     v, f = mesh.vertices, mesh.faces
-    if mesh.normals is not None and not recompute and crease_angle is None:
+    if mesh.normals is not None and not recompute:  # the file's own normals, as they are
         return v, mesh.normals, f
     nv = len(v)
     fn, areas = face_normals(v, f)

@@ -22,7 +22,15 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from app.scene.presets import apply_preset
-from app.settings import MAX_EXPONENT, MAX_LIGHTS, MAX_PARTS, MAX_PIXELS, MAX_SAMPLES, MAX_SIDE
+from app.settings import (
+    DEFAULT_CREASE_ANGLE,
+    MAX_EXPONENT,
+    MAX_LIGHTS,
+    MAX_PARTS,
+    MAX_PIXELS,
+    MAX_SAMPLES,
+    MAX_SIDE,
+)
 
 Unit = Annotated[float, Field(ge=0.0, le=1.0)]
 NonNegative = Annotated[float, Field(ge=0.0, le=1e30)]
@@ -203,9 +211,16 @@ class Normals(_Model):
         "mean", description="mean: the lecture's plain average of adjacent face normals"
     )
     crease_angle: float | None = Field(
-        None, gt=0.0, le=180.0, description="degrees; faces meeting at a sharper angle keep a hard edge"
+        DEFAULT_CREASE_ANGLE,
+        gt=0.0,
+        le=180.0,
+        description="degrees: a face averages only with the faces around a vertex within this angle of "
+        "its own, so sharper edges stay hard (43: measured on CAD and organic meshes, "
+        "docs/crease-angle.md); null: the lecture's plain average across every edge",
     )
-    recompute: bool = Field(False, description="ignore normals stored in the file")
+    recompute: bool = Field(
+        False, description="ignore normals stored in the file (they are used as they are otherwise)"
+    )
 
 
 def _default_lights() -> list[Light]:

@@ -208,7 +208,7 @@ def test_batch_pixels_equal_render_png(tmp_path: Path, renderer) -> None:  # typ
 
 def crashing_worker(*args: object) -> None:
     """A pool worker whose loader dies on files named crash*, and hangs on slow*."""
-    original = batch_worker.read_file
+    original = batch_worker.read_source
 
     def read(job):  # type: ignore[no-untyped-def]
         name = Path(job.source).name
@@ -218,7 +218,7 @@ def crashing_worker(*args: object) -> None:
             time.sleep(60)
         return original(job)
 
-    batch_worker.read_file = read
+    batch_worker.read_source = read
     batch_worker.worker_main(*args)  # type: ignore[arg-type]
 
 

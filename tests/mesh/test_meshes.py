@@ -489,7 +489,9 @@ def test_file_normals_used_unless_recompute():
     _, recomputed, _ = vertex_normals(m, recompute=True)
     assert_unit_finite(recomputed)
     assert np.abs(recomputed - normals).max() > 0.1
-    _, creased, _ = vertex_normals(m, crease_angle=30.0)  # a crease angle recomputes too
+    _, creased, _ = vertex_normals(m, crease_angle=30.0)  # the file's normals win over a crease angle
+    assert creased is m.normals
+    _, creased, _ = vertex_normals(m, crease_angle=30.0, recompute=True)
     assert_unit_finite(creased)
 
 

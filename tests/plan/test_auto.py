@@ -196,7 +196,7 @@ def test_ambient_only_and_out_of_view_are_flat() -> None:
 
 def test_crease_angle_removes_the_smoothing_error() -> None:
     cube = load_builtin("cube")
-    smooth = predict(auto(), cube)
+    smooth = predict(auto(normals={"crease_angle": None}), cube)  # the lecture's average
     creased = predict(auto(normals={"crease_angle": 30.0}), cube)
     assert smooth.theta_err > 30.0 and creased.theta_err == pytest.approx(0.0, abs=1e-6)
     assert creased.rmse["phong"] < 0.5 * smooth.rmse["phong"]
