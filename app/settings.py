@@ -30,6 +30,7 @@ MAX_SIDE = 8192  # pixels per image side
 MAX_PIXELS = 4096 * 4096  # width * height of one image
 MAX_SAMPLES = 8
 MAX_EXPONENT = 1e9  # specular exponent m
+MAX_SIBLINGS = 32  # extra files of one upload (an OBJ's MTLs, a glTF's buffers), multipart parts
 MAX_PARTS = 4096  # parts of a mesh with their own material (and per-part overrides in a scene)
 
 # -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md

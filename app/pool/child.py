@@ -104,7 +104,9 @@ class RenderWorker:
                 "a library internal Facet relies on is missing (degraded, see SECURITY.md): %s", missing
             )
 
-    def _mesh(self, ref: MeshRef, data: bytes | None) -> tuple[Mesh, bool]:
+    def _mesh(
+        self, ref: MeshRef, data: bytes | None, siblings: dict[str, bytes] | None
+    ) -> tuple[Mesh, bool]:
         if ref.kind == "builtin":
             seen = ref.name in self.builtins_seen
             self.builtins_seen.add(ref.name)
@@ -122,6 +124,7 @@ class RenderWorker:
                     ref.name,
                     self.config.max_triangles,
                     content_hash=ref.hash,
+                    siblings=siblings,
                 )
             finally:
                 self.blocked = guard.violations
@@ -133,7 +136,7 @@ class RenderWorker:
     def handle(self, request: Request) -> Reply:
         self.blocked = []
         try:
-            mesh, cached = self._mesh(request.mesh, request.data)
+            mesh, cached = self._mesh(request.mesh, request.data, request.siblings)
         except _NeedMesh:
             return Reply(request.id, NeedMesh())
         except FacetError as exc:

@@ -68,6 +68,7 @@ class Request:
     work: Work
     mesh: MeshRef
     data: bytes | None = None
+    siblings: dict[str, bytes] | None = None  # an upload's extra files, by the names the mesh uses
 
 
 # -- outcomes ---------------------------------------------------------------------------------
@@ -180,6 +181,7 @@ class Job:
     loop: asyncio.AbstractEventLoop
     request_id: str | None = None  # shown in /readyz while a worker renders it
     enqueued: float = field(default_factory=time.monotonic)
+    siblings: dict[str, bytes] | None = None  # its extra files (an OBJ's MTL, a glTF's buffers)
 
     def resolve(self, result: Reply | FacetError) -> None:
         """From any thread: hand the result to the waiting coroutine."""

@@ -84,14 +84,20 @@ class RenderPool:
 
     # -- jobs ------------------------------------------------------------------------------------
     async def submit(
-        self, work: Work, mesh: MeshRef, data: bytes | None = None, request_id: str | None = None
+        self,
+        work: Work,
+        mesh: MeshRef,
+        data: bytes | None = None,
+        request_id: str | None = None,
+        siblings: dict[str, bytes] | None = None,
     ) -> Reply:
-        """Run one job on a worker; returns its reply or raises FacetError."""
+        """Run one job on a worker; returns its reply or raises FacetError. ``data`` (and
+        ``siblings``, the files an uploaded mesh names) go to a worker that lacks the upload."""
         if self.closing:
             self.metrics.rejected.labels("shutting_down").inc()
             raise retry_later("the server is shutting down", self.settings.retry_after_s)
         loop = asyncio.get_running_loop()
-        job = Job(work, mesh, data, loop.create_future(), loop, request_id)
+        job = Job(work, mesh, data, loop.create_future(), loop, request_id, siblings=siblings)
         if self.full():
             raise self.queue_full()
         self.outstanding += 1

@@ -108,7 +108,7 @@ class Slot:
 
     def _request(self, job: Job, data: bytes | None) -> Request:
         self._ids += 1
-        return Request(self._ids, job.work, job.mesh, data)
+        return Request(self._ids, job.work, job.mesh, data, job.siblings if data is not None else None)
 
     def _attempt(self, job: Job) -> Reply:
         upload = job.mesh.kind == "upload"

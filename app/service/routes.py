@@ -26,7 +26,7 @@ from app.service.openapi import MESH_FILE, MESH_FORMAT, json_text, request_body
 from app.service.query import QUERY_DOC, query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
 from app.service.state import HASH_RE, ResolvedMesh, Service, etag, if_none_match
-from app.settings import FORMATS, VERSION
+from app.settings import FORMATS, MAX_SIBLINGS, VERSION
 
 
 class _Strict(BaseModel):
@@ -48,8 +48,11 @@ async def _body_json(request: Request) -> bytes:
 
 
 async def _form(request: Request, service: Service) -> Any:
+    limit = MAX_SIBLINGS
     try:
-        form = await request.form(max_files=2, max_fields=4, max_part_size=service.settings.max_body_bytes)
+        form = await request.form(
+            max_files=2 + limit, max_fields=4 + limit, max_part_size=service.settings.max_body_bytes
+        )
     except BodyAborted:
         raise
     except Exception as exc:
@@ -71,6 +74,20 @@ def _content_type(request: Request) -> str:
     return kind
 
 
+async def _uploaded_mesh(service: Service, form: Any, fields: set[str]) -> ResolvedMesh:
+    """The ``mesh`` file part and the extra file parts it names (an OBJ's MTL, a glTF's buffers:
+    each part named as the mesh refers to it); any other non-file field is an error."""
+    if "mesh" not in form:
+        raise FacetError("mesh: a mesh file part is required", 422, "mesh")
+    siblings: dict[str, bytes] = {}
+    for key in set(form.keys()) - fields - {"mesh"}:
+        if not isinstance(form[key], UploadFile):
+            raise FacetError(f"unknown form field '{key[:40]}'", 422, key[:40])
+        siblings[key] = await form[key].read()
+    fmt = form.get("format")
+    return await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None, siblings)
+
+
 def _json_part(value: Any, name: str) -> str | bytes:
     if isinstance(value, UploadFile):
         return value.file.read()
@@ -88,13 +105,7 @@ async def render_post(request: Request) -> Response:
         scene, mesh = body.scene, service.resolve(body.mesh)
     else:
         form = await _form(request, service)
-        unknown = set(form.keys()) - {"mesh", "scene", "format"}
-        if unknown:
-            raise FacetError(f"unknown form field '{sorted(unknown)[0][:40]}'", 422, sorted(unknown)[0][:40])
-        if "mesh" not in form:
-            raise FacetError("mesh: a mesh file part is required", 422, "mesh")
-        fmt = form.get("format")
-        mesh = await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None)
+        mesh = await _uploaded_mesh(service, form, {"scene", "format"})
         try:
             scene = Scene.model_validate_json(_json_part(form.get("scene") or "{}", "scene"))
         except ValidationError as exc:
@@ -135,10 +146,7 @@ async def render_sheet(request: Request) -> Response:
         raw: str | bytes = await _body_json(request)
     else:
         form = await _form(request, service)
-        if "mesh" not in form:
-            raise FacetError("mesh: a mesh file part is required", 422, "mesh")
-        fmt = form.get("format")
-        mesh = await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None)
+        mesh = await _uploaded_mesh(service, form, {"sheet", "format"})
         raw = _json_part(form.get("sheet") or "{}", "sheet")
     try:
         sheet = SheetRequest.model_validate_json(raw)
@@ -168,10 +176,7 @@ async def upload_mesh(request: Request) -> JSONResponse:
     if _content_type(request) != "multipart/form-data":
         raise FacetError("send the mesh as multipart/form-data (a 'mesh' file part)", 415, "content-type")
     form = await _form(request, service)
-    if "mesh" not in form:
-        raise FacetError("mesh: a mesh file part is required", 422, "mesh")
-    fmt = form.get("format")
-    mesh = await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None)
+    mesh = await _uploaded_mesh(service, form, {"format"})
     reply = await service.run(request, ParseWork(), mesh)
     info = asdict(reply.mesh) if reply.mesh is not None else {}
     return JSONResponse({**info, "format": mesh.ref.file_type, "bytes": len(mesh.data or b"")}, 201)

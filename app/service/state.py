@@ -18,7 +18,7 @@ from starlette.responses import Response
 
 from app.common.errors import FacetError
 from app.common.lru import ByteLRU
-from app.mesh import builtin_info, load_builtin
+from app.mesh import builtin_info, content_digest, load_builtin
 from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
 from app.scene import Scene
 from app.settings import FORMATS, RENDERER_VERSION, Settings
@@ -33,6 +33,11 @@ class Upload:
     name: str
     file_type: str | None
     info: MeshInfo
+    siblings: dict[str, bytes] | None = None  # the extra files it came with
+
+    @property
+    def nbytes(self) -> int:
+        return len(self.data) + sum(len(v) for v in (self.siblings or {}).values())
 
 
 @dataclass
@@ -40,6 +45,7 @@ class ResolvedMesh:
     ref: MeshRef
     data: bytes | None = None
     fresh_upload: bool = False  # not yet in the upload store (stored once a worker parsed it)
+    siblings: dict[str, bytes] | None = None  # the upload's extra files, by the names the mesh uses
 
 
 def etag(*parts: str) -> str:
@@ -122,9 +128,15 @@ class Service:
             shown = json.dumps(name[:64])
             raise FacetError(f"unknown mesh {shown}: not a built-in ({', '.join(self.builtins)}) "
                 "nor the hash of an uploaded mesh", 404, where)
-        return ResolvedMesh(MeshRef(name, "upload", upload.name, upload.file_type), upload.data)
+        return ResolvedMesh(
+            MeshRef(name, "upload", upload.name, upload.file_type), upload.data, siblings=upload.siblings
+        )
 
-    async def upload(self, part: Any, file_type: str | None) -> ResolvedMesh:
+    async def upload(
+        self, part: Any, file_type: str | None, siblings: dict[str, bytes] | None = None
+    ) -> ResolvedMesh:
+        """A mesh file part (and the extra file parts it names: an OBJ's MTL, a glTF's buffers),
+        hashed together; nothing is ever opened by name."""
         if not isinstance(part, UploadFile):
             raise FacetError("mesh: expected a file part", 422, "mesh")
         data = await part.read()
@@ -137,25 +149,20 @@ class Service:
             raise FacetError(
                 f"mesh: unsupported format '{kind[:20]}'; supported: {', '.join(FORMATS)}", 415, "mesh"
             )
-        digest = await asyncio.to_thread(lambda: hashlib.sha256(data).hexdigest())
+        digest = await asyncio.to_thread(content_digest, data, siblings)
         name = re.sub(r"[^A-Za-z0-9._-]", "_", (stem if dot else filename))[:64] or "mesh"
         known = self.uploads.get(digest)
         if known is not None:
-            return ResolvedMesh(MeshRef(digest, "upload", known.name, known.file_type), known.data)
-        return ResolvedMesh(MeshRef(digest, "upload", name, kind), data, fresh_upload=True)
+            ref = MeshRef(digest, "upload", known.name, known.file_type)
+            return ResolvedMesh(ref, known.data, siblings=known.siblings)
+        return ResolvedMesh(MeshRef(digest, "upload", name, kind), data, fresh_upload=True, siblings=siblings)
 
     async def run(self, request: Request, work: Work, mesh: ResolvedMesh) -> Reply:
         request_id = getattr(request.state, "request_id", None)
-        reply = await self.pool.submit(work, mesh.ref, mesh.data, request_id)
+        reply = await self.pool.submit(work, mesh.ref, mesh.data, request_id, mesh.siblings)
         if mesh.fresh_upload and mesh.data is not None and reply.mesh is not None:
-            self.uploads.put(
-                mesh.ref.hash, Upload(
-                    mesh.data,
-                    mesh.ref.name,
-                    mesh.ref.file_type,
-                    reply.mesh,
-                ), len(mesh.data)
-            )
+            upload = Upload(mesh.data, mesh.ref.name, mesh.ref.file_type, reply.mesh, mesh.siblings)
+            self.uploads.put(mesh.ref.hash, upload, upload.nbytes)
         if isinstance(reply.outcome, Image):
             request.state.render_s = reply.outcome.timings.get("total")
         return reply
