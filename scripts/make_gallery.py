@@ -22,8 +22,10 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
 
 from app.common.files import write_atomic  # noqa: E402
+from gallery_meshes import write_all as write_meshes  # noqa: E402
 from app.scene import Scene  # noqa: E402
 
 OUT = ROOT / "docs" / "gallery"
@@ -34,24 +36,42 @@ FRONT = {"azimuth": 0.0, "elevation": 0.0}
 KEY = {"type": "directional", "direction": [-0.5, 0.6, 0.8]}
 
 
+MESHES = OUT / "meshes"  # files the gallery makes (scripts/make_gallery.py) for the upload shots
+
+
 @dataclass(frozen=True)
 class Shot:
     name: str
     caption: str
-    mesh: str
+    mesh: str  # a built-in name, or a file under docs/gallery/meshes/ (uploaded with its siblings)
     scene: dict[str, Any]
+    siblings: tuple[str, ...] = ()  # the files beside the mesh it names (multipart parts)
+
+    @property
+    def upload(self) -> bool:
+        return "." in self.mesh
 
     def request(self) -> dict[str, Any]:
-        return {"mesh": self.mesh, "scene": self.scene}
+        """The POST /v1/render body (built-ins), or the scene part of the multipart upload."""
+        return self.scene if self.upload else {"mesh": self.mesh, "scene": self.scene}
+
+    def curl(self) -> str:
+        parts = [f"-F mesh=@docs/gallery/meshes/{self.mesh}"]
+        parts += [f"-F {name}=@docs/gallery/meshes/{name}" for name in self.siblings]
+        parts.append(f"-F scene=@docs/gallery/{self.name}.json")
+        return "curl -sS -o out.png " + " ".join(parts) + " http://127.0.0.1:8000/v1/render"
+
+
+LECTURE_NORMALS = {"crease_angle": None}  # the lecture's plain average across every edge
 
 
 def sphere(caption: str, name: str, mesh: str = "icosphere5", **scene: Any) -> Shot:
-    base: dict[str, Any] = {"output": SIZE, "camera": FRONT, "lights": [KEY]}
+    base: dict[str, Any] = {"output": SIZE, "camera": FRONT, "lights": [KEY], "normals": LECTURE_NORMALS}
     return Shot(name, caption, mesh, {**base, **scene})
 
 
 def teapot(caption: str, name: str, **scene: Any) -> Shot:
-    return Shot(name, caption, "teapot", {"output": SIZE, "camera": NEAR, **scene})
+    return Shot(name, caption, "teapot", {"output": SIZE, "camera": NEAR, "normals": LECTURE_NORMALS, **scene})
 
 
 def material(kd: float, ks: float, m: float, ka: float = 0.1) -> dict[str, Any]:
@@ -198,6 +218,49 @@ GUIDE: list[tuple[str, str, list[Shot]]] = [
     ),
 ]
 
+STUDIO_VIEW = {"output": SIZE, "preset": "studio"}
+CAD = {"output": SIZE, "camera": {"azimuth": 35.0, "elevation": 30.0}, "lights": [KEY], "viewer": "infinite"}
+GUIDE += [
+    (
+        "The lecture's look and the studio look",
+        "Left: the lecture's scene (one light, the scene's own view, tone clamp, linear output), the default. "
+        "Right: `\"preset\": \"studio\"`, what `facet thumbs` and the playground use: a key, a fill and a rim "
+        "light from the isometric view, tone `fit` (the coefficients scaled so that nothing can clip, whatever "
+        "the file's material) and sRGB output (files give their colours in sRGB).",
+        [
+            teapot("The lecture: teapot", "lecture-teapot"),
+            Shot("studio-teapot", "Studio: teapot", "teapot", STUDIO_VIEW),
+            Shot("studio-bolt", "Studio: a bolt (STL)", "bolt.stl", STUDIO_VIEW),
+        ],
+    ),
+    (
+        "Materials from the file",
+        "A mesh brings its own materials: an OBJ's MTL (Ka, Kd, Ks, Ns: the lecture's model itself), a glTF's "
+        "baseColorFactor per primitive, per-vertex colours of a PLY. Uploads bring the files they name as "
+        "further multipart parts (`-F bolt.mtl=@bolt.mtl`); `\"material\": {\"source\": \"scene\"}` ignores "
+        "them. See docs/formats.md for what each format gives.",
+        [
+            Shot("file-bolt-obj", "OBJ + MTL: steel and brass", "bolt.obj", STUDIO_VIEW, ("bolt.mtl",)),
+            Shot("file-shapes-gltf", "glTF + .bin: three primitives", "shapes.gltf", STUDIO_VIEW, ("shapes.bin",)),
+            Shot("file-colours-ply", "PLY vertex colours", "colours.ply", STUDIO_VIEW),
+        ],
+    ),
+    (
+        "Hard edges: a CAD part",
+        "A bolt from a CAD tool (an STL: no normals in the file), one light, an infinite viewer. With the "
+        "lecture's plain average across every edge (`crease_angle: null`) its flat faces are pillowed, with "
+        "dark streaks. The default crease angle, 43° (measured on CAD and organic meshes: "
+        "docs/crease-angle.md), keeps the head's faces flat and its edges hard, while the 32 facets of the "
+        "round shank (11.25° apart) stay smooth.",
+        [
+            Shot("cad-bolt-average", "crease_angle null (the lecture's average)", "bolt.stl",
+                 {**CAD, "normals": LECTURE_NORMALS}),
+            Shot("cad-bolt-crease", "the default: crease_angle 43", "bolt.stl", CAD),
+            Shot("cad-bolt-flat", "flat shading, for comparison", "bolt.stl", {**CAD, "shading": "flat"}),
+        ],
+    ),
+]
+
 QUICK_START = """\
 ## Quick start
 
@@ -336,9 +399,11 @@ def markdown() -> str:
         parts.append("| " + " | ".join(f"![{s.caption}](gallery/{s.name}.png)" for s in shots) + " |")
         parts.append("")
         for s in shots:
+            how = [] if not s.upload else ["```sh", s.curl(), "```", ""]
             parts += [
                 f"<details><summary>{s.caption}: <code>gallery/{s.name}.json</code></summary>",
                 "",
+                *how,
                 "```json",
                 request_text(s).rstrip(),
                 "```",
@@ -356,17 +421,19 @@ def markdown() -> str:
 
 def render_all() -> None:
     from app.gpu import GLRenderer
-    from app.mesh import load_builtin
+    from app.mesh import load_builtin, load_mesh
     from app.pipeline import render_png
 
     renderer = GLRenderer()
     print(f"renderer: {renderer.info()['renderer']}")
     OUT.mkdir(parents=True, exist_ok=True)
+    write_meshes(MESHES)
     try:
         for _, _, shots in GUIDE:
             for shot in shots:
                 scene = Scene.model_validate(shot.scene)
-                result = render_png(renderer, scene, load_builtin(shot.mesh))
+                mesh = load_mesh(MESHES / shot.mesh) if shot.upload else load_builtin(shot.mesh)
+                result = render_png(renderer, scene, mesh)
                 write_atomic(OUT / f"{shot.name}.png", result.png)
                 write_atomic(OUT / f"{shot.name}.json", request_text(shot).encode())
                 print(

@@ -124,12 +124,13 @@ def resolve_lighting(
 
 def intensity_bound(lighting: Lighting) -> np.ndarray:
     """(3,) per channel, the largest intensity the scene can produce anywhere on the mesh's
-    bounding sphere: Ia·Ka·Od + Σ max f_att·Ip·(Kd·Od + Ks·Os), the largest over the parts (corner
-    colours only darken: they are at most 1). Point lights attenuate least at the sphere's nearest
-    point to them."""
+    bounding sphere: Ia·Ka·Od + Σ max f_att·Ip·(Kd·Od + Ks·Os), the largest over the parts (with
+    each part's brightest corner colour multiplying its Od). Point lights attenuate least at the
+    sphere's nearest point to them."""
     table = lighting.surfaces
     if table is not None:
-        ambient, diffuse, specular = table.ambient, table.diffuse, table.specular
+        tint = table.brightest_tints()  # (P, 3): corner colours darken Od, by at least this much
+        ambient, diffuse, specular = table.ambient * tint, table.diffuse * tint, table.specular
     else:
         ambient = lighting.ambient_term[None, :]
         diffuse, specular = lighting.diffuse_color[None, :], lighting.specular_color[None, :]
@@ -143,10 +144,11 @@ def intensity_bound(lighting: Lighting) -> np.ndarray:
 
 
 def fit_to_one(lighting: Lighting) -> Lighting:
-    """Tone ``fit``, the lecture's "choose the coefficients appropriately": the colours scaled per
-    channel so that ``intensity_bound`` is 1 (where it is positive)."""
-    bound = intensity_bound(lighting)
-    factor = np.where(bound > 0.0, 1.0 / np.where(bound > 0.0, bound, 1.0), 1.0)
+    """Tone ``fit``, the lecture's "choose the coefficients appropriately": the colours scaled so
+    that the largest channel of ``intensity_bound`` is 1 (one factor for all channels, so hues stay
+    as they are; none where the bound is 0)."""
+    peak = float(intensity_bound(lighting).max())
+    factor = np.full(3, 1.0 / peak if peak > 0.0 else 1.0)
     surfaces = lighting.surfaces
     if surfaces is not None:
         surfaces = replace(surfaces, ambient=surfaces.ambient * factor, diffuse=surfaces.diffuse * factor,

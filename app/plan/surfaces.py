@@ -43,6 +43,14 @@ class SurfaceTable:
         out[:, 0:3], out[:, 4:7], out[:, 8:11], out[:, 11] = self.ambient, self.diffuse, self.specular, self.m
         return out.astype(np.float32)
 
+    def brightest_tints(self) -> np.ndarray:
+        """(P, 3) per part, the largest corner colour per channel (1 without corner colours)."""
+        tints = np.ones((len(self.names), 3))
+        if self.corner_colors is not None:
+            tints[:] = 0.0
+            np.maximum.at(tints, self.face_parts, self.corner_colors.max(axis=1).astype(np.float64))
+        return tints
+
     def corner_surfaces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per triangle corner (F, 3, ...): ambient, diffuse, specular colours and m (for the oracle)."""
         parts = self.face_parts

@@ -3,9 +3,13 @@
 ``studio``: a key/fill/rim light rig from the isometric view (azimuth 45°, elevation 35.26°), for
 thumbnails that read well on their own. The light intensities sum to 1 and the ambient light is
 0.35, so that with the default material (Ka 0.15, Kd 0.7, Ks 0.3, Od 0.8, Os 1) even the bound of
-every light peaking on one point, Ia·Ka·Od + Σ Ip·(Kd·Od + Ks·Os) = 0.042 + 0.86, stays under 1:
-nothing clips (tests/scene checks the bound and the brightest pixel). The lecture's look (one
-light, the scene's own view) is the default, with no preset.
+every light peaking on one point, Ia·Ka·Od + Σ Ip·(Kd·Od + Ks·Os) = 0.042 + 0.86, stays under 1.
+Files bring their own materials (an MTL's ``Ka 1 Kd 1`` is common), so the preset's tone is
+``fit`` (unless the request names a tone): the coefficients are scaled so that this bound is 1
+for whatever material the file has, and nothing clips. And it encodes the image with the sRGB
+curve: files give their colours in sRGB (Facet lights in linear RGB, app/mesh/parsed.py), so a
+part shows the colour its author picked. The lecture's look (one light, the scene's own view,
+tone clamp, linear output) is the default, with no preset.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ STUDIO_LIGHTS: list[dict[str, Any]] = [
     {"type": "directional", "direction": [1.0, 0.1, 0.3], "color": [0.25, 0.25, 0.27]},  # fill: side
     {"type": "directional", "direction": [-0.6, 0.5, -1.0], "color": [0.15, 0.15, 0.15]},  # rim: behind
 ]
-STUDIO_AMBIENT = [0.35, 0.35, 0.35]  # Ia: a soft floor so that the unlit side keeps its shape
+STUDIO_AMBIENT = [0.25, 0.25, 0.25]  # Ia: a soft floor so that the unlit side keeps its shape
 
 PRESETS = ("studio",)
 
@@ -34,6 +38,9 @@ def apply_preset(data: Any) -> Any:
     out = dict(data)
     out.setdefault("lights", [dict(light) for light in STUDIO_LIGHTS])
     out.setdefault("ambient", list(STUDIO_AMBIENT))
+    output = out.get("output")
+    if output is None or isinstance(output, dict):
+        out["output"] = {"tone": "fit", "srgb": True, **(output or {})}
     camera = out.get("camera")
     if camera is None or isinstance(camera, dict):
         camera = dict(camera or {})
