@@ -24,8 +24,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
-from app.common.files import write_atomic  # noqa: E402
 from gallery_meshes import write_all as write_meshes  # noqa: E402
+
+from app.common.files import write_atomic  # noqa: E402
 from app.scene import Scene  # noqa: E402
 
 OUT = ROOT / "docs" / "gallery"
