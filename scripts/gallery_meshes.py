@@ -55,7 +55,8 @@ def write_gltf(folder: Path) -> None:
             blob += data + b"\0" * (-len(data) % 4)
         accessors.append({"bufferView": 2 * i, "componentType": 5126, "count": len(positions), "type": "VEC3",
                           "min": positions.min(axis=0).tolist(), "max": positions.max(axis=0).tolist()})
-        accessors.append({"bufferView": 2 * i + 1, "componentType": 5125, "count": len(indices), "type": "SCALAR"})
+        accessors.append({"bufferView": 2 * i + 1, "componentType": 5125, "count": len(indices),
+                          "type": "SCALAR"})
         primitives.append({"attributes": {"POSITION": 2 * i}, "indices": 2 * i + 1, "material": i})
         materials.append({"name": ["red", "green", "blue"][i],
                           "pbrMetallicRoughness": {"baseColorFactor": [*color, 1.0], "metallicFactor": 0.0,

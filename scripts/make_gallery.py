@@ -72,7 +72,8 @@ def sphere(caption: str, name: str, mesh: str = "icosphere5", **scene: Any) -> S
 
 
 def teapot(caption: str, name: str, **scene: Any) -> Shot:
-    return Shot(name, caption, "teapot", {"output": SIZE, "camera": NEAR, "normals": LECTURE_NORMALS, **scene})
+    base: dict[str, Any] = {"output": SIZE, "camera": NEAR, "normals": LECTURE_NORMALS}
+    return Shot(name, caption, "teapot", {**base, **scene})
 
 
 def material(kd: float, ks: float, m: float, ka: float = 0.1) -> dict[str, Any]:
@@ -224,10 +225,10 @@ CAD = {"output": SIZE, "camera": {"azimuth": 35.0, "elevation": 30.0}, "lights":
 GUIDE += [
     (
         "The lecture's look and the studio look",
-        "Left: the lecture's scene (one light, the scene's own view, tone clamp, linear output), the default. "
-        "Right: `\"preset\": \"studio\"`, what `facet thumbs` and the playground use: a key, a fill and a rim "
-        "light from the isometric view, tone `fit` (the coefficients scaled so that nothing can clip, whatever "
-        "the file's material) and sRGB output (files give their colours in sRGB).",
+        "Left: the lecture's scene (one light, the scene's own view, tone clamp, linear output), the "
+        "default. Right: `\"preset\": \"studio\"`, what `facet thumbs` and the playground use: a key, a "
+        "fill and a rim light from the isometric view, tone `fit` (the coefficients scaled so that nothing "
+        "can clip, whatever the file's material) and sRGB output (files give their colours in sRGB).",
         [
             teapot("The lecture: teapot", "lecture-teapot"),
             Shot("studio-teapot", "Studio: teapot", "teapot", STUDIO_VIEW),
@@ -236,13 +237,14 @@ GUIDE += [
     ),
     (
         "Materials from the file",
-        "A mesh brings its own materials: an OBJ's MTL (Ka, Kd, Ks, Ns: the lecture's model itself), a glTF's "
-        "baseColorFactor per primitive, per-vertex colours of a PLY. Uploads bring the files they name as "
-        "further multipart parts (`-F bolt.mtl=@bolt.mtl`); `\"material\": {\"source\": \"scene\"}` ignores "
+        "A mesh brings its own materials: an OBJ's MTL (Ka, Kd, Ks, Ns: the lecture's model itself), a "
+        "glTF's baseColorFactor per primitive, per-vertex colours of a PLY. Uploads bring the files they "
+        "name as further multipart parts (`-F bolt.mtl=@bolt.mtl`); `\"material\": {\"source\": \"scene\"}` ignores "
         "them. See docs/formats.md for what each format gives.",
         [
             Shot("file-bolt-obj", "OBJ + MTL: steel and brass", "bolt.obj", STUDIO_VIEW, ("bolt.mtl",)),
-            Shot("file-shapes-gltf", "glTF + .bin: three primitives", "shapes.gltf", STUDIO_VIEW, ("shapes.bin",)),
+            Shot("file-shapes-gltf", "glTF + .bin: three primitives", "shapes.gltf", STUDIO_VIEW,
+                 ("shapes.bin",)),
             Shot("file-colours-ply", "PLY vertex colours", "colours.ply", STUDIO_VIEW),
         ],
     ),
