@@ -240,7 +240,7 @@ GUIDE += [
         "A mesh brings its own materials: an OBJ's MTL (Ka, Kd, Ks, Ns: the lecture's model itself), a "
         "glTF's baseColorFactor per primitive, per-vertex colours of a PLY. Uploads bring the files they "
         "name as further multipart parts (`-F bolt.mtl=@bolt.mtl`); "
-        "`\"material\": {\"source\": \"scene\"}` ignores them. See docs/formats.md for what each format gives.",
+        "`\"material\": {\"source\": \"scene\"}` ignores them. See docs/formats.md for each format.",
         [
             Shot("file-bolt-obj", "OBJ + MTL: steel and brass", "bolt.obj", STUDIO_VIEW, ("bolt.mtl",)),
             Shot("file-shapes-gltf", "glTF + .bin: three primitives", "shapes.gltf", STUDIO_VIEW,
