@@ -27,7 +27,7 @@ from app.batch.stages import Result, Source, failed, file_mode, read_source, run
 from app.common.errors import MeshError
 from app.gpu import GLRenderer, GLUnavailable
 from app.scene import Scene
-from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES, Settings
+from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES, GLSettings
 
 TASKS_PER_ACTOR = 2  # one running, one queued behind it
 STARTUP_TIMEOUT = 120.0  # seconds for an actor to start (or restart) and create its renderer
@@ -50,7 +50,8 @@ class ThumbActor:
             import ray  # in the actor's process, which Ray started
 
             gpus = ray.get_gpu_ids()
-            device = int(gpus[0]) if gpus and Settings().egl_device is None else None  # the GPU Ray gave us
+            chosen = GLSettings.from_env().egl_device  # FACET_EGL_DEVICE wins over the GPU Ray gave us
+            device = int(gpus[0]) if gpus and chosen is None else None
             self.renderer = GLRenderer(backend=self.backend, egl_device=device)
         return self.renderer
 

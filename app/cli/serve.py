@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from app.service import create_app
 from app.service.http_guard import http_protocol
-from app.settings import Settings
+from app.settings.service import Settings
 
 
 def is_loopback(host: str) -> bool:

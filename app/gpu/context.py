@@ -1,7 +1,8 @@
 """Creating the headless OpenGL context: EGL first, OSMesa as the fallback.
 
-Everything is read through ``app.settings.Settings``: ``FACET_GL_BACKEND=egl|osmesa`` forces one
-backend, ``FACET_LIBEGL``/``FACET_LIBGL``/``FACET_LIBOSMESA`` name the libraries (by soname,
+Everything is read through ``app.settings.GLSettings`` (the environment):
+``FACET_GL_BACKEND=egl|osmesa`` forces one backend, ``FACET_LIBEGL``/``FACET_LIBGL``/
+``FACET_LIBOSMESA`` name the libraries (by soname,
 ``libEGL.so.1``, ``libGL.so.1``, ``libOSMesa.so.8``, because the unversioned links exist only
 where -dev packages are installed), ``FACET_EGL_DEVICE`` picks an EGL device (GPU). Every context
 needs OpenGL 4.3 core (storage buffers). A context belongs to the thread that created it; Facet
@@ -21,9 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import moderngl
-from pydantic import ValidationError
 
-from app.settings import GL_BACKENDS, Settings
+from app.settings import GL_BACKENDS, GLSettings
 
 GL_REQUIRE = 430
 BACKENDS = GL_BACKENDS
@@ -90,7 +90,7 @@ class GLContext:
         }
 
 
-def _egl(settings: Settings, device: int | None) -> GLContext:
+def _egl(settings: GLSettings, device: int | None) -> GLContext:
     try:
         ctypes.CDLL(settings.libegl)
     except OSError as exc:
@@ -148,7 +148,7 @@ class _OSMesaHandle:
             pass
 
 
-def _osmesa(settings: Settings, device: int | None) -> GLContext:
+def _osmesa(settings: GLSettings, device: int | None) -> GLContext:
     try:
         lib = ctypes.CDLL(settings.libosmesa)
     except OSError as exc:
@@ -214,18 +214,15 @@ _FACTORIES = {"egl": _egl, "osmesa": _osmesa}
 
 
 def create_context(
-    backend: str | None = None, settings: Settings | None = None, egl_device: int | None = None
+    backend: str | None = None, settings: GLSettings | None = None, egl_device: int | None = None
 ) -> GLContext:
     """A new headless context: ``backend``, else the settings' (FACET_GL_BACKEND), else EGL then
     OSMesa. ``egl_device``: an EGL device index (default: FACET_EGL_DEVICE, else the default)."""
     if settings is None:
         try:
-            settings = Settings()
-        except ValidationError as exc:  # e.g. FACET_GL_BACKEND=vulkan
-            problems = "; ".join(
-                f"FACET_{'_'.join(map(str, e['loc'])).upper()}: {e['msg']}" for e in exc.errors()
-            )
-            raise GLUnavailable(problems) from None
+            settings = GLSettings.from_env()
+        except ValueError as exc:  # e.g. FACET_GL_BACKEND=vulkan
+            raise GLUnavailable(str(exc)) from None
     wanted = backend or settings.gl_backend
     device = egl_device if egl_device is not None else settings.egl_device
     if wanted is not None:

@@ -44,7 +44,8 @@ from app.pool.messages import (
     StartFailed,
 )
 from app.scene import Output, Scene
-from app.settings import FORMATS, Settings
+from app.settings import FORMATS
+from app.settings.service import Settings
 
 log = logging.getLogger("facet.worker")
 WARM_MESH = "teapot"

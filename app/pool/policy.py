@@ -10,7 +10,7 @@ import time
 
 from app.pool.messages import Job, retry_later
 from app.pool.metrics import PoolMetrics
-from app.settings import Settings
+from app.settings.service import Settings
 
 
 class JobQueue:

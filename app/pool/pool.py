@@ -25,7 +25,7 @@ from app.pool.messages import Image, Job, MeshRef, Reply, Work, retry_later
 from app.pool.metrics import PoolMetrics
 from app.pool.policy import JobQueue, ProbeSchedule
 from app.pool.supervisor import Slot
-from app.settings import Settings
+from app.settings.service import Settings
 
 
 class WorkerCollector(Collector):

@@ -18,7 +18,8 @@ from typing import Any
 
 from app.pool.child import WorkerConfig, worker_main
 from app.pool.messages import Reply, Request, Started, StartFailed
-from app.settings import MiB, Settings
+from app.settings import MiB
+from app.settings.service import Settings
 
 PRELOAD = [worker_main.__module__]  # the worker's module imports all it runs (app/pool/child.py)
 

@@ -27,7 +27,8 @@ from app.pool.messages import (
 from app.pool.metrics import PoolMetrics
 from app.pool.policy import JobQueue, ProbeSchedule
 from app.pool.process import WorkerDied, WorkerProcess
-from app.settings import MiB, Settings
+from app.settings import MiB
+from app.settings.service import Settings
 
 log = logging.getLogger("facet.pool")
 PROBE_MESH = "icosphere2"

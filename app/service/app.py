@@ -19,7 +19,8 @@ from app.service.playground import mount_playground
 from app.service.routes import ROUTES, RenderRequest, upload_mesh
 from app.service.sheet import SheetRequest
 from app.service.state import Service
-from app.settings import VERSION, Settings
+from app.settings import VERSION
+from app.settings.service import Settings
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

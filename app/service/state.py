@@ -21,7 +21,8 @@ from app.common.lru import ByteLRU
 from app.mesh import builtin_info, content_digest, load_builtin
 from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
 from app.scene import Scene
-from app.settings import FORMATS, RENDERER_VERSION, Settings
+from app.settings import FORMATS, RENDERER_VERSION
+from app.settings.service import Settings
 
 HASH_RE = re.compile(r"[0-9a-f]{64}")
 PNG = "image/png"

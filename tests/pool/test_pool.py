@@ -25,7 +25,7 @@ from app.image.png import decode_png
 from app.mesh import load_builtin
 from app.pool import Image, MeshRef, RenderPool, RenderWork, Reply
 from app.scene import Scene
-from app.settings import Settings
+from app.settings.service import Settings
 from tests.server import Server
 
 

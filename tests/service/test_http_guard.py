@@ -15,7 +15,7 @@ from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from app.service import http_guard
 from app.service.state import Service
-from app.settings import Settings
+from app.settings.service import Settings
 
 
 @pytest.fixture(scope="module")

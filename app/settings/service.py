@@ -1,12 +1,5 @@
-"""Every constant, limit and environment variable of Facet, in one place (the bottom layer: the
-contract, the loaders, the GL context, the pool and the service all read it).
-
-- Module constants: the formats read, the hard limits of the scene contract, the default limits of
-  local files (CLI, batch, Python API), the PNG level.
-- ``Settings`` (pydantic-settings): the knobs read from the environment with the prefix
-  ``FACET_`` (e.g. ``FACET_WORKERS=4``, ``FACET_API_TOKEN=...``, ``FACET_GL_BACKEND=osmesa``).
-  The HTTP service's limits are stricter than the local defaults: an upload is untrusted.
-"""
+"""The knobs of Facet read from the environment (pydantic-settings, prefix ``FACET_``): the
+service's request limits, the render pool, the GL backend, caches, health, auth and logs."""
 
 from __future__ import annotations
 
@@ -16,35 +9,7 @@ from typing import Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-VERSION = "0.1.0"
-RENDERER_VERSION = f"facet-{VERSION}"  # part of every ETag: a new renderer invalidates cached images
-MiB = 1024 * 1024
-
-# -- formats
-FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")  # mesh file types read (by extension or sniffed)
-TEXT_FORMATS = ("obj", "off", "gltf")
-
-# -- the scene contract's hard limits (a request over them is invalid whatever the settings)
-MAX_LIGHTS = 1024
-MAX_SIDE = 8192  # pixels per image side
-MAX_PIXELS = 4096 * 4096  # width * height of one image
-MAX_SAMPLES = 8
-MAX_EXPONENT = 1e9  # specular exponent m
-MAX_SIBLINGS = 32  # extra files of one upload (an OBJ's MTLs, a glTF's buffers), multipart parts
-MAX_PARTS = 4096  # parts of a mesh with their own material (and per-part overrides in a scene)
-
-# -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md
-DEFAULT_CREASE_ANGLE = 43.0
-
-# -- local files (CLI, batch, Python API): the user trusts them more than an upload
-MAX_TRIANGLES = 5_000_000
-BATCH_FILE_TIMEOUT_S = 300.0
-
-# -- output
-DEFAULT_COMPRESS_LEVEL = 1  # zlib level of PNGs: at large sizes encoding dominates; 1 is 2-3x faster than 6
-
-# -- GL libraries, by soname: the unversioned links exist only where -dev packages are installed
-GL_BACKENDS = ("egl", "osmesa")
+from app.settings import DEFAULT_COMPRESS_LEVEL, MAX_LIGHTS, MAX_SAMPLES, GLSettings, MiB
 
 
 def _default_workers() -> int:
@@ -125,3 +90,13 @@ class Settings(BaseSettings):
     def token(self) -> str | None:
         value = self.api_token.get_secret_value() if self.api_token is not None else ""
         return value or None
+
+    def gl(self) -> GLSettings:
+        """The GL knobs alone (what ``app.gpu.context`` reads)."""
+        return GLSettings(
+            gl_backend=self.gl_backend,
+            libegl=self.libegl,
+            libgl=self.libgl,
+            libosmesa=self.libosmesa,
+            egl_device=self.egl_device,
+        )

@@ -1,0 +1,84 @@
+"""Every constant, limit and environment variable of Facet, in one place (the bottom layer: the
+contract, the loaders, the GL context, the pool and the service all read it).
+
+- Module constants: the formats read, the hard limits of the scene contract, the default limits of
+  local files (CLI, batch, Python API), the PNG level.
+- ``GLSettings``: the GL knobs (``FACET_GL_BACKEND``, ``FACET_LIBEGL``, ``FACET_LIBGL``,
+  ``FACET_LIBOSMESA``, ``FACET_EGL_DEVICE``), read from the environment without pydantic-settings
+  so that a one-shot ``facet render`` starts fast.
+- ``app.settings.service.Settings`` (pydantic-settings): every knob
+  read from the environment with the prefix ``FACET_`` (e.g. ``FACET_WORKERS=4``,
+  ``FACET_API_TOKEN=...``), the GL ones included. The HTTP service's limits are stricter than the
+  local defaults: an upload is untrusted.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+VERSION = "0.1.0"
+RENDERER_VERSION = f"facet-{VERSION}"  # part of every ETag: a new renderer invalidates cached images
+MiB = 1024 * 1024
+
+# -- formats
+FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")  # mesh file types read (by extension or sniffed)
+TEXT_FORMATS = ("obj", "off", "gltf")
+
+# -- the scene contract's hard limits (a request over them is invalid whatever the settings)
+MAX_LIGHTS = 1024
+MAX_SIDE = 8192  # pixels per image side
+MAX_PIXELS = 4096 * 4096  # width * height of one image
+MAX_SAMPLES = 8
+MAX_EXPONENT = 1e9  # specular exponent m
+MAX_SIBLINGS = 32  # extra files of one upload (an OBJ's MTLs, a glTF's buffers), multipart parts
+MAX_PARTS = 4096  # parts of a mesh with their own material (and per-part overrides in a scene)
+
+# -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md
+DEFAULT_CREASE_ANGLE = 43.0
+
+# -- local files (CLI, batch, Python API): the user trusts them more than an upload
+MAX_TRIANGLES = 5_000_000
+BATCH_FILE_TIMEOUT_S = 300.0
+
+# -- output
+DEFAULT_COMPRESS_LEVEL = 1  # zlib level of PNGs: at large sizes encoding dominates; 1 is 2-3x faster than 6
+
+# -- GL libraries, by soname: the unversioned links exist only where -dev packages are installed
+GL_BACKENDS = ("egl", "osmesa")
+
+
+GL_ENV = {
+    "gl_backend": "FACET_GL_BACKEND",
+    "libegl": "FACET_LIBEGL",
+    "libgl": "FACET_LIBGL",
+    "libosmesa": "FACET_LIBOSMESA",
+    "egl_device": "FACET_EGL_DEVICE",
+}
+
+
+@dataclass(frozen=True)
+class GLSettings:
+    """Which GL backend and libraries to use (sonames); ``egl_device``: EGL device index (GPU)."""
+
+    gl_backend: str | None = None
+    libegl: str = "libEGL.so.1"
+    libgl: str = "libGL.so.1"
+    libosmesa: str = "libOSMesa.so.8"
+    egl_device: int | None = None
+
+    @classmethod
+    def from_env(cls, environ: dict[str, str] | None = None) -> GLSettings:
+        """The GL knobs from the environment (empty values are unset), checked like ``Settings``."""
+        env = os.environ if environ is None else environ
+        raw = {field: env.get(name, "").strip() for field, name in GL_ENV.items()}
+        given = {field: value for field, value in raw.items() if value}
+        backend = given.get("gl_backend", "").lower() or None
+        if backend is not None and backend not in GL_BACKENDS:
+            raise ValueError(f"FACET_GL_BACKEND={given['gl_backend']!r}: use one of {', '.join(GL_BACKENDS)}")
+        device = given.get("egl_device")
+        if device is not None and not (device.isdigit()):
+            raise ValueError(f"FACET_EGL_DEVICE={device!r}: an EGL device index (0, 1, ...)")
+        libraries = {key: given[key] for key in ("libegl", "libgl", "libosmesa") if key in given}
+        return cls(gl_backend=backend, egl_device=None if device is None else int(device), **libraries)
+
