@@ -3,7 +3,9 @@ drives the HTTP API from a browser. No CDN, no build step.
 
 ``mount_playground(app)`` serves the page at ``/``, its assets under ``/playground/`` and the
 scene defaults the page starts from at ``/playground/defaults.json`` (from ``app.scene``, so the
-page never carries a second copy of them).
+page never carries a second copy of them): the lecture's default scene, each named preset's scene
+as the service resolves it (the page starts with ``DEFAULT_PRESET``, as ``facet thumbs`` does), and
+the field limits.
 """
 
 from __future__ import annotations
@@ -16,18 +18,44 @@ from fastapi.responses import HTMLResponse, JSONResponse
 from starlette.staticfiles import StaticFiles
 
 from app.scene import contract
+from app.scene.presets import PRESETS
+from app.settings import DEFAULT_CREASE_ANGLE, FORMATS
 
 NO_CACHE = {"Cache-Control": "no-cache"}
+DEFAULT_PRESET = "studio"  # issue 14 item 7: thumbnails and the playground look right by default
+PRESET_LABELS = {
+    "studio": ("Studio", "key, fill and rim lights, the isometric view, tone fit, sRGB output"),
+}
+LECTURE = (
+    "Lecture", "no preset: the lecture's single light, the scene's own view, tone clamp, linear output"
+)
 
 
 def _index_html() -> str:
     return resources.files("app.service").joinpath("static", "index.html").read_text(encoding="utf-8")
 
 
+def _preset(name: str) -> dict[str, Any]:
+    label, description = PRESET_LABELS.get(name, (name.title(), ""))
+    return {
+        "label": label,
+        "description": description,
+        # every field as the service fills it for {"preset": name}: the page shows these values and
+        # sends only what differs from them (with the preset's name)
+        "scene": contract.Scene.model_validate({"preset": name}).model_dump(mode="json"),
+    }
+
+
 def defaults() -> dict[str, Any]:
-    """What the page needs to know of the contract: the default scene and the field limits."""
+    """What the page needs to know of the contract: the default scene (no preset: the lecture's
+    look), the presets' scenes, the preset the page starts with and the field limits."""
     return {
         "scene": contract.Scene().model_dump(mode="json"),
+        "preset": DEFAULT_PRESET,
+        "presets": {name: _preset(name) for name in PRESETS},
+        "lecture": {"label": LECTURE[0], "description": LECTURE[1]},
+        "crease_angle": DEFAULT_CREASE_ANGLE,
+        "formats": list(FORMATS),
         "depth_cue": contract.DepthCue().model_dump(mode="json"),
         "lights": {
             "directional": contract.DirectionalLight().model_dump(mode="json"),
@@ -38,6 +66,7 @@ def defaults() -> dict[str, Any]:
             "max_lights": contract.MAX_LIGHTS,
             "max_samples": contract.MAX_SAMPLES,
             "max_side": contract.MAX_SIDE,
+            "max_crease_angle": 180.0,
         },
     }
 

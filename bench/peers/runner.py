@@ -5,7 +5,8 @@ Measured per runner: warm frame (render + readback in process, median of N after
 cold thumbnail (one process, file -> PNG on disk: wall time and peak RSS from wait4, median of R),
 batch throughput (B files of mixed meshes -> PNGs: thumbnails/s of the whole run, one process
 and one process per core). Facet runs as its product does: ``facet render`` for the cold
-thumbnail, ``facet thumbs -j 1|cores`` for the batch, ``GLRenderer.render`` for the warm frame.
+thumbnail, ``facet thumbs -j 1|cores --preset none`` for the batch (the floor's one light, not the
+studio preset's three and its float16 sRGB target), ``GLRenderer.render`` for the warm frame.
 Peers run in the bench venv (``bench/.venv``) as subprocesses; a peer that is not installed
 is skipped with a message. Only the standard library and numpy here (Facet's venv runs this).
 """
@@ -236,7 +237,7 @@ class Runner:
         if self.kind == "facet":
             assert self.facet_cli is not None
             runs = [run_process([*self.facet_cli, "thumbs", folder, "-o", str(outdir), "--size", str(size),
-                                 "-j", str(jobs), "--no-progress"], timeout, self.env)]
+                                 "-j", str(jobs), "--no-progress", "--preset", "none"], timeout, self.env)]
         elif self.name == "stl-thumb":
             assert self.binary is not None
             binary = self.binary

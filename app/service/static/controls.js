@@ -65,6 +65,9 @@ window.FacetUI = (() => {
   function fromHex(hex) {
     return [1, 3, 5].map((i) => round4(parseInt(hex.slice(i, i + 2), 16) / 255));
   }
+  // the sRGB transfer function (IEC 61966-2-1), per channel in [0, 1]
+  const toSrgb = (c) => (c <= 0.0031308 ? 12.92 * c : 1.055 * Math.pow(c, 1 / 2.4) - 0.055);
+  const fromSrgb = (c) => (c <= 0.04045 ? c / 12.92 : Math.pow((c + 0.055) / 1.055, 2.4));
   function shellQuote(s) {
     return "'" + String(s).replace(/'/g, "'\\''") + "'";
   }
@@ -97,8 +100,8 @@ window.FacetUI = (() => {
     return box;
   }
 
-  // kinds: range (slider + box), log (log slider + box), num, int, select, check, color,
-  // intensity (colour + multiplier), text, vec3
+  // kinds: range (slider + box), log (log slider + box), num, int, optnum (number or none),
+  // select, check, color, intensity (colour + multiplier), text, vec3
   function control(spec, get, set, path) {
     const id = `c${++uid}`;
     const opts = { ...spec, path };
@@ -139,9 +142,36 @@ window.FacetUI = (() => {
         box.value = v ?? "";
       };
       controls = [box];
+    } else if (kind === "optnum") {
+      // A number, or none (null) by a checkbox beside it: the box keeps the last number for later.
+      let last = null;
+      const box = numberBox(id, opts, "", (v) => {
+        if (Number.isFinite(v)) last = v;
+        set(v); // an emptied box sends null too: the server's "none"
+      });
+      if (spec.placeholder) box.placeholder = spec.placeholder;
+      const none = el("input", { type: "checkbox", id: `${id}n`, "data-path": path, "aria-label": `${spec.label}: ${spec.noneLabel}` });
+      none.addEventListener("change", () => {
+        box.disabled = none.checked;
+        if (none.checked) {
+          set(null);
+        } else {
+          const v = last ?? spec.fallback();
+          box.value = v;
+          set(v);
+        }
+      });
+      refresh = () => {
+        const v = get();
+        if (Number.isFinite(v)) last = v;
+        none.checked = v == null;
+        box.disabled = v == null;
+        box.value = v ?? "";
+      };
+      controls = [box, el("label", { class: "inline", title: spec.noneHint || "" }, none, ` ${spec.noneLabel}`)];
     } else if (kind === "select") {
       const select = el("select", { id, "data-path": path, "aria-label": spec.label });
-      for (const o of spec.options) select.append(el("option", { value: o }, String(o)));
+      for (const o of spec.options) select.append(el("option", { value: o, title: spec.titles?.[o] }, String(o)));
       select.addEventListener("change", () => {
         const v = select.value;
         set(typeof spec.options[0] === "number" ? Number(v) : v);
@@ -217,5 +247,5 @@ window.FacetUI = (() => {
     return { row, refresh, path };
   }
 
-  return { el, isObj, clamp, getPath, setPath, diff, merge, parseNumber, shellQuote, control };
+  return { el, isObj, clamp, round4, getPath, setPath, deepEqual, diff, merge, parseNumber, toHex, fromHex, toSrgb, fromSrgb, shellQuote, control };
 })();

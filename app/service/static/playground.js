@@ -1,5 +1,10 @@
 // Facet playground: edits a Scene, asks POST /v1/render for the PNG, shows it.
 // Plain browser JavaScript, no build step, no dependencies.
+//
+// The scene starts from a preset (defaults.json's "preset", the studio look) or from none (the
+// lecture's look). state.scene holds every field as the service resolves it, so the controls show
+// what is rendered; a request sends the preset's name and only the fields that differ from that
+// preset's scene, which win over the preset (app/scene/presets.py).
 "use strict";
 
 (() => {
@@ -19,9 +24,12 @@
 
   const state = { mesh: null, scene: null, compare: false };
   let defaults = null; // GET /playground/defaults.json: the server's default scene and limits
-  const uploads = new Map(); // hash -> {file, name, info}
+  const uploads = new Map(); // hash -> {file, siblings: [{name, file}], name, info}
+  const RIG = ["lights", "ambient"]; // a preset's light rig: edited, it makes the look "custom"
+  const FORM_FIELDS = ["mesh", "scene", "format", "sheet"]; // multipart names a sibling cannot take
   let bindings = []; // {path, refresh} of the fixed controls
   let lightBindings = [];
+  let partViews = []; // the parts' swatches: refreshed on every change (the scene's material fills them)
   let seq = 0; // the newest render request
   let inflight = null; // its AbortController
   let timer = null;
@@ -29,7 +37,8 @@
   let shownUrls = [];
   let connected = false; // the mesh list loaded (it needs the token when the server has one)
   let appliedToken = null; // the token the page last used
-  const { el, isObj, clamp, getPath, setPath, diff, merge, parseNumber, shellQuote, control } = window.FacetUI;
+  const { el, isObj, clamp, round4, getPath, setPath, deepEqual, diff, merge, parseNumber, toHex, fromHex, toSrgb, fromSrgb, shellQuote, control } =
+    window.FacetUI;
 
   function authHeaders() {
     const token = $("#api-token").value.trim();
@@ -70,6 +79,16 @@
 
   const unit = (path, label, hint) => ({ path, label, kind: "range", min: 0, max: 1, step: 0.01, hint });
   const SECTIONS = {
+    "rows-source": [
+      {
+        path: "material.source",
+        label: "Materials",
+        kind: "select",
+        options: ["file", "scene"],
+        titles: { file: "the file's own materials (the Material section fills what it leaves out)", scene: "the Material section everywhere" },
+        hint: "file: the mesh file's own materials; scene: the Material section's values everywhere",
+      },
+    ],
     "rows-material": [
       unit("material.ka", "Ka ambient", "ambient reflection coefficient"),
       unit("material.kd", "Kd diffuse", "diffuse reflection coefficient"),
@@ -87,7 +106,19 @@
       { path: "shading", label: "Mode", kind: "select", options: ["flat", "gouraud", "phong", "auto"] },
       { path: "error_budget", label: "Error budget", kind: "num", min: 0, hint: "auto: allowed RMSE in 8-bit levels" },
       { path: "normals.weighting", label: "Normals", kind: "select", options: ["mean", "area", "angle"] },
-      { path: "normals.crease_angle", label: "Crease angle", kind: "num", min: 0, max: 180, placeholder: "none" },
+      {
+        path: "normals.crease_angle",
+        label: "Crease angle",
+        kind: "optnum",
+        min: 0,
+        max: 180,
+        step: 1,
+        placeholder: "none",
+        noneLabel: "none",
+        noneHint: "the lecture's plain average of the face normals across every edge (crease_angle null)",
+        fallback: () => defaults.crease_angle,
+        hint: "degrees: edges sharper than this stay hard; none: the lecture's plain average",
+      },
       { path: "normals.recompute", label: "Recompute", kind: "check", hint: "ignore the normals stored in the file" },
     ],
     "rows-camera": [
@@ -101,7 +132,7 @@
       { path: "output.width", label: "Width", kind: "int", min: 1 },
       { path: "output.height", label: "Height", kind: "int", min: 1 },
       { path: "output.samples", label: "Samples", kind: "range", min: 1, max: 8, step: 1, hint: "MSAA samples per pixel" },
-      { path: "output.tone", label: "Tone", kind: "select", options: ["clamp", "normalize", "log"] },
+      { path: "output.tone", label: "Tone", kind: "select", options: ["clamp", "fit", "normalize", "log"], hint: "fit: the coefficients scaled so that nothing can clip" },
       { path: "output.log_k", label: "Log k", kind: "num", min: 0 },
       {
         path: "output.log_white",
@@ -161,6 +192,76 @@
     show("output.log_white", s.output.tone === "log");
     for (const spec of DEPTH_ROWS) show(spec.path, s.depth_cue != null);
     $("#rows-shading .field[data-path='shading']").classList.toggle("disabled", state.compare);
+    const parts = meshParts();
+    $("#mesh-parts").hidden = !parts.length;
+    $("#parts-list").classList.toggle("scene-source", s.material.source === "scene");
+    const hint = $("#material-hint");
+    hint.hidden = !parts.length;
+    hint.textContent =
+      s.material.source === "scene"
+        ? "Materials: scene. These values are used for every part (the file's are ignored; a part's own swatch still overrides its colour)."
+        : "Materials: file. The parts keep the values their file gives; these fill in what it leaves out.";
+  }
+
+  // ------------------------------------------------------------------ the preset (the look)
+
+  // The scene a preset resolves to (null: no preset, the lecture's defaults).
+  const presetScene = (name) => (name ? defaults.presets[name].scene : defaults.scene);
+  const base = () => presetScene(state.scene.preset);
+
+  // "lecture" (no preset), the preset's name, or "custom": the preset with the user's own lights.
+  function presetMode() {
+    const name = state.scene.preset;
+    if (!name) return "lecture";
+    const b = presetScene(name);
+    return RIG.some((k) => !deepEqual(state.scene[k], b[k])) ? "custom" : name;
+  }
+
+  function buildPresetControl() {
+    const select = $("#preset");
+    select.replaceChildren();
+    for (const [name, p] of Object.entries(defaults.presets)) {
+      select.append(el("option", { value: name, title: p.description }, p.label));
+    }
+    select.append(el("option", { value: "lecture", title: defaults.lecture.description }, defaults.lecture.label));
+    const first = Object.values(defaults.presets)[0];
+    select.append(el("option", { value: "custom", disabled: true, title: "the preset with your lights" }, `${first ? first.label : "Preset"}, your lights`));
+  }
+
+  function refreshPreset() {
+    const mode = presetMode();
+    $("#preset").value = mode;
+    const name = state.scene.preset;
+    const described = name ? defaults.presets[name] : defaults.lecture;
+    $("#preset-hint").textContent = described.description;
+    const custom = $("#preset-custom");
+    custom.hidden = mode !== "custom";
+    if (name) {
+      $("#preset-restore").textContent = `Use the ${defaults.presets[name].label.toLowerCase()} lights`;
+    }
+  }
+
+  // A preset's look, keeping what the user set (it wins over any preset) except the light rig:
+  // the light editor shows the chosen preset's lights.
+  function setPreset(mode) {
+    const next = mode === "lecture" ? null : mode;
+    if (next !== null && !defaults.presets[next]) return;
+    const kept = diff(state.scene, base()) || {};
+    for (const k of [...RIG, "preset"]) delete kept[k];
+    state.scene = merge(presetScene(next), kept);
+    state.scene.preset = next;
+    buildLights();
+    refresh();
+    syncVisibility();
+    changed("preset");
+  }
+
+  function restoreRig() {
+    const b = base();
+    for (const k of RIG) state.scene[k] = structuredClone(b[k]);
+    buildLights();
+    refresh();
+    changed("lights");
   }
 
   // ------------------------------------------------------------------ lights
@@ -242,62 +343,251 @@
     const wanted = state.mesh && names.includes(state.mesh.name) ? state.mesh.name : names.includes("teapot") ? "teapot" : names[0];
     state.mesh = { kind: "builtin", name: wanted };
     select.value = `builtin:${wanted}`;
-    $("#mesh-file").accept = list.formats.map((f) => `.${f}`).join(",");
   }
 
   function selectMesh(value) {
     const [kind, id] = [value.slice(0, value.indexOf(":")), value.slice(value.indexOf(":") + 1)];
+    const before = state.mesh && (state.mesh.hash || state.mesh.name);
     if (kind === "builtin") {
       state.mesh = { kind, name: id };
-      $("#mesh-info").textContent = "";
     } else {
       const u = uploads.get(id);
-      state.mesh = { kind: "upload", hash: id, name: u.name, file: u.file };
-      showMeshInfo(u.info);
+      state.mesh = { kind: "upload", hash: id, name: u.name, file: u.file, siblings: u.siblings };
     }
+    if ((state.mesh.hash || state.mesh.name) !== before) state.scene.parts = {}; // overrides belong to a mesh
+    showMeshInfo();
+    syncVisibility();
     changed("mesh");
   }
 
-  function showMeshInfo(info) {
-    $("#mesh-info").textContent = `${info.name}: ${info.triangles.toLocaleString("en")} triangles, ${info.vertices.toLocaleString("en")} vertices${info.closed ? ", closed" : ""}`;
+  // The parts of the mesh shown (GET /v1/meshes/{hash}); built-ins have none.
+  function meshParts() {
+    if (!state.mesh || state.mesh.kind !== "upload") return [];
+    const u = uploads.get(state.mesh.hash);
+    return (u && u.info.parts) || [];
   }
 
-  async function uploadFile(file, signal) {
+  function showMeshInfo() {
+    const info = state.mesh && state.mesh.kind === "upload" ? uploads.get(state.mesh.hash).info : null;
+    const notes = $("#mesh-notes");
+    if (!info) {
+      $("#mesh-info").textContent = "";
+      $("#parts-list").replaceChildren();
+      partViews = [];
+      notes.replaceChildren();
+      notes.hidden = true;
+      return;
+    }
+    const u = uploads.get(state.mesh.hash);
+    const extra = u.siblings.length ? ` · with ${u.siblings.map((x) => x.name).join(", ")}` : "";
+    $("#mesh-info").textContent = `${info.name}: ${info.triangles.toLocaleString("en")} triangles, ${info.vertices.toLocaleString("en")} vertices${info.closed ? ", closed" : ""}${extra}`;
+    buildParts(info.parts || []);
+    notes.replaceChildren(...(info.notes || []).map((n) => el("li", {}, n)));
+    notes.hidden = !(info.notes || []).length;
+  }
+
+  const linearToHex = (rgb) => toHex(rgb.map((c) => toSrgb(clamp(Number(c) || 0, 0, 1))));
+  const hexToLinear = (hex) => fromHex(hex).map((c) => round4(fromSrgb(c)));
+  const rgbText = (rgb) => rgb.map((c) => round4(c)).join(", ");
+
+  // One row per part: a swatch, its name and its triangle count. The swatch is the part's
+  // diffuse colour as drawn, Cd = Kd·Od (an MTL's Kd), from the file, the scene's material where
+  // the file gives none (or everywhere with source "scene"), or the user's override; picking a
+  // colour overrides the part through the scene's `parts` by the MTL rule: kd = max, Od = colour / kd.
+  function buildParts(parts) {
+    const list = $("#parts-list");
+    list.replaceChildren();
+    partViews = [];
+    for (const part of parts) {
+      const override = () => state.scene.parts[part.name] || {};
+      const swatch = el("input", { type: "color", class: "swatch", "aria-label": `${part.name} colour` });
+      const reset = el("button", { type: "button", class: "part-reset", title: "back to the file's colour", "aria-label": `reset ${part.name}` }, "reset");
+      const show = () => {
+        const o = override();
+        const file = state.scene.material.source === "file";
+        const mat = state.scene.material;
+        const kd = o.kd ?? (file ? part.kd : null) ?? mat.kd;
+        const od = o.diffuse_color ?? (file ? part.diffuse_color : null) ?? mat.diffuse_color;
+        const cd = od.map((c) => kd * c);
+        swatch.value = linearToHex(cd);
+        const mine = o.kd != null || o.diffuse_color != null;
+        const what = mine ? "your colour" : file && part.diffuse_color ? "the file's" : file ? "the file gives none: the scene's" : "material source scene: the scene's";
+        swatch.title = `diffuse colour Kd·Od, ${what}: linear ${rgbText(cd)}${part.corner_colors ? ", times its vertex colours" : ""}`;
+        item.classList.toggle("unset", !mine && !(file && part.diffuse_color));
+        item.classList.toggle("overridden", mine);
+        reset.hidden = !mine;
+      };
+      swatch.addEventListener("input", () => {
+        const c = hexToLinear(swatch.value);
+        const k = Math.max(...c);
+        const next = { ...override(), kd: round4(k) };
+        if (k > 0) next.diffuse_color = c.map((x) => round4(x / k));
+        state.scene.parts = { ...state.scene.parts, [part.name]: next };
+        show();
+        changed(`parts.${part.name}`);
+      });
+      reset.addEventListener("click", () => {
+        const { [part.name]: dropped, ...rest } = state.scene.parts;
+        const left = { ...dropped };
+        delete left.kd;
+        delete left.diffuse_color;
+        state.scene.parts = Object.keys(left).length ? { ...rest, [part.name]: left } : rest;
+        show();
+        changed(`parts.${part.name}`);
+      });
+      const count = `${part.triangles.toLocaleString("en")} triangle${part.triangles === 1 ? "" : "s"}`;
+      const item = el(
+        "li",
+        { class: `part${part.corner_colors ? " corners" : ""}`, "data-part": part.name, "data-path": `parts.${part.name}` },
+        swatch,
+        el("span", { class: "part-name", title: part.name }, part.name),
+        el("span", { class: "part-count" }, count),
+        reset,
+        el("div", { class: "err", role: "alert" }),
+      );
+      list.append(item);
+      partViews.push(show);
+      show();
+    }
+  }
+
+  const extOf = (name) => (name.includes(".") ? name.slice(name.lastIndexOf(".") + 1).toLowerCase() : "");
+  const baseName = (name) => name.slice(name.lastIndexOf("/") + 1);
+  function decoded(uri) {
+    try {
+      return decodeURIComponent(uri);
+    } catch (_) {
+      return uri;
+    }
+  }
+
+  // The names the mesh gives its other files (an OBJ's mtllib lines, a .gltf's buffer URIs), so a
+  // file chosen as "parts.mtl" goes as the part the mesh asks for ("materials/parts.mtl" if so).
+  async function referencedNames(mesh) {
+    const kind = extOf(mesh.name);
+    const names = [];
+    if (kind === "obj") {
+      for (const m of (await mesh.text()).matchAll(/^[ \t]*mtllib[ \t]+([^\r\n]*)/gm)) {
+        const rest = m[1].trim();
+        if (rest) names.push(rest, ...rest.split(/\s+/));
+      }
+    } else if (kind === "gltf") {
+      try {
+        const doc = JSON.parse(await mesh.text());
+        for (const b of Array.isArray(doc.buffers) ? doc.buffers : []) {
+          if (b && typeof b.uri === "string" && !b.uri.startsWith("data:")) names.push(decoded(b.uri));
+        }
+      } catch (_) {
+        /* not JSON: the server says what is wrong */
+      }
+    }
+    return names;
+  }
+
+  async function siblingParts(mesh, others) {
+    const names = await referencedNames(mesh);
+    return others.map((file) => ({ name: names.find((n) => baseName(n) === file.name) || file.name, file }));
+  }
+
+  // Which of the chosen files is the mesh: the one with a mesh format's extension (or a lone file
+  // without one, which the server sniffs); every other file goes with it as a named part.
+  function splitFiles(files) {
+    const formats = defaults.formats;
+    const meshes = files.filter((f) => formats.includes(extOf(f.name)));
+    const names = files.map((f) => f.name).join(", ");
+    if (meshes.length > 1) throw { status: 0, field: "upload", message: `one mesh at a time: ${meshes.map((f) => f.name).join(", ")} are all meshes` };
+    if (!meshes.length && !(files.length === 1 && !extOf(files[0].name))) {
+      throw { status: 0, field: "upload", message: `no mesh among ${names}: Facet reads ${formats.map((f) => "." + f).join(", ")}` };
+    }
+    const mesh = meshes[0] || files[0];
+    const others = files.filter((f) => f !== mesh);
+    return { mesh, others };
+  }
+
+  async function uploadFile(file, siblings, signal) {
     const form = new FormData();
     form.append("mesh", file, file.name);
+    for (const s of siblings) form.append(s.name, s.file, s.file.name);
     const res = await fetch("/v1/meshes", { method: "POST", body: form, headers: authHeaders(), signal });
     if (!res.ok) throw await errorOf(res);
     const info = await res.json();
-    uploads.set(info.hash, { file, name: file.name, info });
-    return info;
+    // the parts with their materials and the notes, as the service lists them
+    const full = await getJSON(`/v1/meshes/${encodeURIComponent(info.hash)}`).catch(() => info);
+    uploads.set(info.hash, { file, siblings, name: file.name, info: full });
+    return full;
   }
 
-  async function onFileChosen(input) {
-    const file = input.files && input.files[0];
-    if (!file) return;
+  async function onFiles(list) {
+    const files = [...(list || [])];
+    if (!files.length) return;
     clearErrors();
-    $("#mesh-info").textContent = `uploading ${file.name}…`;
     try {
-      const info = await uploadFile(file);
+      const { mesh, others } = splitFiles(files);
+      const siblings = await siblingParts(mesh, others);
+      const taken = siblings.find((s) => FORM_FIELDS.includes(s.name));
+      if (taken) throw { status: 0, field: "upload", message: `a file cannot be sent as '${taken.name}': that name is the request's own` };
+      $("#mesh-info").textContent = `uploading ${mesh.name}${others.length ? ` with ${others.map((f) => f.name).join(", ")}` : ""}…`;
+      const info = await uploadFile(mesh, siblings);
       const value = `upload:${info.hash}`;
       if (!$(`option[value="${value}"]`)) {
-        $("#uploaded-group").append(el("option", { value }, `${file.name} (${info.triangles.toLocaleString("en")} triangles)`));
+        const label = `${mesh.name}${others.length ? ` +${others.length}` : ""} (${info.triangles.toLocaleString("en")} triangles)`;
+        $("#uploaded-group").append(el("option", { value }, label));
       }
       $("#mesh-select").value = value;
       selectMesh(value);
     } catch (err) {
-      $("#mesh-info").textContent = "";
-      showError({ ...asError(err), field: err.field || "mesh" });
+      showMeshInfo();
+      showError({ ...asError(err), field: err.field || "upload" });
+    }
+  }
+
+  async function onFileChosen(input) {
+    try {
+      await onFiles(input.files);
     } finally {
       input.value = "";
     }
   }
 
+  // Files dropped anywhere on the page upload like the file input's.
+  function dropFiles() {
+    const hint = $("#drop-hint");
+    let depth = 0;
+    const hasFiles = (e) => e.dataTransfer && [...e.dataTransfer.types].includes("Files");
+    document.addEventListener("dragenter", (e) => {
+      if (!hasFiles(e)) return;
+      depth += 1;
+      hint.hidden = false;
+    });
+    document.addEventListener("dragleave", () => {
+      depth = Math.max(0, depth - 1);
+      if (!depth) hint.hidden = true;
+    });
+    document.addEventListener("dragover", (e) => {
+      if (!hasFiles(e)) return;
+      e.preventDefault();
+      e.dataTransfer.dropEffect = "copy";
+    });
+    document.addEventListener("drop", (e) => {
+      if (!hasFiles(e)) return;
+      e.preventDefault();
+      depth = 0;
+      hint.hidden = true;
+      onFiles(e.dataTransfer.files);
+    });
+  }
+
   // ------------------------------------------------------------------ the request
 
+  // The preset's name and what differs from its scene (the service fills in the rest, so the
+  // request stays short and renders the very same scene); without a preset, what differs from the
+  // lecture's defaults.
   function requestScene(shading) {
-    const scene = diff(state.scene, defaults.scene) || {};
-    if (shading) scene.shading = shading === defaults.scene.shading ? undefined : shading;
+    const b = base();
+    const changes = diff(state.scene, b) || {};
+    delete changes.preset;
+    const scene = state.scene.preset ? { preset: state.scene.preset, ...changes } : changes;
+    if (shading) scene.shading = shading === b.shading ? undefined : shading;
     return JSON.parse(JSON.stringify(scene));
   }
 
@@ -315,7 +605,7 @@
     let res = await post();
     if (res.status === 404 && state.mesh.kind === "upload") {
       // the server forgot the upload (restart or cache eviction): send the file again
-      await uploadFile(state.mesh.file, signal);
+      await uploadFile(state.mesh.file, state.mesh.siblings || [], signal);
       res = await post();
     }
     if (!res.ok) return { error: await errorOf(res) };
@@ -339,8 +629,12 @@
       const body = JSON.stringify({ mesh: state.mesh.name, scene: requestScene() });
       return `curl -sS -o facet.png${auth} \\\n  -H 'Content-Type: application/json' \\\n  --data-binary ${shellQuote(body)} \\\n  ${shellQuote(url)}`;
     }
-    const name = /[;,"]/.test(state.mesh.name) ? `"${state.mesh.name.replace(/["\\]/g, "\\$&")}"` : state.mesh.name;
-    return `curl -sS -o facet.png${auth} \\\n  -F ${shellQuote(`mesh=@${name}`)} \\\n  --form-string ${shellQuote(`scene=${scene}`)} \\\n  ${shellQuote(url)}`;
+    // -F NAME=@FILE: curl reads FILE (in the folder the command runs in) and sends it as the part
+    // NAME; the mesh as "mesh", each sibling under the name the mesh gives it
+    const file = (n) => (/[;,"]/.test(n) ? `"${n.replace(/["\\]/g, "\\$&")}"` : n);
+    const parts = [["mesh", state.mesh.file ? state.mesh.file.name : state.mesh.name], ...(state.mesh.siblings || []).map((x) => [x.name, x.file.name])];
+    const forms = parts.map(([part, n]) => ` \\\n  -F ${shellQuote(`${part}=@${file(n)}`)}`).join("");
+    return `curl -sS -o facet.png${auth}${forms} \\\n  --form-string ${shellQuote(`scene=${scene}`)} \\\n  ${shellQuote(url)}`;
   }
 
   function sceneJSON() {
@@ -350,7 +644,9 @@
   // ------------------------------------------------------------------ rendering
 
   function changed(path) {
-    if (path === "shading" || path === "output.tone" || path === "depth_cue") syncVisibility();
+    if (path === "shading" || path === "output.tone" || path === "depth_cue" || path === "material.source") syncVisibility();
+    refreshPreset();
+    partViews.forEach((show) => show());
     $("#request-text").textContent = curlCommand();
     saveHash();
     const now = performance.now();
@@ -547,8 +843,13 @@
     if (location.hash.length < 2) return;
     try {
       const data = JSON.parse(decodeURIComponent(location.hash.slice(1)));
-      if (isObj(data.scene)) state.scene = merge(defaults.scene, data.scene);
-      if (data.scene && data.scene.lights) state.scene.lights = structuredClone(data.scene.lights);
+      // a link's scene is a request's: without a preset it is the lecture's look (older links too)
+      if (isObj(data.scene)) {
+        const name = defaults.presets[data.scene.preset] ? data.scene.preset : null;
+        state.scene = merge(presetScene(name), data.scene);
+        state.scene.preset = name;
+        if (data.scene.lights) state.scene.lights = structuredClone(data.scene.lights);
+      }
       if (typeof data.mesh === "string") state.mesh = { kind: "builtin", name: data.mesh };
       state.compare = !!data.compare;
     } catch (_) {
@@ -590,12 +891,15 @@
     appliedToken = token.value.trim();
     try {
       defaults = await getJSON("/playground/defaults.json");
-      state.scene = structuredClone(defaults.scene);
+      state.scene = structuredClone(presetScene(defaults.preset)); // the studio look by default
       state.scene.output.width = 480;
       state.scene.output.height = 480;
       loadHash();
       $("#compare").checked = state.compare;
+      $("#upload-hint").textContent = `A mesh (${defaults.formats.map((f) => "." + f).join(", ")}) and the files it names (an OBJ's .mtl, a .gltf's .bin), chosen together or dropped on the page.`;
+      buildPresetControl();
       buildControls();
+      refreshPreset();
       refresh();
       syncVisibility();
     } catch (err) {
@@ -606,9 +910,12 @@
     }
     $("#mesh-select").addEventListener("change", (e) => selectMesh(e.target.value));
     $("#mesh-file").addEventListener("change", (e) => onFileChosen(e.target));
+    $("#preset").addEventListener("change", (e) => setPreset(e.target.value));
+    $("#preset-restore").addEventListener("click", restoreRig);
+    dropFiles();
     $("#add-light").addEventListener("click", addLight);
     $("#reset-camera").addEventListener("click", () => {
-      state.scene.camera = structuredClone(defaults.scene.camera);
+      state.scene.camera = structuredClone(base().camera); // the preset's view (iso for studio)
       refresh("camera.");
       changed("camera");
     });
