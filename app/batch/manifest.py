@@ -35,6 +35,7 @@ class Record(BaseModel):
     png_sha256: str | None = None
     variant: str | None = None
     timings: dict[str, float] = {}  # seconds: read, parse, render, encode, write
+    notes: list[str] = []  # the loader's notes on the mesh (a missing MTL, textures not sampled)
     engine: str = "local"
     time: str = ""  # UTC, ISO 8601
 

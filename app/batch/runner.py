@@ -141,6 +141,7 @@ def _record(job: FileJob, result: Result, engine: str) -> Record:
         png_sha256=result.png_sha256,
         variant=result.variant,
         timings={k: round(v, 6) for k, v in result.timings.items()},
+        notes=list(result.notes),
         engine=engine,
         time=now(),
     )

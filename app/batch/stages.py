@@ -55,6 +55,7 @@ class Result:
     variant: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
     data: bytes | None = None  # the PNG, when the driver writes it (Ray)
+    notes: tuple[str, ...] = ()  # what the loader could not honour (e.g. a missing MTL)
 
 
 def failed(job: FileJob, reason: str, source_sha256: str | None = None, **timings: float) -> list[Result]:
@@ -181,7 +182,7 @@ class _Stages:
         return Result(
             output, "ok", image.reason, item.digest, image.width, image.height, len(image.png),
             hashlib.sha256(image.png).hexdigest(), image.variant, timings,
-            None if self.store is not None else image.png,
+            None if self.store is not None else image.png, item.mesh.notes,
         )
 
 
