@@ -391,8 +391,9 @@ def markdown() -> str:
         "",
         "![The playground](img/playground.png)",
         "",
-        "The playground (`/` of a running `facet serve`): every parameter, lights, orbit by dragging, "
-        "the flat/Gouraud/Phong comparison and copy as curl.",
+        "The playground (`/` of a running `facet serve`): the studio and lecture looks, every parameter, "
+        "lights, orbit by dragging, uploads with their files (an OBJ's MTL, a glTF's .bin) and their "
+        "parts in their own colours, the flat/Gouraud/Phong comparison and copy as curl.",
         "",
     ]
     for heading, text, shots in GUIDE:
