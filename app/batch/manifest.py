@@ -1,5 +1,7 @@
-"""The batch manifest: a JSONL file, one record per output thumbnail, appended and fsynced line by
-line so that a killed run loses nothing it had finished.
+"""The batch manifest: a JSONL file, one record per output thumbnail, appended and fsynced in
+small groups (a quarter of a second or 64 records), each after the PNGs it describes were made
+durable, so that a line never names a PNG that a power cut could lose and a killed run loses at
+most its last group of lines (a resume renders those files again).
 
 A later run reads it back (last record per output wins; a torn last line is ignored) to decide
 what is up to date: a record is current when its source hash, scene digest and view match and
@@ -10,11 +12,15 @@ from __future__ import annotations
 
 import hashlib
 import os
+import threading
+import time
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import IO, Literal
 
 from pydantic import BaseModel, ConfigDict, ValidationError
+
+from app.common.files import sync_filesystem
 
 
 class Record(BaseModel):
@@ -81,13 +87,24 @@ def png_complete(path: Path, record: Record) -> bool:
 
 
 class ManifestWriter:
-    """Appends records; each line is flushed and fsynced before ``append`` returns."""
+    """Appends records in groups. Before a group's lines are written and fsynced, the files under
+    ``outputs`` are made durable (one ``syncfs``: the PNGs were written without their own fsyncs);
+    a group is committed at ``group_records`` records, or ``group_s`` seconds after its first (a
+    background thread commits a stale one), and on ``close``."""
 
-    def __init__(self, path: str | os.PathLike[str]):
+    def __init__(self, path: str | os.PathLike[str], outputs: str | os.PathLike[str] | None = None,
+                 group_s: float = 0.25, group_records: int = 64):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.outputs, self.group_s, self.group_records = outputs, group_s, group_records
         self._handle: IO[bytes] = open(self.path, "ab")
         self._repair_tail()
+        self._lock = threading.Lock()
+        self._pending: list[bytes] = []
+        self._since = 0.0  # monotonic time of the oldest pending line
+        self._closed = threading.Event()
+        self._flusher = threading.Thread(target=self._flush_stale, name="manifest", daemon=True)
+        self._flusher.start()
 
     def _repair_tail(self) -> None:
         """A run killed mid-line left a partial line: end it so the next record starts afresh."""
@@ -106,9 +123,38 @@ class ManifestWriter:
         os.fsync(self._handle.fileno())
 
     def append(self, record: Record) -> None:
-        self._write(record.model_dump_json().encode() + b"\n")
+        line = record.model_dump_json().encode() + b"\n"
+        with self._lock:
+            if not self._pending:
+                self._since = time.monotonic()
+            self._pending.append(line)
+            if len(self._pending) >= self.group_records:
+                self._commit()
+
+    def commit(self) -> None:
+        """Make the pending records (and the PNGs they describe) durable now."""
+        with self._lock:
+            self._commit()
+
+    def _commit(self) -> None:
+        if not self._pending:
+            return
+        if self.outputs is not None:
+            sync_filesystem(self.outputs)
+        self._write(b"".join(self._pending))
+        self._pending = []
+
+    def _flush_stale(self) -> None:
+        while not self._closed.wait(self.group_s / 2):
+            with self._lock:
+                if self._pending and time.monotonic() - self._since >= self.group_s:
+                    self._commit()
 
     def close(self) -> None:
+        self._closed.set()
+        self._flusher.join()
+        with self._lock:
+            self._commit()
         self._handle.close()
 
     def __enter__(self) -> ManifestWriter:

@@ -155,12 +155,13 @@ def _check(engine: str, jobs: int) -> None:
 
 
 def _run_recorded(
-    manifest_path: Path, count: int, progress: bool | None, summary: Summary,
+    manifest_path: Path, outdir: Path, count: int, progress: bool | None, summary: Summary,
     render: Callable[[Callable[[FileJob, list[Result]], None]], None],
 ) -> None:
-    """Run ``render``, recording each finished file in the manifest and on the progress bar."""
+    """Run ``render``, recording each finished file in the manifest and on the progress bar (the
+    PNGs under ``outdir`` are made durable before their records are)."""
     show = sys.stderr.isatty() if progress is None else progress
-    with ManifestWriter(manifest_path) as writer, tqdm(
+    with ManifestWriter(manifest_path, outputs=outdir) as writer, tqdm(
         total=count, unit="file", disable=not show, dynamic_ncols=True, desc="thumbs"
     ) as bar:
         render(_Recorder(writer, bar, summary, summary.engine))
@@ -244,7 +245,7 @@ def thumbnails(
                     run_ray(todo, scenes, on_result, jobs, address, backend, max_triangles, timeout,
                             gpus_per_actor, chunk_files)
 
-            _run_recorded(manifest_path, len(todo), progress, summary, render)
+            _run_recorded(manifest_path, out, len(todo), progress, summary, render)
     finally:
         if local is not None:
             local.stop()

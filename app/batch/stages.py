@@ -85,8 +85,9 @@ def file_mode() -> int:
 
 
 def write_png(path: str, data: bytes, mode: int | None = None) -> None:
-    """Atomically, with the usual permissions (0666 less the umask)."""
-    write_atomic(path, data, file_mode() if mode is None else mode)
+    """Atomically, with the usual permissions (0666 less the umask), not yet durable: the manifest
+    makes a group of PNGs durable at once before it records them (app/batch/manifest.py)."""
+    write_atomic(path, data, file_mode() if mode is None else mode, durable=False)
 
 
 @dataclass
