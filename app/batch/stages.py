@@ -32,12 +32,17 @@ from app.batch.plan import FileJob, Thumbnail
 from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, write_atomic
 from app.gpu import GLRenderer, GLUnavailable
-from app.mesh import content_digest, gather, load_builtin, load_mesh
+from app.mesh import content_digest, gather, load_mesh, mesh_from_arrays
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
 
 _END = object()
-WARM_MESH = "icosphere1"
+# the warm-up mesh: a closed octahedron from arrays (a built-in would be a PLY, whose reader
+# imports trimesh: 150 ms the first file may not need)
+_OCTAHEDRON = (
+    [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)],
+    [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)],
+)
 
 
 @dataclass
@@ -231,7 +236,7 @@ def warm_up(renderer: GLRenderer, scenes: dict[str, Scene]) -> None:
     """Compile the programs and allocate the targets of the batch's scenes on a small closed mesh
     (most thumbnail files are closed), while the parent is still planning."""
     try:
-        mesh = load_builtin(WARM_MESH)
+        mesh = mesh_from_arrays(*_OCTAHEDRON, name="warm-up")
         for scene in scenes.values():
             pipeline.finish(pipeline.draw(renderer, scene, mesh))
     except Exception:  # a warm-up is an optimisation: the first file shows any real trouble
