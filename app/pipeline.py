@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,10 +78,34 @@ class Drawn:
     seconds: float  # planning and drawing
 
 
+class _RecentPlans(threading.local):
+    """The plans of the last few (scene, mesh) pairs drawn on this thread, by identity: a Scene is
+    frozen and a Mesh's arrays are read-only, so the same two objects always give the same plan
+    (a warm loop over one scene and mesh plans once; about 0.4 ms a frame)."""
+
+    size = 8
+
+    def __init__(self) -> None:
+        self.plans: list[FramePlan] = []
+        self.meshes: list[Mesh] = []
+
+    def plan(self, scene: Scene, mesh: Mesh) -> FramePlan:
+        for index, plan in enumerate(self.plans):
+            if plan.scene is scene and self.meshes[index] is mesh:
+                return plan
+        plan = build_plan(scene, mesh)
+        self.plans = [plan, *self.plans[: self.size - 1]]
+        self.meshes = [mesh, *self.meshes[: self.size - 1]]
+        return plan
+
+
+_recent = _RecentPlans()
+
+
 def draw(renderer: GLRenderer, scene: Scene, mesh: Mesh) -> Drawn:
     """Plan and draw (on the renderer's thread)."""
     start = time.perf_counter()
-    plan = build_plan(scene, mesh)
+    plan = _recent.plan(scene, mesh)
     frame = renderer.frame(plan, mesh)
     return Drawn(plan, frame, time.perf_counter() - start)
 

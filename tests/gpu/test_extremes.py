@@ -12,7 +12,7 @@ import math
 import numpy as np
 import png as pypng
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
@@ -69,6 +69,8 @@ def check(
         for eps in (1e-6, -1e-6):
             other = render_reference(jittered(scene, eps), mesh, mode)
             alpha = alpha * (np.abs(other.rgb - ref.rgb).max(axis=2) <= kw.get("tol", 2 * LEVEL))
+        if not alpha.any():  # every covered pixel is on a knife edge (e.g. a cube lit along its axes)
+            return {"max": 0.0, "covered": 0}
     return compare_float(name, frame.rgb, frame.alpha, ref.rgb, alpha, **kw)
 
 
@@ -435,7 +437,9 @@ def test_random_scenes_are_finite_and_match_reference(
         specular_model=model,
         viewer=viewer,
     )
-    check(renderer, scene, load_builtin(mesh_name), mode, name="property", conditioned=True, fraction=0.99)
+    result = check(renderer, scene, load_builtin(mesh_name), mode, name="property", conditioned=True,
+                   fraction=0.99)
+    assume(result["covered"] > 0)  # nothing well defined to compare: not a valid example
 
 
 @settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -53,7 +53,11 @@ def test_auto_render_resolves_view_lighting_and_normals_once(renderer, counted, 
     result = pipeline.render_png(renderer, scene, mesh)
     assert result.reason.startswith("auto: ")
     assert dict(counted) == {"view": 1, "lighting": 1, "normals": 1}
-    pipeline.render_png(renderer, scene, mesh)  # warm: the normals come from the cache
+    pipeline.render_png(renderer, scene, mesh)  # the same scene and mesh again: the same plan
+    assert dict(counted) == {"view": 1, "lighting": 1, "normals": 1}
+    again = Scene.model_validate(scene.model_dump())  # an equal scene: planned, normals cached
+    assert again == scene and again is not scene
+    pipeline.render_png(renderer, again, mesh)
     assert dict(counted) == {"view": 2, "lighting": 2, "normals": 1}
 
 
