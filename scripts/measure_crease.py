@@ -49,6 +49,7 @@ from PIL import Image, ImageDraw
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from app import Renderer, Scene, load_mesh  # noqa: E402
+from app.bench._common import erode  # noqa: E402
 from app.mesh import Mesh, mesh_from_arrays  # noqa: E402
 from app.oracle.raster import rasterize_chunks, to_window  # noqa: E402
 from app.plan import build_plan  # noqa: E402
@@ -105,19 +106,6 @@ def face_id_map(scene: Scene, mesh: Mesh) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- pixel masks (numpy only)
-
-
-def erode(mask: np.ndarray, pixels: int) -> np.ndarray:
-    """Binary erosion with a 3x3 square, ``pixels`` times."""
-    m = mask.copy()
-    for _ in range(pixels):
-        p = np.pad(m, 1, constant_values=False)
-        out = np.ones_like(m)
-        for dy in (0, 1, 2):
-            for dx in (0, 1, 2):
-                out &= p[dy : dy + m.shape[0], dx : dx + m.shape[1]]
-        m = out
-    return m
 
 
 def components(mask: np.ndarray) -> list[np.ndarray]:

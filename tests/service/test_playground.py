@@ -24,6 +24,7 @@ import pytest
 
 from app.mesh import content_digest
 from tests.server import ROOT, Server
+from tests.service.test_upload_siblings import quad_gltf
 
 sync_api = pytest.importorskip("playwright.sync_api", reason="pip install -e '.[dev]' (playwright)")
 
@@ -472,28 +473,8 @@ def test_an_obj_without_its_mtl_shows_the_note(page: Any, tmp_path: Path) -> Non
 def test_dropping_a_gltf_and_its_buffer(page: Any) -> None:
     """Files dropped on the page upload like the file input's; the .bin goes as the part the
     .gltf's buffer URI names."""
-    import struct
-
-    positions = [-1, -1, 0, 0, -1, 0, -1, 1, 0, 0, 1, 0, 1, -1, 0, 1, 1, 0]
-    data = struct.pack("<18f", *positions) + struct.pack("<12H", 0, 1, 2, 1, 3, 2, 1, 4, 3, 4, 5, 3)
-    document = {
-        "asset": {"version": "2.0"},
-        "buffers": [{"uri": "bin/quad%20data.bin", "byteLength": len(data)}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 72},
-                        {"buffer": 0, "byteOffset": 72, "byteLength": 24}],
-        "accessors": [
-            {"bufferView": 0, "componentType": 5126, "count": 6, "type": "VEC3",
-             "min": [-1, -1, 0], "max": [1, 1, 0]},
-            {"bufferView": 1, "byteOffset": 0, "componentType": 5123, "count": 6, "type": "SCALAR"},
-            {"bufferView": 1, "byteOffset": 12, "componentType": 5123, "count": 6, "type": "SCALAR"},
-        ],
-        "materials": [{"name": "red", "pbrMetallicRoughness": {"baseColorFactor": [1, 0, 0, 1]}},
-                      {"name": "green", "pbrMetallicRoughness": {"baseColorFactor": [0, 1, 0, 1]}}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1, "material": 0},
-                                   {"attributes": {"POSITION": 0}, "indices": 2, "material": 1}]}],
-        "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0,
-    }
-    files = [("quad.gltf", base64.b64encode(json.dumps(document).encode()).decode()),
+    text, data = quad_gltf("bin/quad%20data.bin")
+    files = [("quad.gltf", base64.b64encode(text).decode()),
              ("quad data.bin", base64.b64encode(data).decode())]
     open_page(page)
 
@@ -515,7 +496,7 @@ def test_dropping_a_gltf_and_its_buffer(page: Any) -> None:
         )
 
     assert change(page, drop) == "ok"
-    digest = content_digest(json.dumps(document).encode(), {"bin/quad data.bin": data})
+    digest = content_digest(text, {"bin/quad data.bin": data})
     assert page.locator("#mesh-select").input_value() == f"upload:{digest}"  # the part the URI names
     assert page.locator("#drop-hint").is_hidden()
     parts = page.locator("#parts-list .part")

@@ -25,7 +25,7 @@ FLAT = {"lights": [], "material": {"ka": 1.0}, "camera": {"azimuth": 0, "elevati
         "output": {"width": 64, "height": 64, "samples": 1}}
 
 
-def _gltf(uri: str) -> tuple[bytes, bytes]:
+def quad_gltf(uri: str) -> tuple[bytes, bytes]:
     """A glTF quad in two primitives (red and green baseColorFactor) whose buffer is ``uri``."""
     positions = np.array([[-1, -1, 0], [0, -1, 0], [-1, 1, 0], [0, 1, 0], [1, -1, 0], [1, 1, 0]], np.float32)
     indices = np.array([0, 1, 2, 1, 3, 2, 1, 4, 3, 4, 5, 3], np.uint16)
@@ -88,7 +88,7 @@ def test_obj_without_its_mtl_renders_with_a_note(server) -> None:
 
 
 def test_gltf_with_its_buffer_part(server) -> None:
-    gltf, data = _gltf("quad.bin")
+    gltf, data = quad_gltf("quad.bin")
     with server.client() as client:
         files = {"mesh": ("quad.gltf", gltf), "quad.bin": ("quad.bin", data)}
         reply = client.post("/v1/render", files=files, data={"scene": json.dumps(FLAT)})
@@ -97,7 +97,7 @@ def test_gltf_with_its_buffer_part(server) -> None:
         alone = {"mesh": ("quad.gltf", gltf)}
         missing = client.post("/v1/render", files=alone, data={"scene": json.dumps(FLAT)})
         assert missing.status_code == 422 and "quad.bin" in missing.json()["message"]
-        inline, _ = _gltf("data:application/octet-stream;base64," + base64.b64encode(data).decode())
+        inline, _ = quad_gltf("data:application/octet-stream;base64," + base64.b64encode(data).decode())
         self_contained = client.post("/v1/render", files={"mesh": ("quad.gltf", inline)},
                                      data={"scene": json.dumps(FLAT)})
         assert self_contained.status_code == 200 and len(_colours(self_contained.content)) == 2
@@ -106,7 +106,7 @@ def test_gltf_with_its_buffer_part(server) -> None:
 def test_names_that_leave_the_upload_are_never_opened(server) -> None:
     """A buffer named ../../etc/passwd matches no part and is refused by the name rule; a part
     named like a path is just a name in a dict."""
-    gltf, data = _gltf("../../etc/passwd")
+    gltf, data = quad_gltf("../../etc/passwd")
     with server.client() as client:
         files = {"mesh": ("quad.gltf", gltf), "../../etc/passwd": ("passwd", data)}
         reply = client.post("/v1/render", files=files, data={"scene": json.dumps(FLAT)})
@@ -117,7 +117,7 @@ def test_names_that_leave_the_upload_are_never_opened(server) -> None:
 
 def test_an_unpadded_glb_renders(server) -> None:
     """A GLB whose JSON chunk length is not a multiple of 4 (some exporters write it; trimesh reads it)."""
-    gltf, data = _gltf("")
+    gltf, data = quad_gltf("")
     document = json.loads(gltf)
     del document["buffers"][0]["uri"]
     text = json.dumps(document).encode()
