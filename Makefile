@@ -39,14 +39,14 @@ serve: setup
 GL_SUITES := tests/gpu tests/test_golden.py
 
 test: setup-dev
-	$(BIN)/ruff check app tests scripts
+	$(BIN)/ruff check app tests scripts scripts/gpu-check
 	$(BIN)/mypy app
 	$(BIN)/lint-imports
 	FACET_GL_BACKEND=egl $(BIN)/python -m pytest -q
 	FACET_GL_BACKEND=osmesa $(BIN)/python -m pytest -q $(GL_SUITES)
 
 lint: setup-dev
-	$(BIN)/ruff check app tests scripts
+	$(BIN)/ruff check app tests scripts scripts/gpu-check
 	$(BIN)/mypy app
 	$(BIN)/lint-imports
 
