@@ -45,6 +45,7 @@ class GLUnavailable(RuntimeError):
     """No headless OpenGL context could be created; the message names what is missing."""
 
 
+_FINISH = ctypes.CFUNCTYPE(None)  # void glFinish(void); ctypes releases the GIL for the call
 _current = threading.local()  # the GLContext last made current on this thread
 _created = 0  # contexts created in this process (a fork of it would inherit a half-copied driver)
 
@@ -62,11 +63,22 @@ class GLContext:
     ctx: moderngl.Context
     backend: str
     keepalive: Any = None
+    finish_entry: int = 0  # the driver's glFinish, to wait with the GIL released (0: moderngl's)
 
     def __post_init__(self) -> None:
         global _created
         _created += 1
         _current.context = self  # creating a context makes it current
+        self._finish = _FINISH(self.finish_entry) if self.finish_entry else None
+
+    def wait(self) -> None:
+        """Wait until the GL has finished all work, without holding Python's GIL (moderngl's own
+        calls hold it: a batch worker's loader and writer threads would stop while the driver
+        rasterises)."""
+        if self._finish is not None:
+            self._finish()
+        else:
+            self.ctx.finish()
 
     def make_current(self) -> None:
         """Make this context current on the calling thread (cheap when it already is)."""
@@ -106,7 +118,18 @@ def _egl(settings: GLSettings, device: int | None) -> GLContext:
         raise GLUnavailable(
             f"EGL: no OpenGL {GL_REQUIRE // 100}.{GL_REQUIRE % 100 // 10} context ({exc})"
         ) from exc
-    return GLContext(ctx, "egl")
+    return GLContext(ctx, "egl", finish_entry=_egl_entry(settings.libegl, b"glFinish"))
+
+
+def _egl_entry(libegl: str, name: bytes) -> int:
+    """A GL entry point of the current EGL context's driver (0 when EGL does not give it)."""
+    try:
+        get = ctypes.CDLL(libegl).eglGetProcAddress
+    except (OSError, AttributeError):
+        return 0
+    get.restype = ctypes.c_void_p
+    get.argtypes = [ctypes.c_char_p]
+    return int(get(name) or 0)
 
 
 class _OSMesaLoader:
@@ -192,7 +215,7 @@ def _osmesa(settings: GLSettings, device: int | None) -> GLContext:
     _forget_default_context()
     if ctx.version_code < GL_REQUIRE:
         raise GLUnavailable(f"OSMesa: OpenGL {ctx.version_code} < {GL_REQUIRE}")
-    return GLContext(ctx, "osmesa", keep)
+    return GLContext(ctx, "osmesa", keep, finish_entry=loader.load_opengl_function("glFinish"))
 
 
 def _forget_default_context() -> None:

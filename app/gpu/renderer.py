@@ -151,9 +151,11 @@ class GLRenderer:
         """An 8-bit target: the driver resolves the samples (a blit), its RGB bytes are the image."""
         t0 = time.perf_counter()
         source = drawn.draw
+        self.gl.wait()  # the draw finishes here, other threads running meanwhile
         if drawn.resolve is not None:
             self.ctx.copy_framebuffer(drawn.resolve, drawn.draw)
             source = drawn.resolve
+            self.gl.wait()
         width, height = source.size
         data = source.read(components=3, alignment=1)
         rgb8 = np.frombuffer(data, np.uint8).reshape(height, width, 3)[::-1]
