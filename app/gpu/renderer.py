@@ -231,6 +231,7 @@ class GLRenderer:
             program["u_samples"].value = drawn.samples
             program.run((width + 7) // 8, (height + 7) // 8)
             self.ctx.memory_barrier()
+        self.gl.wait()  # draw and resolve finish with the GIL released (see GLContext.wait)
         source.read_into(self._readback, components=4, dtype="f4")
         drawn.timings["readback"] = time.perf_counter() - t0
         image = np.frombuffer(self._readback, np.float32, 4 * pixels).reshape(height, width, 4)[::-1]
