@@ -45,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
         plan.meshes = args.meshes.split(",")
     if args.batch_files:
         plan.batch_files = args.batch_files
+    if args.warm_rounds:
+        plan.warm_rounds = args.warm_rounds
     if args.parts:
         plan.parts = args.parts.split(",")
     names = [n.strip() for n in args.peers.split(",") if n.strip()]
@@ -90,6 +92,8 @@ def register(kinds: Any) -> None:
     parser.add_argument("--sizes", help="comma-separated image sides (default 256,1024)")
     parser.add_argument("--meshes", help="comma-separated generated meshes (default: all six)")
     parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
+    parser.add_argument("--warm-rounds", type=int,
+                        help="warm frames: rounds of every runner in turn, the median kept (default 3)")
     parser.add_argument("--parts", help="comma-separated subset of warm,cold,batch,stages (default all)")
     parser.add_argument("--bench-python", help="the peers' interpreter (default bench/.venv/bin/python)")
     parser.add_argument(

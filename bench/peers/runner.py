@@ -1,7 +1,9 @@
 """The side-by-side run: Facet, the floor (bench/floor.py) and each installed peer on the same
 files, sizes and machine, in one run, every process bounded by a timeout.
 
-Measured per runner: warm frame (render + readback in process, median of N after 2 untimed),
+Measured per runner: warm frame (render + readback in process, median of N after 2 untimed; the
+runners take turns for R rounds and the median of the rounds is kept, so the machine's drift
+does not favour whichever ran in a fast minute),
 cold thumbnail (one process, file -> PNG on disk: wall time and peak RSS from wait4, median of R),
 batch throughput (B files of mixed meshes -> PNGs: thumbnails/s of the whole run, one process
 and one process per core). Facet runs as its product does: ``facet render`` for the cold
@@ -50,6 +52,7 @@ class Plan:
     meshes: list[str] = field(default_factory=lambda: ["ico1k", "ico100k", "ico1m",
                                                        "teapot6k", "teapot100k", "teapot1m"])
     warm_frames: int = 20
+    warm_rounds: int = 3  # the runners take turns, round after round: the machine's drift hits all
     cold_repeat: int = 5
     batch_files: int = 200
     batch_jobs: list[int] = field(default_factory=lambda: [1, os.cpu_count() or 1])
@@ -60,7 +63,7 @@ class Plan:
 
     @classmethod
     def quick(cls) -> Plan:
-        return cls(sizes=[64], meshes=["ico300"], warm_frames=3, cold_repeat=1, batch_files=4,
+        return cls(sizes=[64], meshes=["ico300"], warm_frames=3, warm_rounds=1, cold_repeat=1, batch_files=4,
                    batch_jobs=[1], stage_repeat=1, timeout=120.0)
 
 
@@ -329,6 +332,37 @@ def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]
 # ---------------------------------------------------------------------------- the run
 
 
+def _warm_rows(plan: Plan, runners: dict[str, Runner], meshes: dict[str, dict[str, Any]],
+               log: Callable[[str], None], note: Callable[[str], None]) -> list[dict[str, Any]]:
+    """Warm frames: a process per runner and round, the runners in turn; a row's value is the
+    median of its rounds' medians (each round's median is kept in ``rounds``)."""
+    taken: dict[tuple[str, str, int], list[dict[str, Any]]] = {}
+    failed: set[str] = set()
+    for round_ in range(plan.warm_rounds):
+        for name, runner in runners.items():
+            cmd = runner.warm_cmd([m["path"] for m in meshes.values()], plan.sizes, plan.warm_frames)
+            if cmd is None or name in failed:
+                continue
+            log(f"warm: {name} (round {round_ + 1} of {plan.warm_rounds})")
+            run = run_process(cmd, plan.timeout, runner.env)
+            result = run.result()
+            if run.rc != 0 or result is None:
+                note(f"{name} warm failed: {run.error()}")
+                failed.add(name)
+                continue
+            for r in result["warm"]:
+                taken.setdefault((name, r["mesh"], r["size"]), []).append(r)
+    rows = []
+    for (name, mesh, size), results in taken.items():
+        values = sorted(r["ms"] for r in results)
+        middle = min(results, key=lambda r: abs(r["ms"] - statistics.median(values)))
+        extra = {k: v for k, v in middle.items() if k.endswith("_ms") and k not in ("ms", "ms_p90")}
+        rows.append({"metric": "warm_ms", "runner": name, "mesh": mesh, "size": size,
+                     "value": statistics.median(values), "p90": middle["ms_p90"],
+                     "frames": middle["frames"], "rounds": [r["ms"] for r in results], **extra})
+    return rows
+
+
 def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
             log: Callable[[str], None]) -> dict[str, Any]:
     meshes = write_meshes(workdir, plan.meshes)
@@ -341,20 +375,8 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
         notes.append(text)
         log(text)
 
-    for name, runner in runners.items() if "warm" in plan.parts else []:  # warm: a process per runner
-        cmd = runner.warm_cmd([m["path"] for m in meshes.values()], plan.sizes, plan.warm_frames)
-        if cmd is None:
-            continue
-        log(f"warm: {name}")
-        run = run_process(cmd, plan.timeout, runner.env)
-        result = run.result()
-        if run.rc != 0 or result is None:
-            note(f"{name} warm failed: {run.error()}")
-            continue
-        for r in result["warm"]:
-            extra = {k: v for k, v in r.items() if k.endswith("_ms") and k not in ("ms", "ms_p90")}
-            rows.append({"metric": "warm_ms", "runner": name, "mesh": r["mesh"], "size": r["size"],
-                         "value": r["ms"], "p90": r["ms_p90"], "frames": r["frames"], **extra})
+    if "warm" in plan.parts:
+        rows.extend(_warm_rows(plan, runners, meshes, log, note))
     for mesh_name, mesh in meshes.items() if "cold" in plan.parts else []:  # cold: a process each
         heavy = mesh["triangles"] > plan.heavy_triangles
         for size in plan.sizes[:1] if heavy else plan.sizes:
