@@ -12,8 +12,10 @@ from app.settings import GL_ENV, GLSettings
 from app.settings.service import Settings
 
 
-def test_gl_defaults_match_the_service_settings() -> None:
-    service = Settings(_env_file=None)
+def test_gl_defaults_match_the_service_settings(monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in GL_ENV.values():  # make test sets FACET_GL_BACKEND
+        monkeypatch.delenv(name, raising=False)
+    service = Settings()
     assert service.gl() == GLSettings.from_env({})
     for field in GL_ENV:
         assert getattr(GLSettings(), field) == getattr(service, field)

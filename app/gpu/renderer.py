@@ -150,11 +150,10 @@ class GLRenderer:
     def _read_bytes(self, drawn: _Drawn) -> Frame8:
         """An 8-bit target: the driver resolves the samples (a blit), its RGB bytes are the image."""
         t0 = time.perf_counter()
-        source = drawn.draw
         self.gl.wait()  # the draw finishes here, other threads running meanwhile
+        source = drawn.draw if drawn.resolve is None else drawn.resolve
         if drawn.resolve is not None:
             self.ctx.copy_framebuffer(drawn.resolve, drawn.draw)
-            source = drawn.resolve
             self.gl.wait()
         width, height = source.size
         data = source.read(components=3, alignment=1)
@@ -266,8 +265,7 @@ class GLRenderer:
         self._set_uniforms(program, plan)
         if "u_count" in program:
             program["u_count"].value = n
-        inputs = self.ctx.buffer(rows.tobytes())
-        outputs = self.ctx.buffer(reserve=max(16, n * 16))
+        inputs, outputs = self.ctx.buffer(rows.tobytes()), self.ctx.buffer(reserve=max(16, n * 16))
         inputs.bind_to_storage_buffer(1)
         outputs.bind_to_storage_buffer(2)
         program.run(group_x=(n + 63) // 64)
@@ -277,8 +275,7 @@ class GLRenderer:
         return result
 
     def gl_objects(self) -> dict[str, int]:
-        """Counts of the GL objects held in the caches: programs, uploaded mesh buffers (a vertex and
-        maybe an index buffer each), their vertex arrays, render targets (for leak checks)."""
+        """Counts of the GL objects the caches hold (programs, mesh buffers, vertex arrays, targets)."""
         buffers, vertex_arrays = self.meshes.counts()
         return {
             "programs": len(self.programs.programs),

@@ -332,6 +332,10 @@ def two_object_3mf() -> bytes:
              '<base name="grey" displaycolor="#808080FF"/></basematerials>'
              f'{obj(2, LEFT, 0)}{obj(3, RIGHT, 1)}</resources>'
              '<build><item objectid="2"/><item objectid="3"/></build></model>')
+    return _package(model)
+
+
+def _package(model: str) -> bytes:
     rels = ('<?xml version="1.0" encoding="UTF-8"?><Relationships xmlns="http://schemas.openxmlformats.org/'
             'package/2006/relationships"><Relationship Target="/3D/3dmodel.model" Id="rel0" Type="http://'
             'schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>')
@@ -355,9 +359,20 @@ def test_3mf_two_coloured_objects(tmp_path):
 # ------------------------------------------------------------------------------------ none
 
 
+def plain_3mf(vertices: np.ndarray, faces: np.ndarray) -> bytes:
+    """A 3MF package of one object without materials (trimesh's 3MF export needs networkx)."""
+    vs = "".join(f'<vertex x="{x}" y="{y}" z="{z}"/>' for x, y, z in vertices)
+    ts = "".join(f'<triangle v1="{a}" v2="{b}" v3="{c}"/>' for a, b, c in faces)
+    model = (f'<?xml version="1.0" encoding="UTF-8"?><model unit="millimeter" xmlns="{CORE}"><resources>'
+             f'<object id="1" type="model"><mesh><vertices>{vs}</vertices><triangles>{ts}</triangles>'
+             '</mesh></object></resources><build><item objectid="1"/></build></model>')
+    return _package(model)
+
+
 def plain_files() -> dict[str, bytes]:
     box = trimesh.creation.box()
-    out = {kind: box.export(file_type=kind) for kind in ("stl", "obj", "ply", "off", "glb", "3mf")}
+    out = {kind: box.export(file_type=kind) for kind in ("stl", "obj", "ply", "off", "glb")}
+    out["3mf"] = plain_3mf(box.vertices, box.faces)
     return {k: v.encode() if isinstance(v, str) else v for k, v in out.items()}
 
 

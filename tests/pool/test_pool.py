@@ -214,7 +214,8 @@ def test_rss_ceiling_replaces_the_worker(pool):
     bloated = started(Settings(workers=1, worker_rss_limit_mb=baseline + 40, retry_crashed=False))
     try:
         first = worker(bloated)["pid"]
-        big = {"output": {"width": 2048, "height": 2048, "samples": 1}}  # ~+100 MB of frame buffers
+        # ~+100 MB of frame buffers: a float32 target (auto would draw 8-bit: a quarter of it)
+        big = {"output": {"width": 2048, "height": 2048, "samples": 1, "precision": "float32"}}
         try:
             submit(bloated, big, builtin("cube"))  # finished before a check saw the growth: recycled after
         except FacetError as exc:  # or killed during the render
