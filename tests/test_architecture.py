@@ -101,3 +101,12 @@ def test_app_modules_are_imported_at_the_top() -> None:
                 if isinstance(sub, ast.ImportFrom) and (sub.level or (sub.module or "").startswith("app")):
                     inner.append(f"{path.relative_to(ROOT)}:{sub.lineno}")
     assert not inner
+
+
+def test_every_package_is_installed() -> None:
+    """A sub-package missing from pyproject's package list works in the editable checkout and is
+    absent from the wheel (the Docker image): every folder of app/ with an __init__.py is listed."""
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "app").rglob("__init__.py")}
+    assert found - listed == set()
