@@ -533,3 +533,22 @@ def test_random_models_only_raise_mesh_errors_or_give_consistent_meshes(xml):
     if mesh.corner_colors is not None:
         assert mesh.corner_colors.shape == (len(mesh.faces), 3, 3)
         assert ((mesh.corner_colors >= 0) & (mesh.corner_colors <= 1)).all()
+
+
+def test_facet_never_hands_a_3mf_to_trimesh(monkeypatch):
+    """trimesh's 3MF reader inflates zip entries without a bound and lets lxml expand internal
+    entities: every 3MF, by path or by bytes, goes through Facet's own reader only."""
+    pytest.importorskip("trimesh")
+    from trimesh.exchange import load as trimesh_load
+
+    from app.mesh.load import load_bytes
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("trimesh's 3MF reader was called")
+
+    monkeypatch.setitem(trimesh_load.mesh_loaders, "3mf", refuse)
+    data = package(model(mesh_object(1), '<item objectid="1"/>'))
+    mesh = load_bytes(data, "3mf", "tetra.3mf")
+    assert mesh.faces.shape == (4, 3)
+    with pytest.raises(MeshError):
+        load_bytes(data[: len(data) // 2], "3mf", "cut.3mf")
