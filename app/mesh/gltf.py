@@ -11,7 +11,6 @@ textures. Materials and COLOR_0 are read from the document (app/mesh/gltf_materi
 from __future__ import annotations
 
 import base64
-import binascii
 import json
 from collections.abc import Mapping
 from typing import Any
@@ -41,7 +40,7 @@ def buffer_bytes(
         elif references.is_data_uri(uri):
             try:
                 out.append(base64.b64decode(uri[uri.index("base64,") + 7 :]))  # as trimesh decodes it
-            except binascii.Error as exc:
+            except ValueError as exc:  # binascii.Error, or a character outside ASCII
                 raise MeshError(f"glTF buffer {i} has a data URI that is not valid base64 ({exc})") from exc
         else:
             blob = references.lookup(siblings or {}, uri, uri=True)

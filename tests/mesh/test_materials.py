@@ -438,3 +438,15 @@ def test_damaged_coloured_files_only_raise_mesh_errors():
             load_mesh(bytes(data), kind, siblings={"two.mtl": bytes(mtl)} if kind == "obj" else None)
         except MeshError as exc:
             assert 400 <= exc.status < 500 and str(exc)
+
+
+@pytest.mark.parametrize("odd", ["\x80", "\u00e9"])
+def test_a_data_uri_that_is_not_base64_is_a_mesh_error(odd: str):
+    """Found by tests/service/test_fuzz.py: a non-ASCII character in a data URI raised a plain
+    ValueError (a 500 over HTTP) instead of naming the buffer."""
+    document, binary = two_primitive_gltf()
+    encoded = base64.b64encode(binary).decode()
+    broken = {**document, "buffers": [{"byteLength": len(binary), "uri": f"data:;base64,{odd}{encoded}"}]}
+    with pytest.raises(MeshError, match="glTF buffer 0 has a data URI that is not valid base64") as info:
+        load_mesh(json.dumps(broken).encode(), "gltf")
+    assert info.value.status == 422
