@@ -15,6 +15,7 @@ tone clamp, linear output) is the default, with no preset.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 ISO_AZIMUTH = 45.0
@@ -38,13 +39,22 @@ def apply_preset(data: Any) -> Any:
     out = dict(data)
     out.setdefault("lights", [dict(light) for light in STUDIO_LIGHTS])
     out.setdefault("ambient", list(STUDIO_AMBIENT))
-    output = out.get("output")
-    if output is None or isinstance(output, dict):
-        out["output"] = {"tone": "fit", "srgb": True, **(output or {})}
-    camera = out.get("camera")
-    if camera is None or isinstance(camera, dict):
-        camera = dict(camera or {})
-        camera.setdefault("azimuth", ISO_AZIMUTH)
-        camera.setdefault("elevation", ISO_ELEVATION)
-        out["camera"] = camera
+    for key, defaults in (("output", {"tone": "fit", "srgb": True}),
+                          ("camera", {"azimuth": ISO_AZIMUTH, "elevation": ISO_ELEVATION})):
+        given = _given(out.get(key))
+        if given is not None:  # anything else is left for validation to refuse
+            out[key] = {**defaults, **given}
     return out
+
+
+def _given(value: Any) -> dict[str, Any] | None:
+    """The fields a request gave: a mapping's keys, or a model's explicitly set fields (an
+    ``Output(width=128)`` keeps the preset's tone and sRGB); None for a value of another kind."""
+    if value is None:
+        return {}
+    if isinstance(value, Mapping):
+        return dict(value)
+    fields_set = getattr(value, "model_fields_set", None)
+    if isinstance(fields_set, set):
+        return {name: getattr(value, name) for name in fields_set}
+    return None
