@@ -3,7 +3,8 @@
 Input: straight (not premultiplied) linear RGB and a coverage alpha in [0, 1], top row first.
 clamp: min(I, 1) per channel; normalize: I / max over covered pixels (an all-black image stays
 black); log: log(1 + k I/W) / log(1 + k), W = ``log_white`` (1 by default, or the image maximum).
-The background is composited after tone mapping.
+The background is composited after tone mapping, in linear light; sRGB output encodes the
+composite (the straight colour where the output keeps an alpha channel).
 """
 
 from __future__ import annotations
@@ -26,15 +27,13 @@ def tone_map(rgb: np.ndarray, alpha: np.ndarray, output: Output) -> np.ndarray:
     else:
         mapped = rgb
     mapped = np.clip(mapped, 0.0, 1.0)
-    if output.srgb:
-        mapped = srgb_encode(mapped)
     a = np.clip(alpha.astype(np.float64), 0.0, 1.0)[..., None]
-    if output.transparent:
-        return np.concatenate([mapped, a], axis=2)
-    background = np.asarray(output.background, dtype=np.float64)
-    if output.srgb:
-        background = srgb_encode(background)
-    return mapped * a + background * (1.0 - a)
+    if output.transparent:  # straight colour (encoded where sRGB) and a linear coverage alpha
+        return np.concatenate([srgb_encode(mapped) if output.srgb else mapped, a], axis=2)
+    # composited in linear light, then encoded: a half-covered white pixel over black is sRGB(0.5),
+    # as an sRGB8 target's resolve gives it (encoding first darkens every silhouette)
+    composited = mapped * a + np.asarray(output.background, dtype=np.float64) * (1.0 - a)
+    return srgb_encode(composited) if output.srgb else composited
 
 
 def _peak(rgb: np.ndarray, alpha: np.ndarray) -> float:

@@ -27,17 +27,14 @@ from app.scene import Output, Scene
 
 Readback = Literal["bytes", "clamp8", "float"]
 Precision = Literal["unorm8", "srgb8", "float16", "float32"]
-# An SRGB8_ALPHA8 target is exact with one sample but Mesa's llvmpipe resolves its MSAA samples
-# without linearising them (EGL and OSMesa alike: up to 59 levels off on 229 of 16,384 pixels of a
-# 128² teapot; tests/gpu/test_precision.py): sRGB output takes float16 instead.
-SRGB_TARGET = False
 
 
 def choose_target(out: Output, readback: Readback | None = None) -> tuple[Precision, Readback]:
     """The framebuffer an output needs (``output.precision: auto``), and how it is read back.
 
-    - tone clamp or fit, 8 bits, no alpha channel: an 8-bit target (sRGB8 for sRGB output),
-      resolved by the driver, its RGB bytes read back;
+    - tone clamp or fit, 8 bits, no alpha channel: an 8-bit target (SRGB8_ALPHA8 for sRGB output:
+      the driver decodes, resolves and blends in linear light, as the host composites), resolved by
+      the driver, its RGB bytes read back;
     - normalize or log with 8 bits: float16 (its 11-bit mantissa is 0.12 levels at the top of
       an 8-bit image: measured in docs/speed-accuracy.md);
     - 16 bits: float32.
@@ -50,7 +47,7 @@ def choose_target(out: Output, readback: Readback | None = None) -> tuple[Precis
         return ("float16" if out.precision == "float16" else "float32"), readback
     if out.precision == "auto":
         if eight:
-            precision = "srgb8" if out.srgb and SRGB_TARGET else ("float16" if out.srgb else "unorm8")
+            precision = "srgb8" if out.srgb else "unorm8"
         else:
             precision = "float32" if out.bits == 16 else "float16"
     elif out.precision == "unorm8":

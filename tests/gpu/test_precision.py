@@ -1,6 +1,7 @@
 """The framebuffer by need (DESIGN.md §3, precision): every precision within the reference
 tolerance; unorm8 and float32 differ only where the MSAA samples of a pixel differ, by at most
-one level; auto's choices; tone ``fit`` keeps every intensity at or under 1 on the 8-bit path."""
+one level; sRGB8 and the float path within one level; auto's choices; tone ``fit`` keeps every
+intensity at or under 1 on the 8-bit path."""
 
 from __future__ import annotations
 
@@ -78,6 +79,29 @@ def test_unorm8_differs_from_float32_only_where_msaa_samples_differ(renderer, mo
         assert (difference > 0).any() and not (difference > 0)[~samples_differ].any()
 
 
+@pytest.mark.parametrize("samples", [1, 4])
+@pytest.mark.parametrize("background", [(0.0, 0.0, 0.0), (0.2, 0.5, 0.9)])
+def test_srgb8_is_the_float_path_within_one_level(renderer, samples: int, background) -> None:
+    """sRGB output (the studio look) on the SRGB8_ALPHA8 target, resolved by the driver in linear
+    light, against the float32 path composited in linear light and encoded on the host: at most
+    one level anywhere, silhouettes included (where encoding before compositing was up to 59
+    levels darker). The driver's linear-to-sRGB conversion is not correctly rounded (Mesa uses a
+    table): some interior pixels move by one level even with one sample."""
+    output = {"width": 128, "height": 128, "samples": samples, "background": background}
+    scene = Scene(preset="studio", output=output)
+    mesh = load_builtin("teapot")
+    auto = pipeline.render_png(renderer, scene, mesh)
+    assert auto.precision == "srgb8" and auto.variant.endswith("+srgb8")
+    floats = pipeline.render_png(renderer, _with(scene, precision="float32"), mesh)
+    difference = np.abs(auto.pixels.astype(int) - floats.pixels.astype(int)).max(axis=2)
+    assert difference.max() <= 1
+    assert (difference > 0).mean() < 0.15
+    alpha = renderer.render(_with(scene, precision="float32"), mesh).alpha
+    assert (alpha > 0).mean() > 0.2  # the teapot fills much of the frame
+    if samples > 1:  # and the silhouette's partly covered pixels are among those compared
+        assert ((alpha > 0) & (alpha < 1)).sum() > 100
+
+
 def test_auto_picks_the_cheapest_target_the_output_needs() -> None:
     assert choose_target(Output()) == ("unorm8", "bytes")
     assert choose_target(Output(tone="fit", background=(0.2, 0.3, 0.4))) == ("unorm8", "bytes")
@@ -85,7 +109,8 @@ def test_auto_picks_the_cheapest_target_the_output_needs() -> None:
     assert choose_target(Output(tone="log")) == ("float16", "float")
     assert choose_target(Output(bits=16)) == ("float32", "float")
     assert choose_target(Output(transparent=True)) == ("float16", "float")
-    assert choose_target(Output(srgb=True)) == ("float16", "float")  # the sRGB8 target mis-resolves MSAA
+    assert choose_target(Output(srgb=True)) == ("srgb8", "bytes")
+    assert choose_target(Output(srgb=True, tone="fit", precision="float16")) == ("float16", "float")
     assert choose_target(Output(precision="float32")) == ("float32", "clamp8")  # bit for bit the host's
     with pytest.raises(ValueError, match="unorm8 needs tone clamp or fit"):
         Output(precision="unorm8", tone="normalize")

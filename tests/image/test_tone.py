@@ -6,7 +6,7 @@ import numpy as np
 import png as pypng
 
 from app.image.png import decode_png, encode_png
-from app.image.tone import quantize, tone_map
+from app.image.tone import quantize, srgb_encode, tone_map
 from app.scene import Output
 
 
@@ -22,6 +22,21 @@ def test_normalize_ignores_uncovered_pixels() -> None:
     rgb[1, 1] = 100.0  # uncovered: must not set the scale
     out = tone_map(rgb, alpha, Output(tone="normalize"))
     np.testing.assert_allclose(out[0, 0], 1.0)
+
+
+def test_srgb_composites_coverage_in_linear_light() -> None:
+    """A half-covered white pixel over black is sRGB(0.5) = 188/255, not 0.5 · sRGB(1) = 128/255
+    (encoding before compositing darkens every silhouette); over a blue background the linear mix
+    is encoded; a transparent output keeps the straight colour, encoded, and a linear alpha."""
+    rgb = np.ones((1, 3, 3), np.float32)
+    alpha = np.array([[0.0, 0.5, 1.0]], np.float32)
+    out = tone_map(rgb, alpha, Output(srgb=True))
+    assert quantize(out, 8)[0, :, 0].tolist() == [0, 188, 255]
+    blue = tone_map(rgb, alpha, Output(srgb=True, background=(0.0, 0.0, 1.0)))
+    np.testing.assert_allclose(blue[0, 1], srgb_encode(np.array([0.5, 0.5, 1.0])))
+    half = np.full((1, 1, 3), 0.25, np.float32)
+    rgba = tone_map(half, np.array([[0.5]], np.float32), Output(srgb=True, transparent=True))
+    np.testing.assert_allclose(rgba[0, 0], [*srgb_encode(np.array([0.25] * 3)), 0.5])
 
 
 def test_log_tone_is_monotonic_and_bounded() -> None:
