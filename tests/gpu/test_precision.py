@@ -85,8 +85,8 @@ def test_srgb8_is_the_float_path_within_one_level(renderer, samples: int, backgr
     """sRGB output (the studio look) on the SRGB8_ALPHA8 target, resolved by the driver in linear
     light, against the float32 path composited in linear light and encoded on the host: at most
     one level anywhere, silhouettes included (where encoding before compositing was up to 59
-    levels darker). The driver's linear-to-sRGB conversion is not correctly rounded (Mesa uses a
-    table): some interior pixels move by one level even with one sample."""
+    levels darker). The driver's linear-to-sRGB conversion is an approximation, not correctly
+    rounded: some interior pixels move by one level even with one sample."""
     output = {"width": 128, "height": 128, "samples": samples, "background": background}
     scene = Scene(preset="studio", output=output)
     mesh = load_builtin("teapot")
