@@ -86,16 +86,14 @@ class _RecentPlans(threading.local):
     size = 8
 
     def __init__(self) -> None:
-        self.plans: list[FramePlan] = []
-        self.meshes: list[Mesh] = []
+        self.recent: list[tuple[Mesh, FramePlan]] = []  # newest first
 
     def plan(self, scene: Scene, mesh: Mesh) -> FramePlan:
-        for index, plan in enumerate(self.plans):
-            if plan.scene is scene and self.meshes[index] is mesh:
+        for seen, plan in self.recent:
+            if plan.scene is scene and seen is mesh:
                 return plan
         plan = build_plan(scene, mesh)
-        self.plans = [plan, *self.plans[: self.size - 1]]
-        self.meshes = [mesh, *self.meshes[: self.size - 1]]
+        self.recent = [(mesh, plan), *self.recent[: self.size - 1]]
         return plan
 
 

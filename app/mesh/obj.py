@@ -39,13 +39,6 @@ class _StandIn(NoExternalFiles):
     __getitem__ = get
 
 
-def _decode(blob: bytes) -> str:
-    try:
-        return blob.decode("utf-8")
-    except UnicodeDecodeError:
-        return blob.decode("latin-1")
-
-
 def _materials(payload: bytes, siblings: Mapping[str, bytes] | None, explained: Mapping[str, str],
                notes: list[str]) -> dict[str, FileMaterial]:
     """The materials of every MTL file the OBJ names that ``siblings`` holds, by name."""
@@ -65,7 +58,7 @@ def _materials(payload: bytes, siblings: Mapping[str, bytes] | None, explained: 
         elif len(blob) > MAX_MTL_BYTES:
             notes.append(mtl_note(name, f"it has {len(blob)} bytes, more than the limit of {MAX_MTL_BYTES}"))
         else:
-            entries, parse_notes = parse_mtl(_decode(blob))
+            entries, parse_notes = parse_mtl(references.decode_text(blob))
             notes.extend(parse_notes)
             for key, entry in entries.items():
                 if key not in found:
@@ -84,7 +77,7 @@ def read_obj(payload: bytes, max_triangles: int, siblings: Mapping[str, bytes] |
         mesh = join(placed_geometry(load_scene(payload, "obj", NoExternalFiles()), max_triangles))
         mesh.notes = notes
         return mesh
-    text = _decode(payload).replace("\r\n", "\n").replace("\\\n", "")
+    text = references.decode_text(payload).replace("\r\n", "\n").replace("\\\n", "")
     used = dict.fromkeys(m.group(1).strip() for m in _USEMTL.finditer(text))
     stand_in = "".join(f"newmtl {name}\n" for name in used if name).encode()
     scene = load_scene(payload, "obj", _StandIn(stand_in), skip_materials=False)

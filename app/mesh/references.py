@@ -64,6 +64,14 @@ def lookup(siblings: Mapping[str, bytes], name: str, *, uri: bool = False) -> by
     return siblings.get(decoded)
 
 
+def decode_text(blob: bytes) -> str:
+    """An OBJ's or MTL's bytes as text: UTF-8, else Latin-1 (as the loader reads such files)."""
+    try:
+        return blob.decode("utf-8")
+    except UnicodeDecodeError:
+        return blob.decode("latin-1")
+
+
 def is_data_uri(uri: object) -> bool:
     return isinstance(uri, str) and uri.startswith("data:")
 
@@ -76,10 +84,7 @@ def mtllib_names(data: bytes, exists: object = None) -> list[str]:
     ``mtllib my model.mtl`` works where such a file is there."""
     names: list[str] = []
     for match in _MTLLIB.finditer(data):
-        try:
-            rest = match.group(1).decode("utf-8").strip()
-        except UnicodeDecodeError:  # as the loader reads such an OBJ
-            rest = match.group(1).decode("latin-1").strip()
+        rest = decode_text(match.group(1)).strip()
         words = rest.split()
         if len(words) > 1 and callable(exists) and exists(rest):
             words = [rest]

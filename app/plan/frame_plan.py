@@ -41,12 +41,11 @@ def choose_target(out: Output, readback: Readback | None = None) -> tuple[Precis
     An explicit ``output.precision`` is honoured (float32 with the plain 8-bit output is the GPU
     tone clamp of app/gpu/readback8.py, bit for bit the host's). A forced ``readback`` ("float",
     "clamp8": tests, benchmarks) draws into the float target."""
-    eight = out.tone in ("clamp", "fit") and out.bits == 8 and not out.transparent
-    precision: Precision
     if readback is not None:  # a float read back, forced: the float target of the output
         return ("float16" if out.precision == "float16" else "float32"), readback
+    precision: Precision
     if out.precision == "auto":
-        if eight:
+        if out.tone in ("clamp", "fit") and out.bits == 8 and not out.transparent:
             precision = "srgb8" if out.srgb else "unorm8"
         else:
             precision = "float32" if out.bits == 16 else "float16"

@@ -165,8 +165,8 @@ class Output(_Model):
     precision: Literal["auto", "unorm8", "float16", "float32"] = Field(
         "auto",
         description="the framebuffer: auto picks the cheapest the output needs (unorm8 for tone clamp/fit "
-        "and 8 bits, float16 for normalize/log, float32 for 16 bits); unorm8 needs tone clamp or fit, "
-        "8 bits and no alpha channel",
+        "and 8 bits, its sRGB8 form for sRGB output, float16 for normalize/log, float32 for 16 bits); "
+        "unorm8 needs tone clamp or fit, 8 bits and no alpha channel",
     )
 
     @model_validator(mode="after")

@@ -44,8 +44,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.service = service
-    routes = ROUTES
-    for path, endpoint, method, tag, summary, extra in routes:
+    for path, endpoint, method, tag, summary, extra in ROUTES:
         image = path.startswith("/v1/render")
         app.add_api_route(
             path,

@@ -88,7 +88,7 @@ async def _uploaded_mesh(service: Service, form: Any, fields: set[str]) -> Resol
     return await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None, siblings)
 
 
-def _json_part(value: Any, name: str) -> str | bytes:
+def _json_part(value: Any) -> str | bytes:
     if isinstance(value, UploadFile):
         return value.file.read()
     return value
@@ -107,7 +107,7 @@ async def render_post(request: Request) -> Response:
         form = await _form(request, service)
         mesh = await _uploaded_mesh(service, form, {"scene", "format"})
         try:
-            scene = Scene.model_validate_json(_json_part(form.get("scene") or "{}", "scene"))
+            scene = Scene.model_validate_json(_json_part(form.get("scene") or "{}"))
         except ValidationError as exc:
             raise validation_error(exc, "scene") from None
     return await _render(request, service, scene, mesh)
@@ -147,7 +147,7 @@ async def render_sheet(request: Request) -> Response:
     else:
         form = await _form(request, service)
         mesh = await _uploaded_mesh(service, form, {"sheet", "format"})
-        raw = _json_part(form.get("sheet") or "{}", "sheet")
+        raw = _json_part(form.get("sheet") or "{}")
     try:
         sheet = SheetRequest.model_validate_json(raw)
     except ValidationError as exc:

@@ -9,7 +9,9 @@ from typing import Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from app.settings import DEFAULT_COMPRESS_LEVEL, MAX_LIGHTS, MAX_SAMPLES, GLSettings, MiB
+from app.settings import DEFAULT_COMPRESS_LEVEL, GL_ENV, MAX_LIGHTS, MAX_SAMPLES, GLSettings, MiB
+
+_GL = GLSettings()  # the GL defaults (sonames), written once in app/settings
 
 
 def _default_workers() -> int:
@@ -50,9 +52,9 @@ class Settings(BaseSettings):
     gl_backend: Literal["egl", "osmesa"] | None = Field(
         None, description="FACET_GL_BACKEND: force one GL backend (default: EGL, then OSMesa)"
     )
-    libegl: str = Field("libEGL.so.1", description="FACET_LIBEGL: the EGL library (soname)")
-    libgl: str = Field("libGL.so.1", description="FACET_LIBGL: the GL library EGL's context loads (soname)")
-    libosmesa: str = Field("libOSMesa.so.8", description="FACET_LIBOSMESA: the OSMesa library (soname)")
+    libegl: str = Field(_GL.libegl, description="FACET_LIBEGL: the EGL library (soname)")
+    libgl: str = Field(_GL.libgl, description="FACET_LIBGL: the GL library EGL's context loads (soname)")
+    libosmesa: str = Field(_GL.libosmesa, description="FACET_LIBOSMESA: the OSMesa library (soname)")
     egl_device: int | None = Field(None, ge=0, description="FACET_EGL_DEVICE: EGL device index (GPU)")
     compress_level: int = Field(DEFAULT_COMPRESS_LEVEL, ge=0, le=9, description="PNG zlib level")
 
@@ -93,10 +95,4 @@ class Settings(BaseSettings):
 
     def gl(self) -> GLSettings:
         """The GL knobs alone (what ``app.gpu.context`` reads)."""
-        return GLSettings(
-            gl_backend=self.gl_backend,
-            libegl=self.libegl,
-            libgl=self.libgl,
-            libosmesa=self.libosmesa,
-            egl_device=self.egl_device,
-        )
+        return GLSettings(**{name: getattr(self, name) for name in GL_ENV})
