@@ -57,8 +57,9 @@ def scene_from_args(args: argparse.Namespace, default_preset: str | None = None)
             raise UsageError(f"--scene {args.scene}: {exc}") from exc
         if not isinstance(data, dict):
             raise UsageError(f"--scene {args.scene}: expected a JSON object")
-    overrides = {name: getattr(args, name) for name in SCENE_FLAGS}
-    overrides["transparent"] = True if args.transparent else None
+    overrides = {name: getattr(args, name) for name in SCENE_FLAGS if getattr(args, name) is not None}
+    if args.transparent:
+        overrides["transparent"] = True
     if args.preset is not None or "preset" not in data:
         preset = args.preset or default_preset
         data["preset"] = None if preset == "none" else preset

@@ -120,15 +120,17 @@ def validation_message(exc: ValidationError, prefix: str = "") -> str:
 
 
 def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """Scene data with the short-name ``overrides`` applied (None values are left out)."""
+    """Scene data with the short-name ``overrides`` applied. A None value is set as None (e.g.
+    ``crease_angle=None``: the lecture's plain average); callers leave out what was not given."""
     out = dict(data)
     for key, value in overrides.items():
-        if value is None:
-            continue
         if key == "size":
             width, height = parse_size(value)
             out = deep_merge(out, {"output": {"width": width, "height": height}})
         elif key in ("light", "lights"):
+            if not isinstance(value, (str, Mapping, list, tuple)):
+                shown = repr(value)[:80]
+                raise UsageError(f"{key}: expected a light or a list of lights, got {shown}", field=key)
             items = [value] if isinstance(value, (str, Mapping)) else list(value)
             out["lights"] = [parse_light(v) if isinstance(v, str) else dict(v) for v in items]
         elif key in ALIASES:

@@ -73,3 +73,17 @@ def test_json_schema_is_exported() -> None:
     schema = Scene.model_json_schema()
     assert schema["additionalProperties"] is False
     assert {"material", "lights", "camera", "output", "shading"} <= set(schema["properties"])
+
+
+def test_an_override_of_none_sets_none_and_the_cli_leaves_out_what_is_not_given() -> None:
+    """``crease_angle=None`` is the lecture's plain average (it used to be dropped, silently keeping
+    the 43° default); a None for a field that takes no None is an error naming it, not ignored."""
+    from app.common.errors import UsageError
+    from app.scene import build_scene
+
+    assert build_scene(None).normals.crease_angle == 43.0
+    assert build_scene(None, crease_angle=None).normals.crease_angle is None
+    for key in ("ks", "size", "light"):
+        with pytest.raises(UsageError) as info:
+            build_scene(None, **{key: None})
+        assert key in str(info.value) or key in (info.value.field or "")
