@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from app.common.errors import MeshError
+from app.mesh.content_hash import content_digest
 from app.mesh.gltf import read_gltf
 from app.mesh.gltf_check import GltfParts
 from app.mesh.model import Mesh, build_mesh, unit_normals, validate_arrays, validate_materials
@@ -33,7 +34,7 @@ from app.mesh.precheck import binary_stl_count, precheck
 from app.mesh.scenes import NoExternalFiles, internals_report, join, load_scene, placed_geometry
 from app.mesh.scenes import scene_arrays as scene_arrays
 from app.mesh.scenes import stored_vertex_normals as stored_vertex_normals
-from app.mesh.siblings import content_digest, gather_explained
+from app.mesh.siblings import gather_explained
 from app.mesh.stl import read_binary_stl
 from app.mesh.threemf import read_3mf
 from app.settings import FORMATS, MAX_TRIANGLES, TEXT_FORMATS
@@ -164,8 +165,8 @@ def load_mesh(
     relative names only (app/mesh/siblings.py); an MTL that cannot be read is left out with a note
     in ``Mesh.notes`` (and a logged warning), a buffer that cannot is a MeshError. Bytes get those
     files as ``siblings`` (the names the mesh uses -> bytes); without, they must be self-contained.
-    ``content_hash``: ``content_digest(data, siblings)`` (the sha256 of the bytes when there are no
-    siblings), when the caller has it already."""
+    ``content_hash``: ``content_digest(data, siblings)`` (app/mesh/content_hash.py), when the
+    caller has it already."""
     if isinstance(source, (bytes, bytearray, memoryview)):
         data = bytes(source)
         if not data:

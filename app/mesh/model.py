@@ -9,7 +9,6 @@ normalised vertices satisfy max |v| == 1 and the box is centred on the origin.
 from __future__ import annotations
 
 import functools
-import hashlib
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from app.common.errors import MeshError
 from app.common.lru import ByteLRU
+from app.mesh.content_hash import arrays_digest
 from app.mesh.normals import face_normals, vertex_normals
 from app.mesh.parsed import FileMaterial
 from app.scene import Normals
@@ -248,7 +248,8 @@ def mesh_from_arrays(
 ) -> Mesh:
     """A Mesh from arrays (validated and normalised like a file; vertices are not merged), with
     optional per-part materials (``parts``, ``face_parts`` (F,), ``corner_colors`` (F, 3, 3) linear).
-    content_hash is the sha256 of the float64 vertex, int64 face (and normal, material) bytes."""
+    content_hash: the framed float64 vertex, int64 face (and normal, material) arrays
+    (app/mesh/content_hash.py)."""
     try:
         v = np.ascontiguousarray(vertices, dtype=np.float64)
         f = np.asarray(faces)
@@ -265,14 +266,9 @@ def mesh_from_arrays(
         if n is None:
             raise MeshError("normals must be finite, non-zero and one per vertex")
     materials = validate_materials(tuple(parts), face_parts, corner_colors, len(f))
-    h = hashlib.sha256(b"facet-arrays-v1")
-    arrays = [v, f] if n is None else [v, f, n]
-    if materials is not None:
-        h.update(repr(materials.parts).encode())
-        arrays.append(materials.face_parts)
-        if materials.corner_colors is not None:
-            arrays.append(materials.corner_colors)
-    for arr in arrays:
-        h.update(repr(arr.shape).encode())
-        h.update(arr.tobytes())
-    return build_mesh(name, v, f, n, h.hexdigest(), materials)
+    if materials is None:
+        digest = arrays_digest([v, f, n, None, None], None)
+    else:
+        slots = [v, f, n, materials.face_parts, materials.corner_colors]
+        digest = arrays_digest(slots, repr(materials.parts))
+    return build_mesh(name, v, f, n, digest, materials)

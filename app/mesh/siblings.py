@@ -1,12 +1,15 @@
-"""The files a mesh names beside itself (an OBJ's MTL, a glTF's buffers), read safely from a local
-folder, and the content hash of a mesh with them.
+"""A local mesh file and the files it names beside itself (an OBJ's MTL, a glTF's buffers), read
+safely from its folder.
 
 ``gather(path)`` reads the mesh file and the files it names, from the mesh file's own folder only,
 before any parser runs: a name must be a plain relative one (app/mesh/references.py), and its real
 path (symbolic links resolved) must stay inside the folder; only regular files are read (a FIFO or
 a device is not), up to a size limit. Nothing else is opened: texture images are never read. A bad
 or unreadable MTL is left out with a warning (the mesh loads without it); a bad or missing buffer
-is a ``MeshError`` naming the reason. ``content_digest`` hashes the mesh with what was gathered.
+is a ``MeshError`` naming the reason. The mesh file itself is read the same way (``read_mesh_file``:
+a regular file within ``MAX_MESH_BYTES``, opened with ``O_NOFOLLOW | O_NONBLOCK``, inside the
+folder a batch walked). ``app.mesh.content_hash.content_digest`` hashes the mesh with what was
+gathered.
 
 Bytes sources (HTTP uploads, the batch's workers) get the same files as ``siblings``, a mapping
 from the name the mesh uses to the bytes (app/mesh/load.py); the parsers only ever see bytes.
@@ -14,10 +17,8 @@ from the name the mesh uses to the bytes (app/mesh/load.py); the parsers only ev
 
 from __future__ import annotations
 
-import hashlib
 import os
 import stat
-from collections.abc import Mapping
 from pathlib import Path
 
 from app.common.errors import MeshError
@@ -26,35 +27,22 @@ from app.mesh.gltf_check import glb_json, gltf_document
 
 MAX_MTL_BYTES = 16 * 1024 * 1024  # one material file
 MAX_BUFFER_BYTES = 4 * 1024 * 1024 * 1024  # one glTF buffer file (local files are trusted more)
+MAX_MESH_BYTES = 2 * 1024 * 1024 * 1024  # one local mesh file (a batch source, a path given to load_mesh)
 
 
 class Unreadable(Exception):
     """A sibling that is not read, and why (one clause)."""
 
 
-def content_digest(data: bytes, siblings: Mapping[str, bytes] | None = None) -> str:
-    """sha256 hex of the mesh bytes and the sorted (name, bytes) of its siblings; with no siblings
-    exactly ``sha256(data)``, the content hash of a self-contained file."""
-    h = hashlib.sha256(data)
-    for name in sorted(siblings or {}):
-        blob, encoded = (siblings or {})[name], name.encode("utf-8", "surrogatepass")
-        h.update(b"\0facet-sibling\0" + len(encoded).to_bytes(8, "little") + encoded)
-        h.update(len(blob).to_bytes(8, "little"))
-        h.update(blob)
-    return h.hexdigest()
-
-
-def _checked_target(folder: Path, name: str, limit: int) -> str:
-    """The real path of ``name`` in ``folder``, judged before anything is opened: inside the
-    folder, an existing regular file, within the size limit."""
-    root = os.path.realpath(folder)
-    target = os.path.realpath(os.path.join(root, name))
+def judged(root: str, target: str, limit: int, where: str = "the mesh's folder") -> str:
+    """``target`` (a real path) if it may be opened, judged before anything is: inside the real
+    folder ``root``, an existing regular file, within the size limit; Unreadable otherwise."""
     if os.path.commonpath([root, target]) != root:
-        raise Unreadable("its real path leaves the mesh's folder (a symbolic link)")
+        raise Unreadable(f"its real path leaves {where} (a symbolic link)")
     try:
         info = os.stat(target)
     except FileNotFoundError:
-        raise Unreadable("there is no such file in the mesh's folder") from None
+        raise Unreadable(f"there is no such file in {where}") from None
     except OSError as exc:
         raise Unreadable(f"it cannot be looked at ({exc.strerror or exc})") from None
     if not stat.S_ISREG(info.st_mode):
@@ -64,33 +52,70 @@ def _checked_target(folder: Path, name: str, limit: int) -> str:
     return target
 
 
-def read_beside(folder: Path, name: str, limit: int) -> bytes:
-    """The file ``name`` in ``folder`` (a name that passed ``references.problem``), or Unreadable:
-    its real path must stay in the folder and be a regular file (both checked before it is opened,
-    and the open follows no further link)."""
-    target = _checked_target(folder, name, limit)
+def _opened_path(fd: int) -> str | None:
+    """The real path of the file ``fd`` is open on (Linux ``/proc/self/fd``), None where unknown."""
+    try:
+        return os.readlink(f"/proc/self/fd/{fd}")
+    except OSError:
+        return None
+
+
+def _read_limited(fd: int, limit: int) -> bytes:
+    chunks, size = [], 0
+    while size <= limit:
+        chunk = os.read(fd, min(1 << 24, limit + 1 - size))
+        if not chunk:
+            break
+        chunks.append(chunk)
+        size += len(chunk)
+    if size > limit:
+        raise Unreadable(f"it grew past the limit of {limit} bytes while read")
+    return b"".join(chunks)
+
+
+def open_inside(root: str, target: str, limit: int) -> int:
+    """An fd on ``target`` (a real path, judged inside the real folder ``root``), opened with
+    ``O_NOFOLLOW | O_NONBLOCK`` (a link swapped in at the last step is not followed, a FIFO does
+    not block); Unreadable unless the opened file is a regular file within ``limit`` bytes whose
+    path (where the kernel tells it) is still inside ``root``: so a folder swapped for a link
+    between the check and the open is caught on the file actually opened."""
     flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | os.O_CLOEXEC
     try:
         fd = os.open(target, flags)
     except OSError as exc:
         raise Unreadable(f"it cannot be opened ({exc.strerror or exc})") from None
     try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
             raise Unreadable("it is not a regular file")
-        chunks, size = [], 0
-        while size <= limit:
-            chunk = os.read(fd, min(1 << 24, limit + 1 - size))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-        if size > limit:
-            raise Unreadable(f"it grew past the limit of {limit} bytes while read")
-        return b"".join(chunks)
+        if info.st_size > limit:
+            raise Unreadable(f"it has {info.st_size} bytes, more than the limit of {limit}")
+        opened = _opened_path(fd)
+        if opened is not None and os.path.commonpath([root, opened]) != root:
+            raise Unreadable("its real path left the folder while it was opened (a symbolic link)")
+        return fd
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_inside(root: str, target: str, limit: int) -> bytes:
+    """The bytes of ``target`` opened by ``open_inside``, at most ``limit``; Unreadable otherwise."""
+    fd = open_inside(root, target, limit)
+    try:
+        return _read_limited(fd, limit)
     except OSError as exc:
         raise Unreadable(f"it cannot be read ({exc.strerror or exc})") from None
     finally:
         os.close(fd)
+
+
+def read_beside(folder: Path, name: str, limit: int) -> bytes:
+    """The file ``name`` in ``folder`` (a name that passed ``references.problem``), or Unreadable:
+    its real path must stay in the folder and be a regular file (checked before it is opened, and
+    again on the file opened, ``open_inside``)."""
+    root = os.path.realpath(folder)
+    return read_inside(root, judged(root, os.path.realpath(os.path.join(root, name)), limit), limit)
 
 
 def mtl_note(name: str, reason: str) -> str:
@@ -128,28 +153,42 @@ def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]
     return found
 
 
+def read_mesh_file(path: str | os.PathLike[str], root: str | os.PathLike[str] | None = None,
+                   limit: int = MAX_MESH_BYTES) -> tuple[str, bytes]:
+    """(real path, bytes) of a mesh file, read like a sibling (``open_inside``): a regular file of
+    at most ``limit`` bytes whose real path is inside ``root`` (the folder a batch walked; default
+    the real folder of the file itself, so a link named directly is followed). MeshError naming the
+    file and the reason otherwise: a FIFO, a device, a link out of ``root``, a file too large."""
+    real = os.path.realpath(path)
+    top = os.path.realpath(root) if root is not None else os.path.dirname(real)
+    try:
+        return real, read_inside(top, judged(top, real, limit, "the folder walked"), limit)
+    except Unreadable as exc:
+        raise MeshError(f"cannot read the mesh file '{Path(path).name}': {exc}") from None
+
+
 def gather_explained(
-    path: str | os.PathLike[str], ftype: str
+    path: str | os.PathLike[str], ftype: str, root: str | os.PathLike[str] | None = None
 ) -> tuple[bytes, dict[str, bytes], dict[str, str]]:
     """``gather`` with the warnings keyed by the name they are about (for the loader's notes)."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()  # read it ourselves: the parsers get bytes, never the directory
-    except OSError as exc:
-        raise MeshError(f"cannot read the mesh file '{path.name}': {exc.strerror or exc}") from exc
+    real, data = read_mesh_file(path, root)  # read it ourselves: the parsers get bytes, never the folder
+    folder = Path(real).parent  # a link's siblings are the ones beside the file it names
     if ftype == "obj":
-        found, skipped = _gather_mtl(path.parent, data)
+        found, skipped = _gather_mtl(folder, data)
         return data, found, skipped
     if ftype in ("gltf", "glb") and data:
-        return data, _gather_buffers(path.parent, data, ftype == "glb"), {}
+        return data, _gather_buffers(folder, data, ftype == "glb"), {}
     return data, {}, {}
 
 
-def gather(path: str | os.PathLike[str]) -> tuple[bytes, dict[str, bytes], list[str]]:
+def gather(
+    path: str | os.PathLike[str], root: str | os.PathLike[str] | None = None
+) -> tuple[bytes, dict[str, bytes], list[str]]:
     """The mesh file's bytes, the files it names beside itself (by the names it uses) and warnings
     about those left out. For callers that read a local file and load it elsewhere:
     ``load_mesh(data, file_type, siblings=siblings, content_hash=content_digest(data, siblings))``.
-    The type is the file's extension; MeshError for an unreadable mesh or a bad glTF buffer."""
+    The type is the file's extension; ``root``: as ``read_mesh_file``. MeshError for an unreadable
+    mesh or a bad glTF buffer."""
     ftype = Path(path).suffix.lower().lstrip(".")
-    data, found, skipped = gather_explained(path, ftype)
+    data, found, skipped = gather_explained(path, ftype, root)
     return data, found, list(skipped.values())

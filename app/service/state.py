@@ -5,7 +5,6 @@ mesh resolution (a built-in name or an uploaded hash, never a path or URL); ETag
 from __future__ import annotations
 
 import asyncio
-import hashlib
 import json
 import re
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ from starlette.responses import Response
 from app.common.errors import FacetError
 from app.common.lru import ByteLRU
 from app.mesh import builtin_info, content_digest, load_builtin
+from app.mesh.content_hash import etag_digest
 from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
 from app.scene import Scene
 from app.settings import FORMATS, RENDERER_VERSION
@@ -50,8 +50,9 @@ class ResolvedMesh:
 
 
 def etag(*parts: str) -> str:
-    """Strong validator: mesh hash, canonical scene(s), PNG settings and app.RENDERER_VERSION."""
-    digest = hashlib.sha256("\n".join((*parts, RENDERER_VERSION)).encode()).hexdigest()
+    """Strong validator: mesh hash, canonical scene(s), PNG settings and app.RENDERER_VERSION, each
+    a length-prefixed field of one framed hash (app/mesh/content_hash.py)."""
+    digest = etag_digest((*parts, RENDERER_VERSION))
     return f'"{digest[:32]}"'
 
 

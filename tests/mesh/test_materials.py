@@ -5,7 +5,6 @@ triangle and linear colours; a file without materials keeps its content hash and
 from __future__ import annotations
 
 import base64
-import hashlib
 import io
 import json
 import random
@@ -19,8 +18,8 @@ import trimesh
 from numpy.testing import assert_allclose, assert_array_equal
 
 from app.mesh import MeshError, load_mesh
+from app.mesh.content_hash import content_digest
 from app.mesh.parsed import FileMaterial
-from app.mesh.siblings import content_digest
 
 LEFT = [(-2.0, 0.0, 0.0), (-1.0, 0.0, 0.0), (-2.0, 1.0, 0.0)]
 RIGHT = [(1.0, 0.0, 0.0), (2.0, 0.0, 0.0), (2.0, 1.0, 0.0)]
@@ -67,7 +66,7 @@ def test_obj_mtl_two_parts_red_and_blue(tmp_path):
     assert mesh.notes == ()  # d is ignored without a note (documented)
     data = TWO_OBJ.encode()
     assert mesh.content_hash == content_digest(data, {"two.mtl": TWO_MTL.encode()})
-    assert mesh.content_hash != hashlib.sha256(data).hexdigest()
+    assert mesh.content_hash != content_digest(data)
     # the same from bytes with the MTL as a sibling, named as the OBJ names it
     again = load_mesh(data, "obj", siblings={"two.mtl": TWO_MTL.encode()})
     assert again.materials.parts == mesh.materials.parts
@@ -94,7 +93,7 @@ def test_obj_without_its_mtl_has_no_materials(tmp_path):
     (tmp_path / "lone.obj").write_text(TWO_OBJ)
     mesh = load_mesh(tmp_path / "lone.obj")
     assert mesh.materials is None
-    assert mesh.content_hash == hashlib.sha256(TWO_OBJ.encode()).hexdigest()
+    assert mesh.content_hash == content_digest(TWO_OBJ.encode())
     assert any("two.mtl" in note and "no such file" in note for note in mesh.notes)
 
 
@@ -162,7 +161,7 @@ def test_gltf_two_primitives_from_a_folder_and_as_glb(tmp_path):
     data = glb(document, binary)
     self_contained = load_mesh(data)
     assert_red_and_blue(self_contained)
-    assert self_contained.content_hash == hashlib.sha256(data).hexdigest()
+    assert self_contained.content_hash == content_digest(data)
     assert self_contained.notes == ()
 
 
@@ -303,7 +302,7 @@ def test_binary_stl_viscam_colours():
     assert_allclose(c[0], [[1, 0, 0]] * 3)
     assert_allclose(c[1], [[0, srgb(15 / 31 * 255), 1]] * 3, atol=1e-6)
     assert_allclose(c[2], np.ones((3, 3)))
-    assert mesh.content_hash == hashlib.sha256(data).hexdigest()
+    assert mesh.content_hash == content_digest(data)
 
 
 def test_binary_stl_magics_colours_use_the_opposite_order():
@@ -353,7 +352,7 @@ def test_3mf_two_coloured_objects(tmp_path):
         assert side_parts(mesh) == {"left": {"orange"}, "right": {"grey"}}
         assert_allclose(by_name(mesh)["orange"].diffuse_color, (1.0, srgb(0x80), 0.0))
         assert_allclose(by_name(mesh)["grey"].diffuse_color, [srgb(0x80)] * 3)
-        assert mesh.content_hash == hashlib.sha256(data).hexdigest()
+        assert mesh.content_hash == content_digest(data)
 
 
 # ------------------------------------------------------------------------------------ none
@@ -383,7 +382,7 @@ def test_a_mesh_without_materials_has_none_and_keeps_its_hash(kind, tmp_path):
     path.write_bytes(data)
     for mesh in (load_mesh(data, kind), load_mesh(path)):
         assert mesh.materials is None
-        assert mesh.content_hash == hashlib.sha256(data).hexdigest()
+        assert mesh.content_hash == content_digest(data)
         assert mesh.triangle_count == 12
 
 

@@ -19,6 +19,7 @@ from app.mesh import (
     MeshError,
     builtin_info,
     builtin_names,
+    content_digest,
     face_normals,
     load_builtin,
     load_mesh,
@@ -90,9 +91,9 @@ def test_builtin_loads_normalised_and_hashed(name):
     assert np.abs(m.vertices.min(axis=0) + m.vertices.max(axis=0)).max() <= 1e-9  # box centred
     assert m.radius > 0 and np.isfinite(m.center).all()
     data = (MESH_DIR / f"{name}.ply").read_bytes()
-    assert m.content_hash == hashlib.sha256(data).hexdigest()
-    meta = json.loads((MESH_DIR / "builtins.json").read_text())
-    assert m.content_hash == {e["name"]: e["sha256"] for e in meta["meshes"]}[name]
+    assert m.content_hash == content_digest(data)
+    meta = json.loads((MESH_DIR / "builtins.json").read_text())  # its sha256: of the file itself
+    assert hashlib.sha256(data).hexdigest() == {e["name"]: e["sha256"] for e in meta["meshes"]}[name]
     assert load_mesh(data, "ply", name=name).content_hash == m.content_hash
     assert not m.vertices.flags.writeable and not m.faces.flags.writeable
     fn, areas = face_normals(m.vertices, m.faces)
@@ -185,7 +186,7 @@ def test_round_trip(kind, reference, tmp_path, caplog):
         assert_same_triangles(m.vertices, m.faces, expected.vertices, expected.faces, tol)
         assert_allclose(m.center, expected.center, atol=1e-5)
         assert abs(m.radius - expected.radius) <= 1e-5
-        assert m.content_hash == hashlib.sha256(data).hexdigest()
+        assert m.content_hash == content_digest(data)
     assert from_path.name == "thing" and from_bytes.name == "mesh"
 
 

@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 
 from app.mesh import MeshError, load_mesh, sandbox
+from app.mesh.content_hash import content_digest
 from app.mesh.references import mtllib_names, problem, uri_problem
-from app.mesh.siblings import content_digest, gather
+from app.mesh.siblings import gather
 from tests.mesh.test_materials import TWO_MTL, TWO_OBJ, assert_red_and_blue, two_primitive_gltf
 
 HOSTILE = ["../../etc/passwd", "/etc/passwd", "http://127.0.0.1:9/x.mtl", "file:///etc/passwd",
@@ -133,7 +134,7 @@ def test_gather_and_content_digest(tmp_path):
     assert digest == load_mesh(tmp_path / "two.obj").content_hash
     shipped = load_mesh(data, "obj", siblings=found, content_hash=digest)  # e.g. on a Ray worker
     assert sorted(shipped.materials.names) == ["blue", "red"] and shipped.content_hash == digest
-    assert content_digest(data) == content_digest(data, {}) == hashlib.sha256(data).hexdigest()
+    assert content_digest(data) == content_digest(data, {}) != hashlib.sha256(data).hexdigest()
     assert content_digest(data, {"a": b"bc"}) != content_digest(data, {"ab": b"c"})
     assert content_digest(data, {"a": b"1", "b": b"2"}) == content_digest(data, {"b": b"2", "a": b"1"})
 
