@@ -4,7 +4,6 @@ in-process ``render_png`` of the same scene and mesh byte for byte."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 import subprocess
 import sys
@@ -16,7 +15,7 @@ import trimesh
 
 from app.cli.serve import bind_refusal, is_loopback
 from app.image.png import decode_png
-from app.mesh import builtin_names, load_builtin, load_mesh
+from app.mesh import builtin_names, content_digest, load_builtin, load_mesh
 from app.pipeline import render_png
 from app.scene import Scene
 from tests.server import ROOT, Server, serve_env
@@ -139,7 +138,7 @@ def test_upload_formats_match_in_process(client, renderer, tmp_path, fmt):
     r = client.post("/v1/render", files={"mesh": (path.name, data)}, data={"scene": json.dumps(scene)})
     assert_png(r, 64, 48)
     assert r.content == local_png(renderer, scene, load_mesh(path))
-    digest = hashlib.sha256(data).hexdigest()
+    digest = content_digest(data)
     assert r.headers["x-mesh-hash"] == digest
     # the upload is now known by its hash: same image, same ETag, no new upload
     again = client.post("/v1/render", json={"mesh": digest, "scene": scene})
@@ -154,7 +153,7 @@ def test_upload_only_then_get_by_hash(client, renderer, tmp_path):
     r = client.post("/v1/meshes", files={"mesh": ("thing.ply", path.read_bytes())})
     assert r.status_code == 201, r.text
     info = r.json()
-    assert info["hash"] == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert info["hash"] == content_digest(path.read_bytes())
     got = client.get(f"/v1/render/{info['hash']}", params={"width": 64, "height": 48, "samples": 1})
     assert got.content == local_png(renderer, SMALL, load_mesh(path))
 
