@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import stat
 import threading
 import time
 from datetime import datetime, timezone
@@ -20,6 +21,7 @@ from typing import IO, Literal
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
+from app.common.errors import UsageError
 from app.common.files import sync_filesystem
 
 
@@ -50,11 +52,25 @@ def now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
 
 
-def sha256_file(path: str | os.PathLike[str]) -> str:
+class ManifestError(UsageError):
+    """The manifest path names a symbolic link or something that is not a regular file."""
+
+
+def open_regular(path: str | os.PathLike[str], flags: int, mode: int = 0o666) -> int:
+    """An fd on ``path`` opened with ``O_NOFOLLOW | O_NONBLOCK`` (a link is refused, a FIFO does not
+    block), which must be a regular file: OSError (ELOOP for a link) or ManifestError otherwise."""
+    extra = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | os.O_CLOEXEC
+    fd = os.open(path, flags | extra, mode)
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise ManifestError(f"{path}: not a regular file")
+    return fd
+
+
+def _sha256_of(handle: IO[bytes]) -> str:
     digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        while block := handle.read(1 << 20):
-            digest.update(block)
+    while block := handle.read(1 << 20):
+        digest.update(block)
     return digest.hexdigest()
 
 
@@ -62,28 +78,35 @@ def read_records(path: str | os.PathLike[str]) -> dict[str, Record]:
     """The last record of each output in the manifest; unreadable lines are skipped."""
     records: dict[str, Record] = {}
     try:
-        with open(path, "rb") as handle:
-            for line in handle:
-                if not line.endswith(b"\n"):
-                    break  # a torn last line from a killed run
-                try:
-                    record = Record.model_validate_json(line)
-                except ValidationError:
-                    continue
-                records[record.output] = record
+        fd = open_regular(path, os.O_RDONLY)
     except FileNotFoundError:
-        pass
+        return records
+    except OSError as exc:
+        raise ManifestError(f"{path}: the manifest cannot be read ({exc.strerror or exc}; "
+                            "a symbolic link is not followed)") from None
+    with os.fdopen(fd, "rb") as handle:
+        for line in handle:
+            if not line.endswith(b"\n"):
+                break  # a torn last line from a killed run
+            try:
+                record = Record.model_validate_json(line)
+            except ValidationError:
+                continue
+            records[record.output] = record
     return records
 
 
 def png_complete(path: Path, record: Record) -> bool:
-    """The PNG described by an ok record exists, with the recorded size and content hash."""
-    try:
-        if record.png_bytes is None or path.stat().st_size != record.png_bytes:
-            return False
-        return sha256_file(path) == record.png_sha256
-    except OSError:
+    """The PNG described by an ok record exists as a regular file (not a link), with the recorded
+    size and content hash."""
+    if record.png_bytes is None:
         return False
+    try:
+        fd = open_regular(path, os.O_RDONLY)
+    except (OSError, ManifestError):
+        return False
+    with os.fdopen(fd, "rb") as handle:
+        return os.fstat(fd).st_size == record.png_bytes and _sha256_of(handle) == record.png_sha256
 
 
 class ManifestWriter:
@@ -97,7 +120,12 @@ class ManifestWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.outputs, self.group_s, self.group_records = outputs, group_s, group_records
-        self._handle: IO[bytes] = open(self.path, "ab")
+        try:
+            fd = open_regular(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+        except OSError as exc:
+            raise ManifestError(f"{self.path}: the manifest cannot be written ({exc.strerror or exc}; "
+                                "a symbolic link is not followed)") from None
+        self._handle: IO[bytes] = os.fdopen(fd, "ab")
         self._repair_tail()
         self._lock = threading.Lock()
         self._pending: list[bytes] = []

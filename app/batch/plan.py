@@ -12,15 +12,18 @@ that is an error, reported before anything is rendered.
 from __future__ import annotations
 
 import fnmatch
+import functools
 import os
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from app.batch.manifest import Record, png_complete, sha256_file
+from app.batch.manifest import Record, png_complete
 from app.common.errors import MeshError, UsageError
 from app.mesh import content_digest, gather
+from app.mesh.content_hash import mesh_file_digest
+from app.mesh.siblings import open_mesh_file
 from app.scene import Scene
 from app.scene.presets import ISO_AZIMUTH, ISO_ELEVATION
 from app.settings import FORMATS
@@ -47,6 +50,7 @@ class Thumbnail:
     rel: str  # path relative to the output folder, POSIX separators: the manifest key
     path: str  # absolute target path
     scene: str  # digest of the scene with this view applied
+    outdir: str = ""  # the output folder: written under it only, through no link (app/common/files.py)
 
 
 @dataclass(frozen=True)
@@ -56,12 +60,14 @@ class FileJob:
     index: int
     source: str
     outputs: tuple[Thumbnail, ...]
+    root: str | None = None  # the folder it was found in: its real path must stay inside
 
 
 @dataclass(frozen=True)
 class Source:
     path: Path
     rel: PurePosixPath  # relative to the folder it was found in
+    root: Path | None = None  # that folder (walked); None for a file named directly
 
 
 def parse_views(spec: str | Sequence[str]) -> list[str]:
@@ -126,19 +132,19 @@ def discover(
     found: list[Source] = []
     seen: set[Path] = set()
 
-    def add(path: Path, rel: PurePosixPath) -> None:
+    def add(path: Path, rel: PurePosixPath, root: Path | None) -> None:
         key = path.resolve()
         if key not in seen:
             seen.add(key)
-            found.append(Source(path.absolute(), rel))
+            found.append(Source(path.absolute(), rel, root))
 
     for item in paths:
         top = Path(item)
-        if top.is_file():
-            add(top, PurePosixPath(top.name))
+        if not top.is_dir():  # a file named directly, whatever it is: reading it judges it
+            if not os.path.lexists(top):
+                raise BatchError(f"{item}: no such file or folder")
+            add(top, PurePosixPath(top.name), None)
             continue
-        if not top.is_dir():
-            raise BatchError(f"{item}: no such file or folder")
         for root, dirs, files in os.walk(top):
             base = PurePosixPath(Path(root).relative_to(top).as_posix())
             dirs[:] = sorted(
@@ -154,7 +160,7 @@ def discover(
                     continue
                 if (include and not _matches(rel, include)) or _matches(rel, exclude):
                     continue
-                add(Path(root) / name, rel)
+                add(Path(root) / name, rel, top.absolute())
     return found
 
 
@@ -178,15 +184,21 @@ def name_outputs(sources: Sequence[Source], views: Sequence[str]) -> list[dict[s
     return names
 
 
-def source_digest(path: Path) -> str:
+def source_digest(source: Source) -> str:
     """What a record's ``source_sha256`` is: the content digest of the file and the siblings it
-    names (an OBJ's MTL, a glTF's buffers), so editing an MTL re-renders its OBJ; "" if unreadable."""
+    names (an OBJ's MTL, a glTF's buffers), so editing an MTL re-renders its OBJ; "" if unreadable
+    (or refused: read as the worker reads it, app/mesh/siblings.py)."""
     try:
-        if path.suffix.lower() in (".obj", ".gltf", ".glb"):
-            data, siblings, _ = gather(path)
+        if source.path.suffix.lower() in (".obj", ".gltf", ".glb"):
+            data, siblings, _ = gather(source.path, source.root)
             return content_digest(data, siblings)
-        return sha256_file(path)  # content_digest(data) without reading the whole file at once
-    except (OSError, MeshError):
+        fd = open_mesh_file(source.path, source.root)  # content_digest(data), read in blocks
+        try:
+            size = os.fstat(fd).st_size
+            return mesh_file_digest(size, iter(functools.partial(os.read, fd, 1 << 20), b""))
+        finally:
+            os.close(fd)
+    except (OSError, MeshError, ValueError):
         return ""
 
 
@@ -210,11 +222,12 @@ def plan(
             if record is not None and record.status == "ok" and record.view == label:
                 if record.scene == digests[view]:
                     if source_hash is None:
-                        source_hash = source_digest(source.path)
+                        source_hash = source_digest(source)
                     if record.source_sha256 == source_hash and png_complete(outdir / rel, record):
                         current.append(record)
                         continue
-            needed.append(Thumbnail(label, rel, str(outdir / rel), digests[view]))
+            needed.append(Thumbnail(label, rel, str(outdir / rel), digests[view], str(outdir)))
         if needed:
-            jobs.append(FileJob(len(jobs), str(source.path), tuple(needed)))
+            root = None if source.root is None else str(source.root)
+            jobs.append(FileJob(len(jobs), str(source.path), tuple(needed), root))
     return jobs, current

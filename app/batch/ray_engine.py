@@ -234,7 +234,7 @@ class _Driver:
             if result.status == "ok" and result.data is not None:
                 t0 = time.perf_counter()
                 try:
-                    write_png(result.output.path, result.data, self.mode)
+                    write_png(result.output, result.data, self.mode)
                     result.timings["write"] = time.perf_counter() - t0
                 except OSError as exc:
                     result.status, result.reason = "failed", f"cannot write {result.output.rel}: {exc}"

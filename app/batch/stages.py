@@ -30,7 +30,7 @@ from typing import Any
 from app import pipeline
 from app.batch.plan import FileJob, Thumbnail
 from app.common.errors import MeshError
-from app.common.files import DEFAULT_MODE, write_atomic
+from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
 from app.gpu import GLRenderer, GLUnavailable
 from app.mesh import content_digest, gather, load_mesh, mesh_from_arrays
 from app.scene import Scene
@@ -70,6 +70,8 @@ def failed(job: FileJob, reason: str, source_sha256: str | None = None, **timing
 def _describe(exc: BaseException) -> str:
     if isinstance(exc, MeshError):
         return f"{exc.message} (status {exc.status})"
+    if isinstance(exc, UnsafeOutput):
+        return f"no output written: {exc.strerror}"
     if isinstance(exc, OSError):
         return f"cannot read the file: {exc.strerror or exc}"
     text = " ".join(str(exc).split())[:300]
@@ -80,8 +82,10 @@ Source = tuple[bytes, dict[str, bytes]]  # a mesh file's bytes and the files bes
 
 
 def read_source(job: FileJob) -> Source:
-    """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py)."""
-    data, siblings, _warnings = gather(job.source)  # what is left out becomes a note of the mesh
+    """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py), each a
+    regular file within its size limit opened with ``O_NOFOLLOW | O_NONBLOCK``, whose real path
+    stays inside the folder the job was found in (MeshError otherwise: the job fails, never hangs)."""
+    data, siblings, _warnings = gather(job.source, job.root)  # what is left out becomes a note of the mesh
     return data, siblings
 
 
@@ -89,10 +93,11 @@ def file_mode() -> int:
     return DEFAULT_MODE
 
 
-def write_png(path: str, data: bytes, mode: int | None = None) -> None:
-    """Atomically, with the usual permissions (0666 less the umask), not yet durable: the manifest
-    makes a group of PNGs durable at once before it records them (app/batch/manifest.py)."""
-    write_atomic(path, data, file_mode() if mode is None else mode, durable=False)
+def write_png(output: Thumbnail, data: bytes, mode: int | None = None) -> None:
+    """Atomically, under the output folder and through no symbolic link (UnsafeOutput otherwise,
+    app/common/files.py), with the usual permissions (0666 less the umask), not yet durable: the
+    manifest makes a group of PNGs durable at once before it records them (app/batch/manifest.py)."""
+    write_atomic_under(output.outdir, output.rel, data, file_mode() if mode is None else mode, durable=False)
 
 
 @dataclass
@@ -278,7 +283,7 @@ def worker_main(
     mode = file_mode()
 
     def store(output: Thumbnail, png: bytes) -> None:
-        write_png(output.path, png, mode)
+        write_png(output, png, mode)
 
     def finish(job: FileJob, results: list[Result]) -> None:
         result_conn.send(("done", job.index, results))

@@ -153,18 +153,44 @@ def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]
     return found
 
 
-def read_mesh_file(path: str | os.PathLike[str], root: str | os.PathLike[str] | None = None,
-                   limit: int = MAX_MESH_BYTES) -> tuple[str, bytes]:
-    """(real path, bytes) of a mesh file, read like a sibling (``open_inside``): a regular file of
-    at most ``limit`` bytes whose real path is inside ``root`` (the folder a batch walked; default
-    the real folder of the file itself, so a link named directly is followed). MeshError naming the
-    file and the reason otherwise: a FIFO, a device, a link out of ``root``, a file too large."""
+def _mesh_unreadable(path: str | os.PathLike[str], exc: Unreadable) -> MeshError:
+    return MeshError(f"cannot read the mesh file '{Path(path).name}': {exc}")
+
+
+def _mesh_target(
+    path: str | os.PathLike[str], root: str | os.PathLike[str] | None, limit: int
+) -> tuple[str, str]:
+    """(real root, real path) of a mesh file judged by ``judged``: a regular file of at most
+    ``limit`` bytes whose real path is inside ``root`` (the folder a batch walked; default the
+    real folder of the file itself, so a link named directly is followed)."""
     real = os.path.realpath(path)
     top = os.path.realpath(root) if root is not None else os.path.dirname(real)
     try:
-        return real, read_inside(top, judged(top, real, limit, "the folder walked"), limit)
+        return top, judged(top, real, limit, "the folder walked")
     except Unreadable as exc:
-        raise MeshError(f"cannot read the mesh file '{Path(path).name}': {exc}") from None
+        raise _mesh_unreadable(path, exc) from None
+
+
+def open_mesh_file(path: str | os.PathLike[str], root: str | os.PathLike[str] | None = None,
+                   limit: int = MAX_MESH_BYTES) -> int:
+    """An fd on a mesh file, opened like a sibling (``open_inside``) once ``_mesh_target`` judged
+    it; MeshError naming the file and the reason otherwise (a FIFO, a device, a link out of
+    ``root``, a file too large)."""
+    top, real = _mesh_target(path, root, limit)
+    try:
+        return open_inside(top, real, limit)
+    except Unreadable as exc:
+        raise _mesh_unreadable(path, exc) from None
+
+
+def read_mesh_file(path: str | os.PathLike[str], root: str | os.PathLike[str] | None = None,
+                   limit: int = MAX_MESH_BYTES) -> tuple[str, bytes]:
+    """(real path, bytes) of the file ``open_mesh_file`` would open."""
+    top, real = _mesh_target(path, root, limit)
+    try:
+        return real, read_inside(top, real, limit)
+    except Unreadable as exc:
+        raise _mesh_unreadable(path, exc) from None
 
 
 def gather_explained(

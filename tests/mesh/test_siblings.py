@@ -15,7 +15,7 @@ import pytest
 from app.mesh import MeshError, load_mesh, sandbox
 from app.mesh.content_hash import content_digest
 from app.mesh.references import mtllib_names, problem, uri_problem
-from app.mesh.siblings import gather
+from app.mesh.siblings import Unreadable, gather, open_inside, read_mesh_file
 from tests.mesh.test_materials import TWO_MTL, TWO_OBJ, assert_red_and_blue, two_primitive_gltf
 
 HOSTILE = ["../../etc/passwd", "/etc/passwd", "http://127.0.0.1:9/x.mtl", "file:///etc/passwd",
@@ -175,3 +175,48 @@ def test_mtllib_names():
     data = b"mtllib a.mtl b.mtl\nmtllib a.mtl\n  mtllib   c d.mtl\n"
     assert mtllib_names(data) == ["a.mtl", "b.mtl", "c", "d.mtl"]
     assert mtllib_names(data, lambda name: name == "c d.mtl") == ["a.mtl", "b.mtl", "c d.mtl"]
+
+
+# ------------------------------------------------ the mesh file itself, read like a sibling (issue 19)
+
+
+def test_a_mesh_path_that_is_a_fifo_or_a_device_is_refused_at_once(tmp_path):
+    os.mkfifo(tmp_path / "fifo.stl")  # read_bytes() blocked here until a writer came
+    (tmp_path / "zero.stl").symlink_to("/dev/zero")  # read_bytes() read until MemoryError
+    for name in ("fifo.stl", "zero.stl"):
+        with pytest.raises(MeshError, match=f"'{name}': it is not a regular file"):
+            load_mesh(tmp_path / name)
+
+
+def test_a_mesh_over_the_size_limit_is_refused_before_it_is_read(tmp_path):
+    (tmp_path / "big.stl").write_bytes(b"\0" * 1000)
+    with pytest.raises(MeshError, match="1000 bytes, more than the limit of 999"):
+        read_mesh_file(tmp_path / "big.stl", limit=999)
+    real = os.path.realpath(tmp_path / "big.stl")
+    assert read_mesh_file(tmp_path / "big.stl", limit=1000) == (real, b"\0" * 1000)
+
+
+def test_a_mesh_link_out_of_the_root_is_refused_and_one_inside_is_followed(tmp_path):
+    root, elsewhere = tmp_path / "root", tmp_path / "elsewhere"
+    (root / "sub").mkdir(parents=True)
+    elsewhere.mkdir()
+    (elsewhere / "two.obj").write_text(TWO_OBJ)
+    (root / "sub" / "two.obj").write_text(TWO_OBJ)
+    (root / "sub" / "two.mtl").write_text(TWO_MTL)
+    (root / "out.obj").symlink_to(elsewhere / "two.obj")
+    (root / "in.obj").symlink_to(root / "sub" / "two.obj")
+    with pytest.raises(MeshError, match="leaves the folder walked"):
+        gather(root / "out.obj", root)
+    data, found, warnings = gather(root / "in.obj", root)  # its MTL: the one beside the file it names
+    assert data == TWO_OBJ.encode() and found == {"two.mtl": TWO_MTL.encode()} and warnings == []
+    assert gather(root / "out.obj")[0] == TWO_OBJ.encode()  # no root: a link named directly is followed
+
+
+def test_the_file_actually_opened_is_judged_not_only_the_path(tmp_path):
+    """A folder swapped for a link between the check and the open: the opened fd's real path
+    (/proc/self/fd) outside the root is refused even though the path given was never judged."""
+    outside = tmp_path / "outside.stl"
+    outside.write_bytes(b"solid x\nendsolid x\n")
+    (tmp_path / "root").mkdir()
+    with pytest.raises(Unreadable, match="left the folder while it was opened"):
+        open_inside(str(tmp_path / "root"), str(outside), 1 << 20)
