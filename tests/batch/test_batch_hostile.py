@@ -21,6 +21,7 @@ import trimesh
 from app.batch.manifest import ManifestError, read_records
 from app.batch.plan import Source, source_digest
 from app.batch.runner import thumbnails
+from app.cli.main import main
 
 SIZE = 32
 READ_BOUND_S = 1.0
@@ -116,6 +117,7 @@ def test_a_manifest_that_is_a_link_is_refused_before_anything_runs(tmp_path: Pat
     (out / "manifest.jsonl").symlink_to(elsewhere)
     with pytest.raises(ManifestError, match="symbolic link"):
         thumbnails([src], out, size=SIZE, progress=False)
+    assert main(["thumbs", str(src), "-o", str(out), "--size", str(SIZE), "--no-progress"]) == 2  # usage
     assert elsewhere.read_bytes() == b"" and not (out / "a.png").exists()
 
 
