@@ -36,7 +36,7 @@ class _Strict(BaseModel):
 class RenderRequest(_Strict):
     """JSON form of POST /v1/render."""
 
-    mesh: str = Field(description="a built-in name (GET /v1/meshes) or the sha256 of an uploaded mesh file")
+    mesh: str = Field(description="a built-in name (GET /v1/meshes) or the content hash of an uploaded mesh")
     scene: Scene = Field(default_factory=Scene)
 
 
