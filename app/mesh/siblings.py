@@ -166,7 +166,7 @@ def _mesh_target(
     real = os.path.realpath(path)
     top = os.path.realpath(root) if root is not None else os.path.dirname(real)
     try:
-        return top, judged(top, real, limit, "the folder walked")
+        return top, judged(top, real, limit, "its folder" if root is None else "the folder walked")
     except Unreadable as exc:
         raise _mesh_unreadable(path, exc) from None
 

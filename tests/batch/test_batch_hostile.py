@@ -22,6 +22,7 @@ from app.batch.manifest import ManifestError, read_records
 from app.batch.plan import Source, source_digest
 from app.batch.runner import thumbnails
 from app.cli.main import main
+from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
 
 SIZE = 32
 READ_BOUND_S = 1.0
@@ -135,3 +136,18 @@ def test_the_resume_digest_of_a_fifo_does_not_block(tmp_path: Path) -> None:
         os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
         worker.join(timeout=5.0)
     assert found == [""]
+
+
+def test_write_atomic_under_creates_folders_and_never_steps_through_a_link(tmp_path: Path) -> None:
+    root, outside = tmp_path / "out", tmp_path / "outside"
+    (root / "a").mkdir(parents=True)
+    outside.mkdir()
+    write_atomic_under(root, "a/b/c.png", b"png")  # missing folders are made, inside the root
+    assert (root / "a" / "b" / "c.png").read_bytes() == b"png"
+    assert (root / "a" / "b" / "c.png").stat().st_mode & 0o777 == DEFAULT_MODE
+    (root / "a" / "deep").symlink_to(outside, target_is_directory=True)  # a link two steps down
+    for rel in ("a/deep/x.png", "a/deep/new/x.png", "../outside/x.png", "a/../x.png"):
+        with pytest.raises(UnsafeOutput):
+            write_atomic_under(root, rel, b"png")
+    assert list(outside.iterdir()) == [] and not (tmp_path / "x.png").exists()
+    assert sorted(p.name for p in (root / "a" / "b").iterdir()) == ["c.png"]  # no temp file left
