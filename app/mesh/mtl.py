@@ -30,6 +30,7 @@ import numpy as np
 
 from app.mesh.colors import split_color
 from app.mesh.parsed import FileMaterial
+from app.mesh.references import CONTROL_IN_LINE
 from app.settings import MAX_EXPONENT
 
 TEXTURE_NOTE = "textures are not sampled"
@@ -87,11 +88,22 @@ def _line(entry: _Entry, key: str, words: list[str], notes: list[str]) -> None:
 
 
 def parse_mtl(text: str) -> tuple[dict[str, _Entry], list[str]]:
-    """The materials of an MTL file by name (the first definition of a name wins), and notes."""
+    """The materials of an MTL file by name (the first definition of a name wins), and notes.
+
+    Lines end at LF (CR LF too); a line with any other control character in it (a lone CR, NUL,
+    U+2028...: ``newmtl red\\rmap_Kd tex.png``) is not read, with one note for the file, so that
+    no name or texture reference carries one."""
     entries: dict[str, _Entry] = {}
     notes: list[str] = []
     entry: _Entry | None = None
-    for raw in text.splitlines():
+    refused: list[str] = []
+    for raw in text.split("\n"):
+        raw = raw.removesuffix("\r")
+        if CONTROL_IN_LINE.search(raw):
+            refused.append(raw)
+            if raw.lstrip(" \t").lower().startswith("newmtl"):
+                entry = None  # what follows a refused material belongs to none
+            continue
         words = raw.split("#", 1)[0].split()
         if len(words) < 2:
             continue
@@ -101,6 +113,9 @@ def parse_mtl(text: str) -> tuple[dict[str, _Entry], list[str]]:
             entry = None if name in entries else entries.setdefault(name, _Entry(name))
         elif entry is not None:
             _line(entry, key, words[1:], notes)
+    if refused:
+        notes.append(f"{len(refused)} line(s) of the MTL contain control characters and are not read "
+                     f"(the first: {refused[0][:60]!r})")
     return entries, notes
 
 

@@ -28,15 +28,31 @@ _USEMTL = re.compile(r"usemtl ([^\n]*)")  # where trimesh's OBJ reader finds the
 
 
 class _StandIn(NoExternalFiles):
-    """Answers trimesh's one request (its first ``mtllib`` line, whatever it says) with the stand-in."""
+    """Answers trimesh's one request (its first ``mtllib`` line, whatever it says) with the stand-in;
+    any later request (a texture: never asked for, the stand-in names none) is refused."""
 
     def __init__(self, mtl: bytes):
-        self.mtl = mtl
+        self.mtl: bytes | None = mtl
 
     def get(self, key: str) -> bytes:
-        return self.mtl
+        mtl, self.mtl = self.mtl, None
+        return mtl if mtl is not None else super().get(key)
 
     __getitem__ = get
+
+
+def _usemtl_names(text: str, notes: list[str]) -> dict[str, None]:
+    """The ``usemtl`` names as trimesh reads them, in order; a name with control characters in it
+    (``usemtl red\\rmap_Kd tex.png``: trimesh's MTL reader would take the CR for a line end) is
+    left out of the stand-in, with a note, so its faces take the scene's material."""
+    used: dict[str, None] = {}
+    for match in _USEMTL.finditer(text):
+        name = match.group(1).strip()
+        if references.CONTROL.search(name):
+            notes.append(f"the OBJ's material name {name[:60]!r} contains control characters: not read")
+        elif name:
+            used[name] = None
+    return used
 
 
 def _materials(payload: bytes, siblings: Mapping[str, bytes] | None, explained: Mapping[str, str],
@@ -78,8 +94,8 @@ def read_obj(payload: bytes, max_triangles: int, siblings: Mapping[str, bytes] |
         mesh.notes = notes
         return mesh
     text = references.decode_text(payload).replace("\r\n", "\n").replace("\\\n", "")
-    used = dict.fromkeys(m.group(1).strip() for m in _USEMTL.finditer(text))
-    stand_in = "".join(f"newmtl {name}\n" for name in used if name).encode()
+    used = _usemtl_names(text, notes)
+    stand_in = "".join(f"newmtl {name}\n" for name in used).encode()
     scene = load_scene(payload, "obj", _StandIn(stand_in), skip_materials=False)
     placed = placed_geometry(scene, max_triangles)
     mesh = join(placed)

@@ -22,6 +22,7 @@ import struct
 from collections.abc import Mapping
 
 from app.common.errors import MeshError
+from app.mesh import references
 from app.mesh.gltf_check import GltfParts, check_gltf
 
 MAX_OBJ_FACE_LINE = 65_536  # bytes in one OBJ face line (~8,000 vertices)
@@ -49,7 +50,6 @@ def _over(count: int, what: str, max_triangles: int) -> None:
 
 _OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t][^\n#]*?(?<![^ \t])-?0+(?=[/ \t\r\n]|$)")
 _OBJ_LONG_FACE = re.compile(rb"(?m)^[ \t]*f[ \t][^\n]{%d}" % MAX_OBJ_FACE_LINE)
-_OBJ_MTLLIB = re.compile(rb"(?m)^[ \t]*mtllib[ \t]+([^\r\n]*)")
 
 
 def _check_obj(data: bytes, max_triangles: int, self_contained: bool) -> None:
@@ -58,8 +58,8 @@ def _check_obj(data: bytes, max_triangles: int, self_contained: bool) -> None:
     if _OBJ_ZERO_INDEX.search(data):
         raise MeshError("a face refers to vertex index 0; OBJ indices start at 1")
     _over(data.count(b"\nf ") + data.count(b"\nf\t"), "faces", max_triangles)
-    for match in _OBJ_MTLLIB.finditer(data) if self_contained else ():
-        for name in match.group(1).decode("latin-1").split():
+    for line in references.directive_lines(data, b"mtllib") if self_contained else ():
+        for name in line.decode("latin-1").split():
             if name.startswith(("/", "\\", "~")) or ":" in name or ".." in re.split(r"[/\\]", name):
                 raise MeshError(f"the OBJ names a material file outside the upload ({name[:60]!r})")
 

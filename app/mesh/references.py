@@ -12,14 +12,17 @@ percent-decoded first (``%2e%2e/`` is ``../``).
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from urllib.parse import unquote
 
 MAX_NAME = 1024  # characters in one reference
 MAX_MTLLIBS = 64  # material files named by one OBJ
 
 _SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.\-]*:")
-_MTLLIB = re.compile(rb"(?m)^[ \t]*mtllib[ \t]+([^\r\n]*)")
+# C0 (tab included), DEL, C1 (NEL among them) and the Unicode line/paragraph separators: every
+# character that str.splitlines (trimesh's MTL reader) or a terminal treats as more than a letter
+CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+CONTROL_IN_LINE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029]")  # a tab separates words
 
 
 def problem(name: str) -> str | None:
@@ -30,7 +33,7 @@ def problem(name: str) -> str | None:
         return f"the name is longer than {MAX_NAME} characters"
     if "\\" in name:
         return "the name contains a backslash"
-    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+    if CONTROL.search(name):
         return "the name contains control characters"
     if name.startswith("/"):
         return "it is an absolute path"
@@ -76,16 +79,32 @@ def is_data_uri(uri: object) -> bool:
     return isinstance(uri, str) and uri.startswith("data:")
 
 
+def directive_lines(data: bytes, keyword: bytes) -> Iterator[bytes]:
+    """The rest of every line of ``data`` that begins (after blanks) with ``keyword`` and a blank,
+    its line end (LF, or CR LF) left out. Found with ``bytes.find`` at C speed, each line looked at
+    once however long: a 20 MB face line costs one pass, not a regular-expression try per byte."""
+    at = data.find(keyword)
+    while at >= 0:
+        start = data.rfind(b"\n", 0, at) + 1
+        end = data.find(b"\n", at)
+        end = len(data) if end < 0 else end
+        after = at + len(keyword)
+        if not data[start:at].strip(b" \t") and data[after:after + 1] in (b" ", b"\t"):
+            yield data[after + 1:end].removesuffix(b"\r")
+        at = data.find(keyword, end)
+
+
 def mtllib_names(data: bytes, exists: object = None) -> list[str]:
     """The material files an OBJ names on its ``mtllib`` lines, in order, without repeats.
 
     A line names several files separated by blanks; where the whole rest of the line is one name
     that ``exists`` (a predicate, e.g. a file beside the mesh), that name is taken instead, so
-    ``mtllib my model.mtl`` works where such a file is there."""
+    ``mtllib my model.mtl`` works where such a file is there. A line with control characters in it
+    (``mtllib a.mtl\\rmap_Kd x.png``) is one name, which ``problem`` refuses."""
     names: list[str] = []
-    for match in _MTLLIB.finditer(data):
-        rest = decode_text(match.group(1)).strip()
-        words = rest.split()
+    for line in directive_lines(data, b"mtllib"):
+        rest = decode_text(line).strip(" \t")
+        words = [rest] if CONTROL_IN_LINE.search(rest) else rest.split()
         if len(words) > 1 and callable(exists) and exists(rest):
             words = [rest]
         for word in words:

@@ -19,6 +19,7 @@ from collections.abc import MutableMapping
 from typing import TYPE_CHECKING, Any
 
 from app.common.errors import FacetError
+from app.service.bounds import body_limit
 from app.service.errors import error_response
 
 if TYPE_CHECKING:
@@ -96,7 +97,7 @@ class Edge:
                 {"WWW-Authenticate": "Bearer"},
             )
         declared = headers.get("content-length", "")
-        limit = self.service.settings.max_body_bytes
+        limit = body_limit(self.service.settings, headers)  # a JSON body: FACET_MAX_JSON_BYTES
         if declared.isdigit() and int(declared) > limit:
             return FacetError(
                 f"the request body ({declared} bytes) is over the limit of {limit} bytes", 413, "body"
@@ -128,7 +129,7 @@ class Edge:
         state = scope.setdefault("state", {})
         state["request_id"] = request_id
         sent = {"status": 500, "bytes": 0, "started": False}
-        limit, received, body_done = self.service.settings.max_body_bytes, 0, False
+        limit, received, body_done = body_limit(self.service.settings, headers), 0, False
         body_deadline = time.monotonic() + self.service.settings.body_timeout_s
 
         async def send_logged(message: MutableMapping[str, Any]) -> None:

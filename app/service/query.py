@@ -1,7 +1,12 @@
 """Scenes from GET query parameters (``GET /v1/render/{mesh}?ks=0.5&m=20&light=dir:0,0,1``):
 the short names of app/scene/overrides.py for the common fields, any other field by its dotted
 path, repeatable ``light``, a whole ``scene`` JSON that the other parameters override. Values are
-JSON where they parse as JSON (NaN/Infinity refused), else strings."""
+JSON where they parse as JSON (NaN/Infinity refused), else strings.
+
+Bounds before work: a parameter's JSON is at most ``MAX_QUERY_JSON_BYTES`` and nests arrays and
+objects at most ``MAX_JSON_DEPTH`` deep (counted in one pass over the text before it is parsed,
+so ``?scene=[[[[...`` never reaches the parser's recursion); every parse error is a 422 naming the
+parameter, never a 500."""
 
 from __future__ import annotations
 
@@ -13,6 +18,9 @@ from starlette.requests import Request
 
 from app.common.errors import FacetError
 from app.scene import ALIASES, DOTTED_PATH, deep_merge, nested, parse_light
+from app.settings import MAX_JSON_DEPTH, MAX_QUERY_JSON_BYTES
+
+_STRUCTURE = re.compile(r'"(?:[^"\\]|\\.)*"?|[\[\]{}]')  # a string (skipped whole) or a bracket
 
 
 def _param(name: str, description: str, schema: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -40,12 +48,42 @@ def _reject_constant(text: str) -> Any:
     raise ValueError(f"{text} is not allowed")
 
 
-def _query_value(text: str) -> Any:
+def json_depth(text: str) -> int:
+    """The deepest nesting of arrays and objects in JSON ``text`` (brackets inside strings not
+    counted); linear in the text, no recursion."""
+    depth = deepest = 0
+    for match in _STRUCTURE.finditer(text):
+        token = match.group()
+        if token in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif token in "]}":
+            depth -= 1
+    return deepest
+
+
+def bounded_json(text: str, key: str) -> Any:
+    """``text`` parsed as JSON within the size and depth bounds: ValueError if it is not JSON (or
+    uses NaN/Infinity), a 422 naming ``key`` if it is over a bound."""
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > MAX_QUERY_JSON_BYTES:
+        raise FacetError(f"{key[:40]}: {size} bytes, over the limit of {MAX_QUERY_JSON_BYTES}", 422, key[:40])
+    if json_depth(text) > MAX_JSON_DEPTH:
+        raise FacetError(
+            f"{key[:40]}: JSON nested more than {MAX_JSON_DEPTH} levels deep", 422, key[:40]
+        )
     try:
         return json.loads(text, parse_constant=_reject_constant)
+    except RecursionError:  # not reached within the depth bound; a 422 all the same
+        raise ValueError("nested too deeply") from None
+
+
+def _query_value(text: str, key: str) -> Any:
+    try:
+        return bounded_json(text, key)
     except ValueError:
         if "," in text:
-            return [_query_value(p) for p in text.split(",")]
+            return [_query_value(p, key) for p in text.split(",")]
         return text
 
 
@@ -64,7 +102,7 @@ def scene_from_query(request: Request) -> tuple[dict[str, Any], dict[str, str]]:
         seen.add(key)
         if key == "scene":
             try:
-                base = json.loads(value, parse_constant=_reject_constant)
+                base = bounded_json(value, key)
             except ValueError as exc:
                 raise FacetError(f"scene: invalid JSON ({exc})", 422, "scene") from None
             if not isinstance(base, dict):
@@ -75,7 +113,7 @@ def scene_from_query(request: Request) -> tuple[dict[str, Any], dict[str, str]]:
         if not re.fullmatch(DOTTED_PATH, path):
             raise FacetError(f"{key[:40]}: unknown scene parameter", 422, key[:40])
         used[path] = key
-        data = deep_merge(data, nested(path, _query_value(value)))
+        data = deep_merge(data, nested(path, _query_value(value, key)))
     if lights:
         data["lights"] = lights
         used["lights"] = "light"

@@ -20,6 +20,7 @@ from app.common.errors import FacetError
 from app.plan.frame_plan import choose_target
 from app.pool import ParseWork, RenderWork, SheetWork
 from app.scene import Scene
+from app.service.bounds import json_part
 from app.service.errors import validation_error
 from app.service.middleware import BodyAborted, authorized
 from app.service.openapi import MESH_FILE, MESH_FORMAT, json_text, request_body
@@ -88,12 +89,6 @@ async def _uploaded_mesh(service: Service, form: Any, fields: set[str]) -> Resol
     return await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None, siblings)
 
 
-def _json_part(value: Any) -> str | bytes:
-    if isinstance(value, UploadFile):
-        return value.file.read()
-    return value
-
-
 async def render_post(request: Request) -> Response:
     """Render one image: JSON {"mesh", "scene"} or multipart (``mesh`` file, ``scene`` JSON part)."""
     service: Service = request.app.state.service
@@ -107,7 +102,8 @@ async def render_post(request: Request) -> Response:
         form = await _form(request, service)
         mesh = await _uploaded_mesh(service, form, {"scene", "format"})
         try:
-            scene = Scene.model_validate_json(_json_part(form.get("scene") or "{}"))
+            text = json_part(form.get("scene"), "scene", service.settings.max_json_bytes)
+            scene = Scene.model_validate_json(text)
         except ValidationError as exc:
             raise validation_error(exc, "scene") from None
     return await _render(request, service, scene, mesh)
@@ -147,7 +143,7 @@ async def render_sheet(request: Request) -> Response:
     else:
         form = await _form(request, service)
         mesh = await _uploaded_mesh(service, form, {"sheet", "format"})
-        raw = _json_part(form.get("sheet") or "{}")
+        raw = json_part(form.get("sheet"), "sheet", service.settings.max_json_bytes)
     try:
         sheet = SheetRequest.model_validate_json(raw)
     except ValidationError as exc:

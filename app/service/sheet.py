@@ -12,6 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from app.common.errors import FacetError
 from app.scene import DOTTED_PATH, Scene, deep_merge, nested
 from app.service.errors import validation_error
+from app.settings import MAX_SHEET_TILES
 
 
 class _Strict(BaseModel):
@@ -20,7 +21,9 @@ class _Strict(BaseModel):
 
 class SheetVary(_Strict):
     field: str = Field(pattern=f"^{DOTTED_PATH}$", description="dotted scene path, e.g. material.m")
-    values: list[Any] = Field(min_length=1, description="one tile per value")
+    values: list[Any] = Field(
+        min_length=1, max_length=MAX_SHEET_TILES, description="one tile per value (FACET_MAX_SHEET_TILES)"
+    )
 
 
 class SheetRequest(_Strict):
@@ -31,24 +34,41 @@ class SheetRequest(_Strict):
     vary: SheetVary | None = Field(
         None, description="one field, several values (e.g. material.m: [1, 3, 11])"
     )
-    variations: list[dict[str, Any]] | None = Field(None, description="partial scenes merged onto the base")
+    variations: list[dict[str, Any]] | None = Field(
+        None,
+        min_length=1,
+        max_length=MAX_SHEET_TILES,
+        description="partial scenes merged onto the base, one tile each (at most FACET_MAX_SHEET_TILES)",
+    )
     columns: int | None = Field(None, ge=1, le=64, description="default: ceil(sqrt(tiles))")
     gap: int = Field(4, ge=0, le=256, description="pixels between tiles (background colour)")
+
+
+def tile_count(sheet: SheetRequest, max_tiles: int) -> tuple[int, str]:
+    """The sheet's tiles counted from the request, before any is expanded; (count, the field that
+    gives them). 422 naming that field when there are none or more than ``max_tiles``."""
+    if (sheet.vary is None) == (sheet.variations is None):
+        raise FacetError("give exactly one of vary or variations", 422, "vary")
+    if sheet.vary is not None:
+        count, where = len(sheet.vary.values), "vary.values"
+    else:
+        count, where = len(sheet.variations or []), "variations"
+    if not 1 <= count <= max_tiles:
+        raise FacetError(f"{where}: {count} tiles; a sheet has 1 to {max_tiles} (FACET_MAX_SHEET_TILES)",
+                         422, where)
+    return count, where
 
 
 def sheet_scenes(
     sheet: SheetRequest, max_tiles: int, check_limits: Callable[[Scene, str], None]
 ) -> list[Scene]:
-    """One validated scene per tile; all tiles share the output settings."""
-    if (sheet.vary is None) == (sheet.variations is None):
-        raise FacetError("give exactly one of vary or variations", 422, "vary")
+    """One validated scene per tile; all tiles share the output settings. The tiles are counted
+    (``tile_count``) before one is expanded."""
+    _, where = tile_count(sheet, max_tiles)
     if sheet.vary is not None:
         changes = [nested(sheet.vary.field, v) for v in sheet.vary.values]
-        where = "vary.values"
     else:
-        changes, where = list(sheet.variations or []), "variations"
-    if not changes or len(changes) > max_tiles:
-        raise FacetError(f"{where}: 1 to {max_tiles} tiles", 422, where)
+        changes = list(sheet.variations or [])
     scenes: list[Scene] = []
     for i, change in enumerate(changes):
         try:

@@ -10,6 +10,7 @@ import json
 import re
 from dataclasses import dataclass
 from typing import Any
+from urllib.parse import quote
 
 from prometheus_client import CollectorRegistry, Counter, Histogram
 from starlette.datastructures import UploadFile
@@ -26,6 +27,25 @@ from app.settings.service import Settings
 
 HASH_RE = re.compile(r"[0-9a-f]{64}")
 PNG = "image/png"
+MAX_NOTES_HEADER = 1000  # characters of X-Mesh-Notes (escaped); the whole list is in GET /v1/meshes/{hash}
+_HEADER_SAFE = frozenset(chr(c) for c in range(0x20, 0x7F)) - {"%"}
+
+
+def header_text(text: str, limit: int) -> str:
+    """``text`` as a header value that cannot break: its UTF-8 percent-encoded (RFC 3986 style)
+    except printable ASCII, ``%`` itself encoded, so ``urllib.parse.unquote`` (JavaScript's
+    ``decodeURIComponent``) gives the text back exactly; control characters (CR, LF) and names such
+    as ``€vil`` are ``%0D``, ``%E2%82%ACvil``. Cut at ``limit`` characters, never inside a ``%XX``
+    or a character's bytes."""
+    out: list[str] = []
+    size = 0
+    for char in text:
+        piece = char if char in _HEADER_SAFE else quote(char, safe="", errors="surrogatepass")
+        if size + len(piece) > limit:
+            break
+        out.append(piece)
+        size += len(piece)
+    return "".join(out)
 
 
 @dataclass
@@ -190,5 +210,5 @@ class Service:
             "X-Retried": "1" if reply.retried else "0",
         }
         if reply.mesh.notes:  # what the file has that Facet does not draw (e.g. textures)
-            headers["X-Mesh-Notes"] = "; ".join(reply.mesh.notes)[:1000]
+            headers["X-Mesh-Notes"] = header_text("; ".join(reply.mesh.notes), MAX_NOTES_HEADER)
         return Response(image.png, media_type=PNG, headers=headers)

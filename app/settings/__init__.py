@@ -34,6 +34,13 @@ MAX_EXPONENT = 1e9  # specular exponent m
 MAX_SIBLINGS = 32  # extra files of one upload (an OBJ's MTLs, a glTF's buffers), multipart parts
 MAX_PARTS = 4096  # parts of a mesh with their own material (and per-part overrides in a scene)
 
+# -- bounds before work (issue 19): checked while a request is read or parsed, before it is expanded
+KiB = 1024
+MAX_JSON_BYTES = 512 * KiB  # default JSON body (and multipart scene/sheet part): 2x the largest legal scene
+MAX_JSON_DEPTH = 32  # nesting of arrays and objects in query-string JSON (a scene needs 4)
+MAX_QUERY_JSON_BYTES = 64 * KiB  # one query parameter's JSON (?scene=...)
+MAX_SHEET_TILES = 256  # tiles of one contact sheet whatever the settings (vary.values, variations)
+
 # -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md
 DEFAULT_CREASE_ANGLE = 43.0
 

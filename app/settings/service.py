@@ -9,7 +9,16 @@ from typing import Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from app.settings import DEFAULT_COMPRESS_LEVEL, GL_ENV, MAX_LIGHTS, MAX_SAMPLES, GLSettings, MiB
+from app.settings import (
+    DEFAULT_COMPRESS_LEVEL,
+    GL_ENV,
+    MAX_JSON_BYTES,
+    MAX_LIGHTS,
+    MAX_SAMPLES,
+    MAX_SHEET_TILES,
+    GLSettings,
+    MiB,
+)
 
 _GL = GLSettings()  # the GL defaults (sonames), written once in app/settings
 
@@ -29,7 +38,14 @@ class Settings(BaseSettings):
     max_pixels: int = Field(2048 * 2048, ge=1, description="width*height of one image or a whole sheet (422)")
     max_lights: int = Field(MAX_LIGHTS, ge=0, le=MAX_LIGHTS, description="lights per scene (422)")
     max_samples: int = Field(MAX_SAMPLES, ge=1, le=MAX_SAMPLES, description="MSAA samples (422)")
-    max_sheet_tiles: int = Field(36, ge=1, le=256, description="images per contact sheet (422)")
+    max_sheet_tiles: int = Field(36, ge=1, le=MAX_SHEET_TILES, description="images per contact sheet (422)")
+    max_json_bytes: int = Field(
+        MAX_JSON_BYTES,
+        ge=1024,
+        description="a JSON body (Content-Type application/json) and a multipart scene/sheet part, "
+        "enforced on the stream like max_body_bytes (413); the largest legal scene, 1024 point lights "
+        "at full float precision, is 260 KB compact, 408 KB indented",
+    )
 
     # -- the render pool
     workers: int = Field(default_factory=_default_workers, ge=1, le=64, description="render worker processes")
