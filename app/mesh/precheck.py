@@ -49,11 +49,14 @@ def _over(count: int, what: str, max_triangles: int) -> None:
 # ------------------------------------------------------------------------------ text and PLY formats
 
 _OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t][^\n#]*?(?<![^ \t])-?0+(?=[/ \t\r\n]|$)")
-_OBJ_LONG_FACE = re.compile(rb"(?m)^[ \t]*f[ \t][^\n]{%d}" % MAX_OBJ_FACE_LINE)
+# a face line begins after LF or a lone CR (a CR-only file is one line to trimesh) and is refused
+# once MAX_OBJ_FACE_LINE bytes of it are seen, however long it goes on
+_OBJ_LONG_FACE = re.compile(rb"[\n\r][ \t]*f[ \t][^\n]{%d}" % MAX_OBJ_FACE_LINE)
 
 
 def _check_obj(data: bytes, max_triangles: int, self_contained: bool) -> None:
-    if _OBJ_LONG_FACE.search(data):  # first: the other patterns would crawl along such a line
+    head = b"\n" + data[: MAX_OBJ_FACE_LINE + 64]  # the first line has no line end before it
+    if _OBJ_LONG_FACE.match(head) or _OBJ_LONG_FACE.search(data):  # first: other patterns would crawl
         raise MeshError(f"an OBJ face line is longer than {MAX_OBJ_FACE_LINE} bytes, over the limit", 413)
     if _OBJ_ZERO_INDEX.search(data):
         raise MeshError("a face refers to vertex index 0; OBJ indices start at 1")

@@ -5,7 +5,7 @@ and the grid. The worker renders the tiles and composes the image (app/worker.py
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -19,6 +19,10 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+# a scene as a JSON object (merged, then validated as a Scene per tile): as many keys as Scene has fields
+PartialScene = Annotated[dict[str, Any], Field(max_length=len(Scene.model_fields))]
+
+
 class SheetVary(_Strict):
     field: str = Field(pattern=f"^{DOTTED_PATH}$", description="dotted scene path, e.g. material.m")
     values: list[Any] = Field(
@@ -30,11 +34,11 @@ class SheetRequest(_Strict):
     """POST /v1/render/sheet: one mesh, several scenes (a base scene plus per-tile changes)."""
 
     mesh: str | None = Field(None, description="built-in name or uploaded hash (multipart: the file part)")
-    scene: dict[str, Any] = Field(default_factory=dict, description="the base scene")
+    scene: PartialScene = Field(default_factory=dict, description="the base scene")
     vary: SheetVary | None = Field(
         None, description="one field, several values (e.g. material.m: [1, 3, 11])"
     )
-    variations: list[dict[str, Any]] | None = Field(
+    variations: list[PartialScene] | None = Field(
         None,
         min_length=1,
         max_length=MAX_SHEET_TILES,

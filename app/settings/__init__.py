@@ -38,7 +38,7 @@ MAX_PARTS = 4096  # parts of a mesh with their own material (and per-part overri
 KiB = 1024
 MAX_JSON_BYTES = 512 * KiB  # default JSON body (and multipart scene/sheet part): 2x the largest legal scene
 MAX_JSON_DEPTH = 32  # nesting of arrays and objects in query-string JSON (a scene needs 4)
-MAX_QUERY_JSON_BYTES = 64 * KiB  # one query parameter's JSON (?scene=...)
+MAX_QUERY_JSON_BYTES = 8 * KiB  # one query parameter's JSON (?scene=...); uvicorn admits 16 KiB heads
 MAX_SHEET_TILES = 256  # tiles of one contact sheet whatever the settings (vary.values, variations)
 
 # -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md

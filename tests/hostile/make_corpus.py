@@ -298,6 +298,17 @@ def huge_polygon_obj() -> bytes:
     return (OBJ_TRIANGLE + "f 1 2 3").encode() + b" 3" * (10**7 - 1) + b"\n"
 
 
+def huge_polygon_obj_cr() -> bytes:
+    """The same face line in a file whose lines end with a lone CR (one line to trimesh): 20 MB."""
+    return (OBJ_TRIANGLE.replace("\n", "\r") + "f 1 2 3").encode() + b" 3" * (10**7 - 1) + b"\r"
+
+
+def huge_polygon_obj_mtllib_words() -> bytes:
+    """A face line of 2e6 ``3 mtllib`` words: the path loader looks for mtllib lines before the
+    precheck, and must not scan such a line once per word: 18 MB."""
+    return (OBJ_TRIANGLE + "f 1 2 3").encode() + b" 3 mtllib" * 2_000_000 + b"\n"
+
+
 def flat_instances_gltf() -> bytes:
     """A glTF whose scene has 10^6 nodes, each instancing the one triangle: 13 MB of JSON."""
     document, binary = triangle_gltf()
@@ -309,6 +320,10 @@ def flat_instances_gltf() -> bytes:
 # name -> (builder, expected status, substring, what)
 GENERATED: dict[str, tuple[Callable[[], bytes], int, str, str]] = {
     "obj_face_line_1e7.obj": (huge_polygon_obj, 413, "limit", "one OBJ face line of 10^7 triangles (20 MB)"),
+    "obj_face_line_cr_1e7.obj": (
+        huge_polygon_obj_cr, 413, "limit", "the face line of 10^7 triangles, lines ended by a lone CR (20 MB)"),
+    "obj_face_line_mtllib_words.obj": (
+        huge_polygon_obj_mtllib_words, 413, "limit", "a face line of 2e6 'mtllib' words (18 MB)"),
     "glb_flat_instances_1e6.glb": (flat_instances_gltf, 413, "JSON", "10^6 nodes instancing one triangle"),
     "3mf_zip_bomb.3mf": (threemf_zip_bomb, 413, "zip bomb", "3MF model part inflating ~1000 times (48 MiB)"),
 }

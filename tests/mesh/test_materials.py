@@ -10,6 +10,7 @@ import io
 import json
 import random
 import struct
+import time
 import zipfile
 from pathlib import Path
 
@@ -450,3 +451,68 @@ def test_a_data_uri_that_is_not_base64_is_a_mesh_error(odd: str):
     with pytest.raises(MeshError, match="glTF buffer 0 has a data URI that is not valid base64") as info:
         load_mesh(json.dumps(broken).encode(), "gltf")
     assert info.value.status == 422
+
+
+# ------------------------------------------------------------------- names with control characters
+
+CONTROL_OBJ = (b"mtllib m.mtl\nv -2 0 0\nv -1 0 0\nv -2 1 0\nv 1 0 0\nv 2 0 0\nv 2 1 0\n"
+               b"usemtl red\rmap_Kd tex.png\nf 1 2 3\nusemtl blue\nf 4 5 6\n")
+CONTROL_MTL = b"newmtl red\nKd 1 0 0\nnewmtl blue\nKd 0 0 1\n"
+
+
+def test_a_usemtl_name_with_a_control_character_is_refused_and_nothing_is_opened(monkeypatch):
+    # trimesh's MTL reader splits lines at a lone CR: the name used to reach it as "newmtl red" and
+    # "map_Kd tex.png", and the stand-in MTL was handed to PIL.Image.open as that texture
+    import PIL.Image
+
+    opened: list[object] = []
+    monkeypatch.setattr(PIL.Image, "open", lambda *args, **kwargs: opened.append(args) or None)
+    mesh = load_mesh(CONTROL_OBJ, "obj", siblings={"m.mtl": CONTROL_MTL})
+    assert opened == []
+    assert side_parts(mesh) == {"left": {"scene"}, "right": {"blue"}}  # its faces: the scene's material
+    assert by_name(mesh)["blue"].diffuse_color == (0.0, 0.0, 1.0)
+    assert "the OBJ's material name 'red\\rmap_Kd tex.png' contains control characters: not read" in mesh.notes
+
+
+@pytest.mark.parametrize("control", ["\r", "\0", "\x1b", "\x85", "\u2028", "\x0b"])
+def test_mtl_lines_with_control_characters_are_not_read(control):
+    mtl = f"newmtl red\nKd 1 0 0\r\nmap_Kd a{control}b.png\nnewmtl gr{control}een\nKd 0 1 0\n".encode()
+    obj = CONTROL_OBJ.replace(b"red\rmap_Kd tex.png", b"red")
+    mesh = load_mesh(obj, "obj", siblings={"m.mtl": mtl})
+    parts = by_name(mesh)
+    assert parts["red"].diffuse_color == (1.0, 0.0, 0.0)  # the CR LF line is read; green's Kd is not red's
+    assert "textures are not sampled" not in mesh.notes  # the texture line is not read at all
+    assert any(note.startswith("2 line(s) of the MTL contain control characters") for note in mesh.notes)
+
+
+def test_an_mtllib_name_with_a_control_character_is_refused_with_a_note(tmp_path):
+    obj = CONTROL_OBJ.replace(b"mtllib m.mtl\n", b"mtllib m.mtl\rmap_Kd tex.png\n")
+    (tmp_path / "m.obj").write_bytes(obj)
+    (tmp_path / "m.mtl").write_bytes(CONTROL_MTL)
+    for mesh in (load_mesh(tmp_path / "m.obj"), load_mesh(obj, "obj", siblings={"m.mtl": CONTROL_MTL})):
+        assert mesh.materials is None
+        assert any("'m.mtl\\rmap_Kd tex.png' is not read" in note and "control characters" in note
+                   for note in mesh.notes), mesh.notes
+
+
+def test_mtllib_lines_are_found_in_one_pass_however_long_a_line():
+    # the path loader looks for mtllib lines before the precheck refuses a 20 MB face line: a regular
+    # expression anchored at line starts tried every byte (0.13 s); bytes.find passes at C speed.
+    # Calibrated in the same run against bytes.count over the same data (the best of 3 each).
+    from app.mesh.references import mtllib_names
+
+    assert mtllib_names(b"mtllib a.mtl b.mtl\r\n  mtllib\tc.mtl\n#mtllib d\nf 1 mtllib e\nxmtllib f\nmtllib") \
+        == ["a.mtl", "b.mtl", "c.mtl"]
+    line = b"v 0 0 0\nf 1 2 3" + b" 3 mtllib" * 2_000_000 + b"\n"  # 20 MB, the keyword 2e6 times mid-line
+
+    def best(run) -> float:
+        times = []
+        for _ in range(3):
+            start = time.process_time()
+            run()
+            times.append(time.process_time() - start)
+        return min(times)
+
+    scan, count = best(lambda: mtllib_names(line)), best(lambda: line.count(b"\nf "))
+    print(f"\nmtllib scan {scan * 1000:.1f} ms, bytes.count {count * 1000:.1f} ms")
+    assert scan < 4 * count + 0.005  # measured 0.1x-0.8x; the regular expression took 7x

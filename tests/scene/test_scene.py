@@ -87,3 +87,29 @@ def test_an_override_of_none_sets_none_and_the_cli_leaves_out_what_is_not_given(
         with pytest.raises(UsageError) as info:
             build_scene(None, **{key: None})
         assert key in str(info.value) or key in (info.value.field or "")
+
+
+def _unbounded(schema: object, where: str = "") -> list[str]:
+    """The arrays without maxItems and the maps without maxProperties anywhere in a JSON schema."""
+    found: list[str] = []
+    if isinstance(schema, dict):
+        if schema.get("type") == "array" and "maxItems" not in schema:
+            found.append(where or "(root)")
+        if schema.get("type") == "object" and schema.get("additionalProperties") not in (None, False) \
+                and "maxProperties" not in schema:
+            found.append(where or "(root)")
+        for key, value in schema.items():
+            found += _unbounded(value, f"{where}.{key}" if where else key)
+    elif isinstance(schema, list):
+        for i, value in enumerate(schema):
+            found += _unbounded(value, f"{where}[{i}]")
+    return found
+
+
+def test_every_list_and_map_of_the_contract_is_bounded() -> None:
+    # bound before work (issue 19): nothing in a scene grows with the request but up to a stated limit
+    from app.service.sheet import SheetRequest
+
+    assert _unbounded(Scene.model_json_schema()) == []
+    assert _unbounded(SheetRequest.model_json_schema()) == []
+    assert _unbounded({"type": "array"}) == ["(root)"]  # the walker finds what it looks for
