@@ -321,7 +321,7 @@ def flat_instances_gltf() -> bytes:
 GENERATED: dict[str, tuple[Callable[[], bytes], int, str, str]] = {
     "obj_face_line_1e7.obj": (huge_polygon_obj, 413, "limit", "one OBJ face line of 10^7 triangles (20 MB)"),
     "obj_face_line_cr_1e7.obj": (
-        huge_polygon_obj_cr, 413, "limit", "the face line of 10^7 triangles, lines ended by a lone CR (20 MB)"),
+        huge_polygon_obj_cr, 413, "limit", "that face line in a file whose lines end with a lone CR (20 MB)"),
     "obj_face_line_mtllib_words.obj": (
         huge_polygon_obj_mtllib_words, 413, "limit", "a face line of 2e6 'mtllib' words (18 MB)"),
     "glb_flat_instances_1e6.glb": (flat_instances_gltf, 413, "JSON", "10^6 nodes instancing one triangle"),

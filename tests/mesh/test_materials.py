@@ -471,7 +471,8 @@ def test_a_usemtl_name_with_a_control_character_is_refused_and_nothing_is_opened
     assert opened == []
     assert side_parts(mesh) == {"left": {"scene"}, "right": {"blue"}}  # its faces: the scene's material
     assert by_name(mesh)["blue"].diffuse_color == (0.0, 0.0, 1.0)
-    assert "the OBJ's material name 'red\\rmap_Kd tex.png' contains control characters: not read" in mesh.notes
+    note = "the OBJ's material name 'red\\rmap_Kd tex.png' contains control characters: not read"
+    assert note in mesh.notes
 
 
 @pytest.mark.parametrize("control", ["\r", "\0", "\x1b", "\x85", "\u2028", "\x0b"])
@@ -501,8 +502,8 @@ def test_mtllib_lines_are_found_in_one_pass_however_long_a_line():
     # Calibrated in the same run against bytes.count over the same data (the best of 3 each).
     from app.mesh.references import mtllib_names
 
-    assert mtllib_names(b"mtllib a.mtl b.mtl\r\n  mtllib\tc.mtl\n#mtllib d\nf 1 mtllib e\nxmtllib f\nmtllib") \
-        == ["a.mtl", "b.mtl", "c.mtl"]
+    lines = b"mtllib a.mtl b.mtl\r\n  mtllib\tc.mtl\n#mtllib d\nf 1 mtllib e\nxmtllib f\nmtllib"
+    assert mtllib_names(lines) == ["a.mtl", "b.mtl", "c.mtl"]
     line = b"v 0 0 0\nf 1 2 3" + b" 3 mtllib" * 2_000_000 + b"\n"  # 20 MB, the keyword 2e6 times mid-line
 
     def best(run) -> float:

@@ -24,13 +24,16 @@ from urllib.parse import unquote
 import httpx
 import pytest
 
+from app.service.query import json_depth
+from app.service.state import MAX_NOTES_HEADER, header_text
 from app.settings import MAX_JSON_BYTES, MAX_JSON_DEPTH, MAX_QUERY_JSON_BYTES
 from tests.server import Server
 
 TIME_LIMIT_MS = 100.0  # the acceptance bound (issue 19); a refusal measures 1-10 ms here
 RSS_LIMIT_MIB = 20.0  # the acceptance bound; a refusal on the stream reads at most the bound + 64 KiB
 STREAM_SLACK = 64 * 1024  # what the app may receive past the bound (one read and chunk framing)
-OBJ = b"mtllib parts.mtl\nv -1 -1 0\nv 1 -1 0\nv -1 1 0\nv 1 1 0\nusemtl red\nf 1 2 3\nusemtl \xe2\x82\xacvil\nf 2 4 3\n"
+OBJ = (b"mtllib parts.mtl\nv -1 -1 0\nv 1 -1 0\nv -1 1 0\nv 1 1 0\nusemtl red\nf 1 2 3\n"
+       b"usemtl \xe2\x82\xacvil\nf 2 4 3\n")
 MTL = b"newmtl red\nKd 1 0 0\n"  # defines red; the OBJ's other material name is nowhere
 SMALL = {"output": {"width": 32, "height": 32, "samples": 1}}
 
@@ -140,7 +143,8 @@ def test_a_body_under_the_bound_costs_memory_in_proportion_to_it(server):
     quarter, whole = zeros_sheet(MAX_JSON_BYTES // 4), zeros_sheet(MAX_JSON_BYTES - 1024)
     answers = [measured_post(server, "/v1/render/sheet", body, chunked=False) for body in (quarter, whole)]
     (seen_q, _, rss_q), (seen, line, rss) = answers
-    print(f"\n{len(quarter)} bytes: +{rss_q:.1f} MiB; {len(whole)} bytes: {seen} in {line['ms']} ms, +{rss:.1f} MiB")
+    print(f"\n{len(quarter)} bytes: +{rss_q:.1f} MiB; "
+          f"{len(whole)} bytes: {seen} in {line['ms']} ms, +{rss:.1f} MiB")
     assert seen_q == seen == line["status"] == 422
     assert rss < 4 * 1.5 * rss_q + 2.0
 
@@ -195,7 +199,8 @@ def test_query_json_over_the_size_bound_is_a_422(server):
 def test_a_material_name_outside_latin_1_renders_every_time(server):
     files = {"mesh": ("quad.obj", OBJ), "parts.mtl": ("parts.mtl", MTL)}
     with server.client() as client:
-        answers = [client.post("/v1/render", files=files, data={"scene": json.dumps(SMALL)}) for _ in range(2)]
+        scene = {"scene": json.dumps(SMALL)}
+        answers = [client.post("/v1/render", files=files, data=scene) for _ in range(2)]
     for r in answers:
         assert r.status_code == 200, r.text
         header = r.headers["x-mesh-notes"]
@@ -213,3 +218,16 @@ def test_a_control_character_in_a_material_name_is_refused_with_a_note(server):
     note = unquote(r.headers["x-mesh-notes"])
     assert "material name 'red\\rmap_Kd tex.png' contains control characters: not read" in note
     assert "facet_sandbox_blocked_total{" not in metrics
+
+
+@pytest.mark.parametrize("text", ["plain; notes", "€vil", "a\r\nb", "100% \u2028 \0", "ü" * 600])
+def test_header_text_is_printable_ascii_that_unquotes_to_the_text(text):
+    header = header_text(text, MAX_NOTES_HEADER)
+    assert header.isascii() and header.isprintable() and len(header) <= MAX_NOTES_HEADER
+    assert text.startswith(unquote(header))  # cut only between characters, never inside a %XX
+    assert unquote(header) == text or len(header) > MAX_NOTES_HEADER - 6  # whole unless cut at the limit
+
+
+def test_json_depth_counts_brackets_outside_strings():
+    assert json_depth('{"a": [1, {"b": "[[[{"}], "c": "\\\\"}') == 3
+    assert json_depth("[" * 5000) == 5000 and json_depth('"[[["') == 0 and json_depth("1") == 0
