@@ -2,10 +2,11 @@
 
 A JSON body (``Content-Type: application/json``: a render or a sheet request) needs kilobytes, so
 it is held to ``FACET_MAX_JSON_BYTES`` (default 512 KiB), not to the mesh upload's
-``FACET_MAX_BODY_BYTES``: the edge middleware (app/service/middleware.py) enforces ``body_limit``
-on the byte stream exactly as it enforces the body limit (413, connection closed, the rest never
-read). A multipart body keeps the upload limit, and its JSON part (``scene``, ``sheet``) is held to
-the JSON bound before pydantic sees it (``json_part``). Why the bound matters: pydantic parses a
+``FACET_MAX_BODY_BYTES``: the edge middleware (app/service/middleware.py) takes ``body_limit`` as
+the request's body limit, so it is enforced as that is: on a declared Content-Length before a byte
+is read, and on the stream (a chunked body is cut off past it, 413 with ``Connection: close``).
+A multipart body keeps the upload limit, and its JSON part (``scene``, ``sheet``) is held to the
+JSON bound before pydantic sees it (``json_part``). Why the bound matters: pydantic parses a
 whole JSON document into values before a ``max_length`` is checked, about 25-35 bytes of memory
 per byte of a list of numbers or empty objects (measured: 512 KiB of ``variations: [{}, ...]``
 peaks at +18 MiB).
