@@ -30,8 +30,10 @@ from app.settings import MAX_JSON_BYTES, MAX_JSON_DEPTH, MAX_QUERY_JSON_BYTES
 from tests.server import Server
 
 TIME_LIMIT_MS = 100.0  # the acceptance bound (issue 19); a refusal measures 1-10 ms here
-RSS_LIMIT_MIB = 20.0  # the acceptance bound; a refusal on the stream reads at most the bound + 64 KiB
-STREAM_SLACK = 64 * 1024  # what the app may receive past the bound (one read and chunk framing)
+RSS_LIMIT_MIB = 20.0  # the acceptance bound; a refusal on the stream reads the bound + STREAM_SLACK
+# what the app may receive past the bound: uvicorn hands the app what it buffered (reading pauses
+# at its 64 KiB high-water mark) plus the read in progress (16 KiB, app/service/http_guard.py)
+STREAM_SLACK = 96 * 1024
 OBJ = (b"mtllib parts.mtl\nv -1 -1 0\nv 1 -1 0\nv -1 1 0\nv 1 1 0\nusemtl red\nf 1 2 3\n"
        b"usemtl \xe2\x82\xacvil\nf 2 4 3\n")
 MTL = b"newmtl red\nKd 1 0 0\n"  # defines red; the OBJ's other material name is nowhere
