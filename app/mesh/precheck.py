@@ -22,6 +22,7 @@ import struct
 from collections.abc import Mapping
 
 from app.common.errors import MeshError
+from app.mesh import references
 from app.mesh.gltf_check import GltfParts, check_gltf
 
 MAX_OBJ_FACE_LINE = 65_536  # bytes in one OBJ face line (~8,000 vertices)
@@ -48,18 +49,20 @@ def _over(count: int, what: str, max_triangles: int) -> None:
 # ------------------------------------------------------------------------------ text and PLY formats
 
 _OBJ_ZERO_INDEX = re.compile(rb"(?m)^[ \t]*f[ \t][^\n#]*?(?<![^ \t])-?0+(?=[/ \t\r\n]|$)")
-_OBJ_LONG_FACE = re.compile(rb"(?m)^[ \t]*f[ \t][^\n]{%d}" % MAX_OBJ_FACE_LINE)
-_OBJ_MTLLIB = re.compile(rb"(?m)^[ \t]*mtllib[ \t]+([^\r\n]*)")
+# a face line begins after LF or a lone CR (a CR-only file is one line to trimesh) and is refused
+# once MAX_OBJ_FACE_LINE bytes of it are seen, however long it goes on
+_OBJ_LONG_FACE = re.compile(rb"[\n\r][ \t]*f[ \t][^\n]{%d}" % MAX_OBJ_FACE_LINE)
 
 
 def _check_obj(data: bytes, max_triangles: int, self_contained: bool) -> None:
-    if _OBJ_LONG_FACE.search(data):  # first: the other patterns would crawl along such a line
+    head = b"\n" + data[: MAX_OBJ_FACE_LINE + 64]  # the first line has no line end before it
+    if _OBJ_LONG_FACE.match(head) or _OBJ_LONG_FACE.search(data):  # first: other patterns would crawl
         raise MeshError(f"an OBJ face line is longer than {MAX_OBJ_FACE_LINE} bytes, over the limit", 413)
     if _OBJ_ZERO_INDEX.search(data):
         raise MeshError("a face refers to vertex index 0; OBJ indices start at 1")
     _over(data.count(b"\nf ") + data.count(b"\nf\t"), "faces", max_triangles)
-    for match in _OBJ_MTLLIB.finditer(data) if self_contained else ():
-        for name in match.group(1).decode("latin-1").split():
+    for line in references.directive_lines(data, b"mtllib") if self_contained else ():
+        for name in line.decode("latin-1").split():
             if name.startswith(("/", "\\", "~")) or ":" in name or ".." in re.split(r"[/\\]", name):
                 raise MeshError(f"the OBJ names a material file outside the upload ({name[:60]!r})")
 
