@@ -1,5 +1,6 @@
 """The one place a render is assembled: scene + mesh -> ``FramePlan`` -> GPU frame -> tone map and
-quantisation -> PNG. The CLI, the HTTP workers (single images and contact sheets), the batch
+quantisation -> an image file (PNG, WebP, AVIF or JPEG: ``scene.output.format``, PNG when
+unset). The CLI, the HTTP workers (single images and contact sheets), the batch
 workers and the Python API all call it.
 
 The stages are separate so that the batch can run them on different threads: ``draw`` (plan and
@@ -20,27 +21,39 @@ import numpy as np
 
 from app.common.files import write_atomic
 from app.gpu import Frame, Frame8, GLRenderer
+from app.image.encode import Encoding, encode_image
 from app.image.png import encode_png
 from app.image.sheet import compose_sheet
 from app.image.tone import clamp_to_8bit, quantize, tone_map
 from app.mesh import Mesh
 from app.plan import FramePlan, build_plan
-from app.scene import Scene
+from app.scene import Output, Scene
 from app.settings import DEFAULT_COMPRESS_LEVEL
 
 
 @dataclass
 class RenderResult:
-    """A finished image: the PNG bytes, its pixels and how it was made."""
+    """A finished image: the file's bytes (``data``, in ``format``), its pixels and how it was made."""
 
-    png: bytes
-    pixels: np.ndarray  # (H, W, 3|4) uint8 or uint16, top row first (what the PNG holds)
+    data: bytes  # the image file: PNG, WebP, AVIF or JPEG (``format``)
+    pixels: np.ndarray  # (H, W, 3|4) uint8 or uint16, top row first (what was encoded)
     shading: str  # the mode drawn (auto's choice)
     reason: str  # why this mode ("requested", or auto's explanation)
     variant: str  # the shader variant's label
     precision: str  # the framebuffer's precision
     samples: int  # MSAA samples used
     timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    format: str = "png"  # png, webp, avif or jpeg
+
+    @property
+    def media_type(self) -> str:
+        """``image/png``, ``image/webp``, ``image/avif`` or ``image/jpeg``."""
+        return Encoding(self.format).media_type
+
+    @property
+    def png(self) -> bytes:
+        """The image as PNG bytes: ``data`` itself for a PNG, else the pixels encoded now."""
+        return self.data if self.format == "png" else encode_png(self.pixels)
 
     @property
     def width(self) -> int:
@@ -55,14 +68,15 @@ class RenderResult:
         return self.pixels.copy()
 
     def to_pil(self) -> Any:
-        """The image as a PIL.Image (16-bit images are decoded from the PNG by Pillow)."""
+        """The image as a PIL.Image, decoded from ``data`` by Pillow (16-bit PNGs included)."""
         from PIL import Image  # Pillow only for this conversion
 
-        return Image.open(io.BytesIO(self.png))
+        return Image.open(io.BytesIO(self.data))
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the PNG atomically (never a partial file); returns the path."""
-        return write_atomic(path, self.png)
+        """Write the image file (``data``, in ``format``) atomically (never a partial file);
+        returns the path."""
+        return write_atomic(path, self.data)
 
     def _repr_png_(self) -> bytes:
         """Jupyter and IPython show the image."""
@@ -118,12 +132,18 @@ def pixels_of(drawn: Drawn) -> np.ndarray:
     return quantize(tone_map(frame.rgb, frame.alpha, out), out.bits)
 
 
+def encoding_of(output: Output, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> Encoding:
+    """How the scene's output is written: its format (PNG when unset), quality, lossless flag."""
+    return Encoding(output.format or "png", output.quality, output.lossless, compress_level)
+
+
 def finish(drawn: Drawn, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> RenderResult:
-    """Pixels and PNG of a drawn frame (any thread)."""
+    """Pixels and the image file of a drawn frame (any thread)."""
     start = time.perf_counter()
     pixels = pixels_of(drawn)
     encode_start = time.perf_counter()
-    png = encode_png(pixels, compress_level)
+    encoding = encoding_of(drawn.plan.output, compress_level)
+    data = encode_image(pixels, encoding)
     end = time.perf_counter()
     frame = drawn.frame
     timings = {
@@ -135,7 +155,8 @@ def finish(drawn: Drawn, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> Render
     }
     plan = drawn.plan
     return RenderResult(
-        png, pixels, plan.shading, plan.reason, plan.label, plan.precision, frame.samples, timings
+        data, pixels, plan.shading, plan.reason, plan.label, plan.precision, frame.samples, timings,
+        encoding.format,
     )
 
 
@@ -165,10 +186,13 @@ def render_sheet(
         precisions.append(drawn.plan.precision)
     sheet = compose_sheet(tiles, columns, gap, scenes[0].output)
     encode_start = time.perf_counter()
-    png = encode_png(sheet, compress_level)
+    encoding = encoding_of(scenes[0].output, compress_level)
+    data = encode_image(sheet, encoding)
     end = time.perf_counter()
     shading = shadings[0] if len(set(shadings)) == 1 else "mixed"
     precision = precisions[0] if len(set(precisions)) == 1 else "mixed"
     timings = {"encode": end - encode_start, "total": end - start}
     samples = scenes[0].output.samples
-    return RenderResult(png, sheet, shading, "sheet", f"{len(tiles)} tiles", precision, samples, timings)
+    return RenderResult(
+        data, sheet, shading, "sheet", f"{len(tiles)} tiles", precision, samples, timings, encoding.format
+    )

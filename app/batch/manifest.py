@@ -37,8 +37,9 @@ class Record(BaseModel):
     reason: str | None = None  # why it failed (or which shading mode auto chose)
     width: int | None = None
     height: int | None = None
-    png_bytes: int | None = None
+    png_bytes: int | None = None  # the image file's size (whatever its format: the name predates formats)
     png_sha256: str | None = None
+    format: str = "png"  # the image file's format: png, webp, avif or jpeg
     variant: str | None = None
     timings: dict[str, float] = {}  # seconds: read, parse, render, encode, write
     notes: list[str] = []  # the loader's notes on the mesh (a missing MTL, textures not sampled)

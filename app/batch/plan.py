@@ -3,7 +3,8 @@ manifest says is already done.
 
 Output naming: a thumbnail mirrors its source's path relative to the folder given on the command
 line (a file given directly sits at the top of the output folder). With one view it is
-``<stem>.png``; with several, ``<stem>.<view>.png`` (``iso``, ``front``, ``top``, ``side``,
+``<stem>.png`` (``.webp``, ``.avif``, ``.jpg``: the scene's ``output.format``); with several,
+``<stem>.<view>.png`` (``iso``, ``front``, ``top``, ``side``,
 ``scene``, ``turn000``...). When two sources in one folder share a stem (``a.stl`` and ``a.obj``)
 both keep their extension in the name (``a.stl.png``, ``a.obj.png``); any collision left after
 that is an error, reported before anything is rendered.
@@ -20,6 +21,7 @@ from pathlib import Path, PurePosixPath
 
 from app.batch.manifest import Record, png_complete, sha256_file
 from app.common.errors import MeshError, UsageError
+from app.image.encode import image_suffix
 from app.mesh import content_digest, gather
 from app.scene import Scene
 from app.scene.presets import ISO_AZIMUTH, ISO_ELEVATION
@@ -158,8 +160,9 @@ def discover(
     return found
 
 
-def name_outputs(sources: Sequence[Source], views: Sequence[str]) -> list[dict[str, str]]:
-    """For each source, view -> output path relative to the output folder."""
+def name_outputs(sources: Sequence[Source], views: Sequence[str], suffix: str = ".png") -> list[dict[str, str]]:
+    """For each source, view -> output path relative to the output folder; ``suffix``: the image
+    format's extension."""
     stems = [str(s.rel.with_suffix("")) if s.rel.suffix else str(s.rel) for s in sources]
     count: defaultdict[str, int] = defaultdict(int)
     for stem in stems:
@@ -168,7 +171,7 @@ def name_outputs(sources: Sequence[Source], views: Sequence[str]) -> list[dict[s
     owner: dict[str, Path] = {}
     for source, stem in zip(sources, stems, strict=True):
         base = str(source.rel) if count[stem] > 1 else stem
-        outs = {v: f"{base}.png" if len(views) == 1 else f"{base}.{view_label(v)}.png" for v in views}
+        outs = {v: f"{base}{suffix}" if len(views) == 1 else f"{base}.{view_label(v)}{suffix}" for v in views}
         for rel in outs.values():
             if rel in owner:
                 raise BatchError(f"{owner[rel]} and {source.path} would both be written to {rel}; "
@@ -201,7 +204,8 @@ def plan(
     digests = {view: s.digest() for view, s in scenes.items()}
     jobs: list[FileJob] = []
     current: list[Record] = []
-    for source, outs in zip(sources, name_outputs(sources, list(scenes)), strict=True):
+    suffix = image_suffix(next(iter(scenes.values())).output.format)
+    for source, outs in zip(sources, name_outputs(sources, list(scenes), suffix), strict=True):
         needed: list[Thumbnail] = []
         source_hash: str | None = None
         for view, rel in outs.items():

@@ -36,7 +36,7 @@ from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 __all__ = ["BatchError", "Failure", "Summary", "thumbnails"]
 
 MANIFEST_NAME = "manifest.jsonl"
-_STALE_TEMP = re.compile(r"^\..+\.png\.[A-Za-z0-9_]+\.tmp$")  # app.files.write_atomic's temp names
+_STALE_TEMP = re.compile(r"^\..+\.(png|webp|avif|jpg)\.[A-Za-z0-9_]+\.tmp$")  # app.files.write_atomic's temp names
 
 
 @dataclass(frozen=True)
@@ -139,6 +139,7 @@ def _record(job: FileJob, result: Result, engine: str) -> Record:
         height=result.height,
         png_bytes=result.png_bytes,
         png_sha256=result.png_sha256,
+        format=result.format,
         variant=result.variant,
         timings={k: round(v, 6) for k, v in result.timings.items()},
         notes=list(result.notes),

@@ -59,8 +59,9 @@ class Result:
     png_sha256: str | None = None
     variant: str | None = None
     timings: dict[str, float] = field(default_factory=dict)
-    data: bytes | None = None  # the PNG, when the driver writes it (Ray)
+    data: bytes | None = None  # the image file, when the driver writes it (Ray)
     notes: tuple[str, ...] = ()  # what the loader could not honour (e.g. a missing MTL)
+    format: str = "png"  # the image file's format: png, webp, avif or jpeg
 
 
 def failed(job: FileJob, reason: str, source_sha256: str | None = None, **timings: float) -> list[Result]:
@@ -180,15 +181,15 @@ class _Stages:
             image = pipeline.finish(drawn)
             t1 = time.perf_counter()
             if self.store is not None:
-                self.store(output, image.png)
+                self.store(output, image.data)
             t2 = time.perf_counter()
         except Exception as exc:
             return Result(output, "failed", _describe(exc), item.digest, timings=item.timings)
         timings = {**item.timings, "render": drawn.seconds, "encode": t1 - t0, "write": t2 - t1}
         return Result(
-            output, "ok", image.reason, item.digest, image.width, image.height, len(image.png),
-            hashlib.sha256(image.png).hexdigest(), image.variant, timings,
-            None if self.store is not None else image.png, item.mesh.notes,
+            output, "ok", image.reason, item.digest, image.width, image.height, len(image.data),
+            hashlib.sha256(image.data).hexdigest(), image.variant, timings,
+            None if self.store is not None else image.data, item.mesh.notes, image.format,
         )
 
 

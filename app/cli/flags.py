@@ -16,7 +16,7 @@ from app.scene.presets import PRESETS
 from app.settings import GL_BACKENDS
 
 SCENE_FLAGS = ("ka", "kd", "ks", "m", "size", "samples", "tone", "bits", "azimuth", "elevation", "shading",
-               "specular_model", "light")
+               "specular_model", "light", "quality")
 
 
 def add_render_flags(p: argparse.ArgumentParser) -> None:
@@ -33,6 +33,8 @@ def add_render_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tone", choices=["clamp", "normalize", "log"])
     p.add_argument("--bits", type=int, choices=[8, 16])
     p.add_argument("--transparent", action="store_true")
+    p.add_argument("--quality", type=int, help="webp/avif/jpeg quality, 1-100 (default: webp 90, avif 80, jpeg 90)")
+    p.add_argument("--lossless", action="store_true", help="webp: lossless (the same pixels as the PNG)")
     p.add_argument("--azimuth", type=float)
     p.add_argument("--elevation", type=float)
     p.add_argument("--preset", choices=[*PRESETS, "none"],
@@ -58,8 +60,9 @@ def scene_from_args(args: argparse.Namespace, default_preset: str | None = None)
         if not isinstance(data, dict):
             raise UsageError(f"--scene {args.scene}: expected a JSON object")
     overrides = {name: getattr(args, name) for name in SCENE_FLAGS if getattr(args, name) is not None}
-    if args.transparent:
-        overrides["transparent"] = True
+    for flag in ("transparent", "lossless"):
+        if getattr(args, flag):
+            overrides[flag] = True
     if args.preset is not None or "preset" not in data:
         preset = args.preset or default_preset
         data["preset"] = None if preset == "none" else preset

@@ -12,16 +12,18 @@ import argparse
 import importlib
 import json
 import sys
+from pathlib import Path
 
 from app.cli.flags import add_render_flags, mesh_from_arg, scene_from_args
-from app.common.errors import FacetError
+from app.common.errors import FacetError, UsageError
 from app.common.files import write_atomic
 from app.gpu import BACKENDS, GLRenderer, GLUnavailable
 from app.gpu.context import internals_report as gl_internals
+from app.image.encode import FORMAT_OF_SUFFIX
 from app.mesh import builtin_info
 from app.mesh.load import internals_report as mesh_internals
 from app.pipeline import render_png
-from app.scene import Scene
+from app.scene import Scene, build_scene
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILURE = 1
@@ -32,16 +34,29 @@ def _fail(message: str, status: int = EXIT_BAD_INPUT) -> int:
     return status
 
 
+def with_format_of_path(scene: Scene, path: str) -> Scene:
+    """The scene writing the format that ``path``'s extension names (``x.webp``: WebP); a scene
+    that names another format is an error; any other extension keeps the scene's (PNG if unset)."""
+    suffix = Path(path).suffix.lower()
+    wanted = FORMAT_OF_SUFFIX.get(suffix)
+    if wanted is None or wanted == scene.output.format:
+        return scene
+    if scene.output.format is not None:
+        raise UsageError(f"-o {path}: the scene asks for output.format {scene.output.format}, the "
+                         f"extension {suffix} for {wanted}", field="output.format")
+    return build_scene(scene, format=wanted)
+
+
 def cmd_render(args: argparse.Namespace) -> int:
-    scene = scene_from_args(args)
+    scene = with_format_of_path(scene_from_args(args), args.output)
     mesh = mesh_from_arg(args.mesh)
     renderer = GLRenderer(backend=args.backend)
     result = render_png(renderer, scene, mesh)
-    write_atomic(args.output, result.png)
+    write_atomic(args.output, result.data)
     if args.verbose:
         times = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
         size = f"{result.width}x{result.height}"
-        print(f"{args.output}: {size} {result.variant} {result.precision} samples={result.samples}; {times}")
+        print(f"{args.output}: {size} {result.format} {result.variant} {result.precision} samples={result.samples}; {times}")
         print(f"shading: {result.shading} ({result.reason})")
     return 0
 
@@ -100,9 +115,10 @@ def make_parser(extensions: bool | str = True) -> argparse.ArgumentParser:
     adds just that one."""
     parser = argparse.ArgumentParser(prog="facet", description="Headless Phong-model mesh renderer")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("render", help="render a mesh file or built-in to a PNG")
+    p = sub.add_parser("render", help="render a mesh file or built-in to a PNG (or WebP, AVIF, JPEG)")
     p.add_argument("mesh", help="mesh file (STL/OBJ/PLY/OFF/GLB/glTF) or built-in name")
-    p.add_argument("-o", "--output", required=True, help="output PNG path (written atomically)")
+    p.add_argument("-o", "--output", required=True,
+                   help="output path, written atomically; .png (default), .webp, .avif, .jpg pick the format")
     p.add_argument("-v", "--verbose", action="store_true")
     add_render_flags(p)
     p.set_defaults(func=cmd_render)

@@ -12,13 +12,16 @@ import sys
 from app.batch import thumbnails
 from app.cli.flags import add_render_flags, scene_from_args
 from app.common.errors import UsageError
-from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
+from app.scene import build_scene
+from app.settings import BATCH_FILE_TIMEOUT_S, IMAGE_FORMATS, MAX_TRIANGLES
 
 MAX_LISTED_FAILURES = 20
 
 
 def cmd_thumbs(args: argparse.Namespace) -> int:
     scene = scene_from_args(args, default_preset="studio")
+    if args.format is not None:
+        scene = build_scene(scene, format=args.format)
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
     summary = thumbnails(
@@ -59,7 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--views", action="append",
                    help="iso|front|top|side|scene|turntable:N, comma-separated or repeated (default iso)")
     p.add_argument("-j", "--jobs", type=int, default=1, help="worker processes or Ray actors (default 1)")
-    p.add_argument("--format", choices=["png"], default="png", help="output format (png)")
+    p.add_argument("--format", choices=list(IMAGE_FORMATS),
+                   help="image format of the thumbnails (default: the scene's output.format, else png)")
     p.add_argument("--manifest", help="JSONL manifest path (default OUTDIR/manifest.jsonl)")
     p.add_argument("--include", action="append", default=[], metavar="GLOB",
                    help="only files matching (name, or relative path if it has a /); repeatable")

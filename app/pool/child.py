@@ -185,8 +185,8 @@ class RenderWorker:
         else:
             return Parsed()
         return Image(
-            result.png, result.width, result.height, result.shading, result.variant, result.precision,
-            result.samples, result.reason, result.timings,
+            result.data, result.width, result.height, result.shading, result.variant, result.precision,
+            result.samples, result.reason, result.timings, result.format,
         )
 
 

@@ -76,9 +76,9 @@ class Request:
 
 @dataclass(frozen=True)
 class Image:
-    """A rendered PNG and how it was made."""
+    """A rendered image file (PNG, WebP, AVIF or JPEG: ``format``) and how it was made."""
 
-    png: bytes
+    png: bytes  # the image file, in ``format`` (PNG unless the scene asked for another)
     width: int
     height: int
     shading: str
@@ -87,6 +87,7 @@ class Image:
     samples: int
     reason: str
     timings: dict[str, float]
+    format: str = "png"
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,8 @@ ALIASES = {
     },
     **{
         k: f"output.{k}"
-        for k in ("width", "height", "samples", "tone", "log_k", "bits", "transparent", "srgb", "precision")
+        for k in ("width", "height", "samples", "tone", "log_k", "bits", "transparent", "srgb", "precision",
+                  "format", "quality", "lossless")
     },
     "background": "output.background",
     **{

@@ -43,6 +43,8 @@ BATCH_FILE_TIMEOUT_S = 300.0
 
 # -- output
 DEFAULT_COMPRESS_LEVEL = 1  # zlib level of PNGs: at large sizes encoding dominates; 1 is 2-3x faster than 6
+IMAGE_FORMATS = ("png", "webp", "avif", "jpeg")  # image formats written; PNG the default, the only 16-bit one
+LOSSY_QUALITY = {"webp": 90, "avif": 80, "jpeg": 90}  # default quality (1-100) of the lossy formats
 
 # -- GL libraries, by soname: the unversioned links exist only where -dev packages are installed
 GL_BACKENDS = ("egl", "osmesa")
