@@ -14,9 +14,10 @@ from prometheus_client import disable_created_metrics
 
 from app.service.errors import ErrorBody, install_error_handlers
 from app.service.middleware import Edge, configure_access_log
-from app.service.openapi import install_openapi, responses_for
+from app.service.bodies import RESPONSE_MODELS
+from app.service.openapi import install_openapi
 from app.service.playground import mount_playground
-from app.service.routes import ROUTES, RenderRequest, upload_mesh
+from app.service.routes import ROUTES, RenderRequest
 from app.service.sheet import SheetRequest
 from app.service.state import Service
 from app.settings import VERSION
@@ -40,26 +41,31 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPIOffline(  # Swagger UI's assets from the package: /docs works offline
         title="Facet",
         version=VERSION,
-        description="Headless mesh renderer: Phong illumination, flat/Gouraud/Phong shading, PNG out.",
+        description="Headless mesh renderer: Phong illumination, flat/Gouraud/Phong shading; PNG, WebP, AVIF or JPEG out.",
         lifespan=lifespan,
     )
     app.state.service = service
-    for path, endpoint, method, tag, summary, extra in ROUTES:
-        image = path.startswith("/v1/render")
-        app.add_api_route(
-            path,
-            endpoint,
-            methods=method.split(","),
-            summary=summary,
-            tags=[tag],
-            openapi_extra=extra,
-            response_class=Response if image or path == "/metrics" else JSONResponse,
-            responses=responses_for(path),
-            status_code=201 if endpoint is upload_mesh else 200,
-        )
+    for route in ROUTES:
+        methods = [route.method, "HEAD"] if route.head else [route.method]
+        for method in methods:
+            app.add_api_route(
+                route.path,
+                route.endpoint,
+                methods=[method],
+                operation_id=route.operation_id if method == route.method else None,
+                include_in_schema=method == route.method,
+                summary=route.summary,
+                tags=[route.tag],
+                openapi_extra=route.extra,
+                response_class=JSONResponse if "application/json" in route.responses[route.status].get(
+                    "content", {}) else Response,
+                responses=route.responses,
+                status_code=route.status,
+            )
     install_error_handlers(app)
     mount_playground(app)
     app.add_middleware(Edge, service=service)
 
-    install_openapi(app, [RenderRequest, SheetRequest, ErrorBody], bearer=settings.token() is not None)
+    models = [RenderRequest, SheetRequest, ErrorBody, *RESPONSE_MODELS]
+    install_openapi(app, models, bearer=settings.token() is not None)
     return app

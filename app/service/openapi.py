@@ -1,6 +1,10 @@
-"""The OpenAPI document of the HTTP API: multipart and JSON request bodies (FastAPI cannot infer
-them from endpoints that read the request themselves), the PNG response, the request models'
-JSON schemas as components, and the bearer scheme when a token is configured."""
+"""The OpenAPI 3.1 document of the HTTP API, written for client generators as well as readers:
+one operation id per route (``render``, ``render_builtin``, ``upload_mesh``...; FastAPI's defaults
+are long and collide with HEAD), every path parameter declared, the multipart and JSON request
+bodies (FastAPI cannot infer them from endpoints that read the request themselves), images as
+binary content in each media type they are sent in, JSON answers and errors with their models,
+and the bearer scheme when a token is configured. HEAD (of the cacheable GET) is served but left
+out of the document: it is the GET without a body."""
 
 from __future__ import annotations
 
@@ -10,48 +14,106 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 
-from app.service.state import PNG
+from app.image.encode import MEDIA_TYPES
 from app.settings import FORMATS
 
+Responses = dict[int | str, dict[str, Any]]
+
 _ERROR = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
-ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
-    "4XX": {"description": "refused: status, message, the field at fault", "content": _ERROR},
-    "5XX": {"description": "not rendered (worker lost, deadline, queue full)", "content": _ERROR},
+_ERRORS = {
+    400: "malformed request",
+    401: "a bearer token is required (when the server has one)",
+    404: "unknown mesh",
+    406: "no image type this render can be sent as is acceptable (Accept)",
+    413: "body, mesh or image over a limit",
+    415: "unsupported Content-Type or mesh format",
+    422: "invalid request: the field at fault is named",
+    429: "too many requests (Retry-After)",
+    500: "internal error",
+    503: "not rendered now: queue full, worker lost, shutting down (Retry-After)",
+    504: "the render's deadline passed",
 }
-PNG_RESPONSES: dict[int | str, dict[str, Any]] = {
-    200: {"content": {PNG: {}}, "description": "the PNG image"},
+ERROR_RESPONSES: Responses = {
+    status: {"description": f"{what} (JSON: status, message, the field at fault)", "content": _ERROR}
+    for status, what in _ERRORS.items()
+}
+_BINARY = {"schema": {"type": "string", "format": "binary"}}
+
+
+def _header(description: str) -> dict[str, Any]:
+    return {"description": description, "schema": {"type": "string"}}
+
+
+IMAGE_HEADERS = {
+    "ETag": _header("strong validator of mesh, canonical scene (its format included) and renderer"),
+    "Vary": _header("Accept, where the Accept header chose the format (output.format unset)"),
+    "Cache-Control": _header("public, max-age=..."),
+    "X-Render-Time": _header("seconds the worker spent"),
+    "X-Shading": _header("the shading mode drawn (auto's choice)"),
+    "X-Variant": _header("the shader variant and framebuffer precision"),
+    "X-Precision": _header("the framebuffer's precision"),
+    "X-Samples": _header("MSAA samples"),
+    "X-Mesh-Hash": _header("sha256 of the mesh"),
+}
+IMAGE_RESPONSES: Responses = {
+    200: {
+        "description": "the image, in output.format, else in the type Accept prefers (AVIF, WebP, PNG)",
+        "headers": IMAGE_HEADERS,
+        "content": {media_type: _BINARY for media_type in MEDIA_TYPES.values()},
+    },
     304: {"description": "not modified (If-None-Match matched the ETag)"},
+    **ERROR_RESPONSES,
 }
-MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF file"}
-MESH_FORMAT = {
+MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF/3MF file"}
+MESH_FORMAT = {"type": "string", "enum": list(FORMATS), "description": "default: the file extension"}
+MESH_PARAMETER = {
+    "name": "mesh",
+    "in": "path",
+    "required": True,
+    "schema": {"type": "string"},
+    "description": "a built-in name (GET /v1/meshes) or the sha256 of an uploaded mesh",
+}
+SIBLING_FILES = {
     "type": "string",
-    "enum": list(FORMATS),
-    "description": "default: the file extension",
+    "format": "binary",
+    "description": "the files the mesh names (an OBJ's MTL, a glTF's buffers), each part named as the mesh "
+    "refers to it",
 }
+
+
+def json_responses(model: str, status: int = 200, description: str = "OK") -> Responses:
+    """A JSON answer with the component schema ``model``, and the JSON errors."""
+    body = {"application/json": {"schema": {"$ref": f"#/components/schemas/{model}"}}}
+    return {status: {"description": description, "content": body}, **ERROR_RESPONSES}
 
 
 def request_body(model: str | None, required: list[str], **parts: dict[str, Any]) -> dict[str, Any]:
-    """OpenAPI request body: the JSON model (if any) or multipart with these parts."""
+    """OpenAPI request body: the JSON model (if any) or multipart with these parts (and any other
+    file parts: the files the mesh names).
+
+    A body with both forms is marked optional, though an empty one is a 422 (its description says
+    so): openapi-python-client (0.29) writes ``body: A | B | Unset`` for a required body with two
+    content types without importing ``Unset``, so the generated module does not import
+    (openapi-generators/openapi-python-client#1451)."""
     content: dict[str, Any] = {}
     if model:
         content["application/json"] = {"schema": {"$ref": f"#/components/schemas/{model}"}}
-    content["multipart/form-data"] = {"schema": {"type": "object", "required": required, "properties": parts}}
-    return {"requestBody": {"required": True, "content": content}}
+    content["multipart/form-data"] = {
+        "schema": {
+            "type": "object",
+            "required": required,
+            "properties": parts,
+            "additionalProperties": SIBLING_FILES,
+        }
+    }
+    if model is None:
+        return {"requestBody": {"required": True, "content": content}}
+    return {"requestBody": {"required": False, "description": "required: JSON or multipart (an empty body is a "
+            "422)", "content": content}}
 
 
 def json_text(what: str) -> dict[str, Any]:
     return {"type": "string", "description": f"the {what} as JSON"}
-
-
-
-def responses_for(path: str) -> dict[int | str, dict[str, Any]]:
-    """The documented responses of a route: its success, and JSON errors for every 4xx and 5xx."""
-    if path.startswith("/v1/render"):
-        return {**PNG_RESPONSES, **ERROR_RESPONSES}
-    if path == "/readyz":
-        status = {"application/json": {"schema": {"type": "object"}}}
-        return {**ERROR_RESPONSES, 503: {"description": "not ready (the same fields)", "content": status}}
-    return dict(ERROR_RESPONSES)
 
 
 def install_openapi(app: FastAPI, models: list[type[BaseModel]], bearer: bool) -> None:

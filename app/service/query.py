@@ -31,8 +31,8 @@ QUERY_DOC = [_param(k, f"scene.{v}") for k, v in ALIASES.items()] + [
         "repeatable: dir:x,y,z[:r,g,b] or point:x,y,z[:r,g,b[:c1,c2,c3]]; replaces the lights",
         {"type": "array", "items": {"type": "string"}},
     ),
-    _param("scene", "a whole scene as JSON; the other parameters override its fields"),
-    _param("<path>", "any other scene field by its dotted path, e.g. depth_cue.s_back=0.3"),
+    _param("scene", "a whole scene as JSON; the other parameters override its fields (and any other "
+           "scene field may be given by its dotted path, e.g. depth_cue.s_back=0.3)"),
 ]
 
 

@@ -18,6 +18,7 @@ from starlette.responses import Response
 
 from app.common.errors import FacetError
 from app.common.lru import ByteLRU
+from app.image.encode import MEDIA_TYPES
 from app.mesh import builtin_info, content_digest, load_builtin
 from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
 from app.scene import Scene
@@ -191,4 +192,4 @@ class Service:
         }
         if reply.mesh.notes:  # what the file has that Facet does not draw (e.g. textures)
             headers["X-Mesh-Notes"] = "; ".join(reply.mesh.notes)[:1000]
-        return Response(image.png, media_type=PNG, headers=headers)
+        return Response(image.png, media_type=MEDIA_TYPES[image.format], headers=headers)
