@@ -11,8 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from PIL import Image
 
 from app.cli.main import main
+from app.image.encode import decode_image
 from app.image.png import decode_png
 from app.mesh import builtin_names
 from app.scene import parse_light
@@ -126,3 +128,25 @@ def test_render_writes_atomically(tmp_path: Path) -> None:
     out.write_bytes(b"old")
     assert main(["render", "apex", "-o", str(out), "--size", "16"]) == 0
     assert np.asarray(decode_png(out.read_bytes())).shape == (16, 16, 3)
+
+
+@pytest.mark.parametrize(("name", "pillow_format"), [("x.webp", "WEBP"), ("x.avif", "AVIF"), ("x.JPG", "JPEG"),
+                                                     ("x.png", "PNG"), ("x.img", "PNG")])
+def test_render_takes_the_format_from_the_output_extension(tmp_path: Path, name: str, pillow_format: str) -> None:
+    out = tmp_path / name
+    assert main(["render", "cube", "-o", str(out), "--size", "40x24", "--samples", "1"]) == 0
+    with Image.open(out) as image:
+        assert (image.format, image.size) == (pillow_format, (40, 24))
+
+
+def test_render_lossless_webp_equals_the_png_and_format_conflicts_exit_2(tmp_path: Path) -> None:
+    flags = ["--size", "40x24", "--samples", "1"]
+    assert main(["render", "teapot", "-o", str(tmp_path / "a.png"), *flags]) == 0
+    assert main(["render", "teapot", "-o", str(tmp_path / "a.webp"), "--lossless", *flags]) == 0
+    assert np.array_equal(decode_image((tmp_path / "a.webp").read_bytes()), decode_png((tmp_path / "a.png").read_bytes()))
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"output": {"format": "avif"}}))
+    done = _run("render", "cube", "-o", str(tmp_path / "b.webp"), "--scene", str(scene))
+    assert done.returncode == 2 and "output.format avif" in done.stderr and not (tmp_path / "b.webp").exists()
+    done = _run("render", "cube", "-o", str(tmp_path / "c.webp"), "--bits", "16")
+    assert done.returncode == 2 and "16-bit output needs format png" in done.stderr
