@@ -160,7 +160,9 @@ def discover(
     return found
 
 
-def name_outputs(sources: Sequence[Source], views: Sequence[str], suffix: str = ".png") -> list[dict[str, str]]:
+def name_outputs(
+    sources: Sequence[Source], views: Sequence[str], suffix: str = ".png"
+) -> list[dict[str, str]]:
     """For each source, view -> output path relative to the output folder; ``suffix``: the image
     format's extension."""
     stems = [str(s.rel.with_suffix("")) if s.rel.suffix else str(s.rel) for s in sources]

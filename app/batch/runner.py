@@ -36,7 +36,8 @@ from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 __all__ = ["BatchError", "Failure", "Summary", "thumbnails"]
 
 MANIFEST_NAME = "manifest.jsonl"
-_STALE_TEMP = re.compile(r"^\..+\.(png|webp|avif|jpg)\.[A-Za-z0-9_]+\.tmp$")  # app.files.write_atomic's temp names
+# app.files.write_atomic's temp names, of each image format's files
+_STALE_TEMP = re.compile(r"^\..+\.(png|webp|avif|jpg)\.[A-Za-z0-9_]+\.tmp$")
 
 
 @dataclass(frozen=True)

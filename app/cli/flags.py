@@ -33,7 +33,8 @@ def add_render_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tone", choices=["clamp", "normalize", "log"])
     p.add_argument("--bits", type=int, choices=[8, 16])
     p.add_argument("--transparent", action="store_true")
-    p.add_argument("--quality", type=int, help="webp/avif/jpeg quality, 1-100 (default: webp 90, avif 80, jpeg 90)")
+    p.add_argument("--quality", type=int,
+                   help="webp/avif/jpeg quality, 1-100 (default: webp 90, avif 80, jpeg 90)")
     p.add_argument("--lossless", action="store_true", help="webp: lossless (the same pixels as the PNG)")
     p.add_argument("--azimuth", type=float)
     p.add_argument("--elevation", type=float)

@@ -56,7 +56,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.verbose:
         times = ", ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings.items())
         size = f"{result.width}x{result.height}"
-        print(f"{args.output}: {size} {result.format} {result.variant} {result.precision} samples={result.samples}; {times}")
+        print(f"{args.output}: {size} {result.format} {result.variant} {result.precision} "
+              f"samples={result.samples}; {times}")
         print(f"shading: {result.shading} ({result.reason})")
     return 0
 

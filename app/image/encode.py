@@ -26,7 +26,9 @@ MEDIA_TYPES: Mapping[str, str] = {
     "avif": "image/avif",
     "jpeg": "image/jpeg",
 }
-FORMAT_OF_SUFFIX: Mapping[str, str] = {".png": "png", ".webp": "webp", ".avif": "avif", ".jpg": "jpeg", ".jpeg": "jpeg"}
+FORMAT_OF_SUFFIX: Mapping[str, str] = {
+    ".png": "png", ".webp": "webp", ".avif": "avif", ".jpg": "jpeg", ".jpeg": "jpeg"
+}
 SUFFIX_OF_FORMAT: Mapping[str, str] = {"png": ".png", "webp": ".webp", "avif": ".avif", "jpeg": ".jpg"}
 _PILLOW_FEATURE = {"webp": "webp", "avif": "avif", "jpeg": "jpg"}
 _PILLOW_OPTIONS: Mapping[str, dict[str, object]] = {
@@ -71,7 +73,9 @@ def encode_image(pixels: np.ndarray, encoding: Encoding) -> bytes:
     if image_format == "png":
         return encode_png(pixels, encoding.compress_level)
     if pixels.dtype != np.uint8:
-        raise FacetError(f"output.format: {image_format} holds 8 bits per channel; use png", 422, "output.format")
+        raise FacetError(
+            f"output.format: {image_format} holds 8 bits per channel; use png", 422, "output.format"
+        )
     if not available(image_format):
         raise FacetError(
             f"output.format: this server's Pillow cannot write {image_format}; use png or webp",

@@ -17,15 +17,22 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.scene.image_file import (
+    FORMAT,
+    LOSSLESS,
+    QUALITY,
+    ImageFormat,
+    format_holds_output,
+    lossless_is_webp,
+    quality_is_lossy,
+)
 from app.scene.presets import apply_preset
 from app.settings import (
     DEFAULT_CREASE_ANGLE,
-    IMAGE_FORMATS,
-    LOSSY_QUALITY,
     MAX_EXPONENT,
     MAX_LIGHTS,
     MAX_PARTS,
@@ -40,8 +47,6 @@ Coordinate = Annotated[float, Field(ge=-1e15, le=1e15)]
 Color = tuple[Unit, Unit, Unit]
 Intensity = tuple[NonNegative, NonNegative, NonNegative]
 Vec3 = tuple[Coordinate, Coordinate, Coordinate]
-ImageFormat = Literal["png", "webp", "avif", "jpeg"]
-assert get_args(ImageFormat) == IMAGE_FORMATS  # the one list of formats (app.settings) and this type agree
 
 
 class _Model(BaseModel):
@@ -173,40 +178,12 @@ class Output(_Model):
         "unorm8 needs tone clamp or fit, 8 bits and no alpha channel",
     )
 
-    format: ImageFormat | None = Field(
-        None,
-        description="the image file: png (lossless, 8 or 16 bits), webp (lossy, or lossless with lossless=true), "
-        "avif or jpeg (lossy, 8 bits; jpeg has no alpha channel); null: PNG, except over HTTP, where the "
-        "Accept header picks (AVIF, then WebP, then PNG)",
-    )
-    quality: int | None = Field(
-        None, ge=1, le=100, description="the lossy formats' quality, 1-100; null: "
-        + ", ".join(f"{k} {v}" for k, v in LOSSY_QUALITY.items()),
-    )
-    lossless: bool = Field(False, description="webp: lossless (the same pixels as the PNG); png is always lossless")
-
-    @field_validator("format")
-    @classmethod
-    def _format_holds_output(cls, value: str | None, info: ValidationInfo) -> str | None:
-        if value not in (None, "png") and info.data.get("bits") == 16:
-            raise ValueError(f"{value} holds 8 bits per channel: 16-bit output needs format png")
-        if value == "jpeg" and info.data.get("transparent"):
-            raise ValueError("jpeg has no alpha channel: transparent output needs png, webp or avif")
-        return value
-
-    @field_validator("quality")
-    @classmethod
-    def _quality_is_lossy(cls, value: int | None, info: ValidationInfo) -> int | None:
-        if value is not None and info.data.get("format") == "png":
-            raise ValueError("png is lossless: quality applies to webp, avif and jpeg")
-        return value
-
-    @field_validator("lossless")
-    @classmethod
-    def _lossless_is_webp(cls, value: bool, info: ValidationInfo) -> bool:
-        if value and info.data.get("format") in ("avif", "jpeg"):
-            raise ValueError(f"{info.data['format']} is lossy here: lossless output needs webp or png")
-        return value
+    format: ImageFormat | None = FORMAT
+    quality: int | None = QUALITY
+    lossless: bool = LOSSLESS
+    _format_holds_output = field_validator("format")(format_holds_output)
+    _quality_is_lossy = field_validator("quality")(quality_is_lossy)
+    _lossless_is_webp = field_validator("lossless")(lossless_is_webp)
 
     @model_validator(mode="after")
     def _check(self) -> Output:

@@ -11,13 +11,15 @@ from fastapi import FastAPI, Response
 from fastapi.responses import JSONResponse
 from fastapi_offline import FastAPIOffline
 from prometheus_client import disable_created_metrics
+from pydantic import BaseModel
 
+from app.service.bodies import RESPONSE_MODELS
 from app.service.errors import ErrorBody, install_error_handlers
 from app.service.middleware import Edge, configure_access_log
-from app.service.bodies import RESPONSE_MODELS
 from app.service.openapi import install_openapi
 from app.service.playground import mount_playground
-from app.service.routes import ROUTES, RenderRequest
+from app.service.route_table import ROUTES
+from app.service.routes import RenderRequest
 from app.service.sheet import SheetRequest
 from app.service.state import Service
 from app.settings import VERSION
@@ -41,7 +43,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPIOffline(  # Swagger UI's assets from the package: /docs works offline
         title="Facet",
         version=VERSION,
-        description="Headless mesh renderer: Phong illumination, flat/Gouraud/Phong shading; PNG, WebP, AVIF or JPEG out.",
+        description="Headless mesh renderer: Phong illumination, flat/Gouraud/Phong shading; "
+        "PNG, WebP, AVIF or JPEG out.",
         lifespan=lifespan,
     )
     app.state.service = service
@@ -57,8 +60,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 summary=route.summary,
                 tags=[route.tag],
                 openapi_extra=route.extra,
-                response_class=JSONResponse if "application/json" in route.responses[route.status].get(
-                    "content", {}) else Response,
+                response_class=JSONResponse if route.answers_json else Response,
                 responses=route.responses,
                 status_code=route.status,
             )
@@ -66,6 +68,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     mount_playground(app)
     app.add_middleware(Edge, service=service)
 
-    models = [RenderRequest, SheetRequest, ErrorBody, *RESPONSE_MODELS]
+    models: list[type[BaseModel]] = [RenderRequest, SheetRequest, ErrorBody, *RESPONSE_MODELS]
     install_openapi(app, models, bearer=settings.token() is not None)
     return app

@@ -108,8 +108,8 @@ def request_body(model: str | None, required: list[str], **parts: dict[str, Any]
     }
     if model is None:
         return {"requestBody": {"required": True, "content": content}}
-    return {"requestBody": {"required": False, "description": "required: JSON or multipart (an empty body is a "
-            "422)", "content": content}}
+    described = "required: JSON or multipart (an empty body is a 422)"
+    return {"requestBody": {"required": False, "description": described, "content": content}}
 
 
 def json_text(what: str) -> dict[str, Any]:

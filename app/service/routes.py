@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict
-from typing import Any, NamedTuple
+from typing import Any
 
 from fastapi import Request, Response
 from fastapi.responses import JSONResponse
@@ -23,18 +23,7 @@ from app.scene import Scene
 from app.service.errors import validation_error
 from app.service.middleware import BodyAborted, authorized
 from app.service.negotiate import VARY, negotiated
-from app.service.openapi import (
-    ERROR_RESPONSES,
-    IMAGE_RESPONSES,
-    MESH_FILE,
-    MESH_FORMAT,
-    MESH_PARAMETER,
-    Responses,
-    json_responses,
-    json_text,
-    request_body,
-)
-from app.service.query import QUERY_DOC, query_field, scene_from_query
+from app.service.query import query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
 from app.service.state import HASH_RE, ResolvedMesh, Service, etag, if_none_match
 from app.settings import FORMATS, MAX_SIBLINGS, VERSION
@@ -174,7 +163,8 @@ async def render_sheet(request: Request) -> Response:
         if sheet.mesh is None:
             raise FacetError("mesh: name a built-in or an uploaded hash, or send a file", 422, "mesh")
         mesh = service.resolve(sheet.mesh)
-    scenes, varies = negotiated(request, sheet_scenes(sheet, service.settings.max_sheet_tiles, service.check_limits))
+    tiles = sheet_scenes(sheet, service.settings.max_sheet_tiles, service.check_limits)
+    scenes, varies = negotiated(request, tiles)
     columns = sheet_columns(sheet, scenes, service.settings.max_pixels)
     canonical = json.dumps([s.canonical_json() for s in scenes])
     precision = choose_target(scenes[0].output)[0]
@@ -238,54 +228,3 @@ async def readyz(request: Request) -> JSONResponse:
 
 async def metrics(request: Request) -> Response:
     return Response(generate_latest(request.app.state.service.registry), media_type=CONTENT_TYPE_LATEST)
-
-
-class Route(NamedTuple):
-    """One route of the API with its OpenAPI description (``operation_id``: the name a generated
-    client gives it; ``head``: HEAD is served too, left out of the document)."""
-
-    path: str
-    endpoint: Any
-    method: str
-    tag: str
-    operation_id: str
-    summary: str
-    responses: Responses
-    extra: dict[str, Any] | None = None
-    status: int = 200
-    head: bool = False
-
-
-_RENDER_BODY = request_body(
-    "RenderRequest", ["mesh"], mesh=MESH_FILE, scene=json_text("Scene"), format=MESH_FORMAT
-)
-_SHEET_BODY = request_body(
-    "SheetRequest", ["mesh", "sheet"], mesh=MESH_FILE, sheet=json_text("SheetRequest, without mesh"),
-    format=MESH_FORMAT,
-)
-_READY = {
-    **json_responses("Readiness"),
-    503: {"description": "not ready (the same fields)", "content": json_responses("Readiness")[200]["content"]},
-}
-_METRICS = {200: {"description": "Prometheus text format", "content": {CONTENT_TYPE_LATEST: {
-    "schema": {"type": "string"}}}}, **ERROR_RESPONSES}
-ROUTES: list[Route] = [
-    Route("/v1/render", render_post, "POST", "render", "render",
-          "Render a mesh: an upload, a built-in or a hash", IMAGE_RESPONSES, _RENDER_BODY),
-    Route("/v1/render/sheet", render_sheet, "POST", "render", "render_sheet",
-          "A contact sheet of several scenes of one mesh", IMAGE_RESPONSES, _SHEET_BODY),
-    Route("/v1/render/{mesh}", render_get, "GET", "render", "render_builtin",
-          "Render a built-in or uploaded mesh (cacheable GET; HEAD too)", IMAGE_RESPONSES,
-          {"parameters": [MESH_PARAMETER, *QUERY_DOC]}, head=True),
-    Route("/v1/meshes", list_meshes, "GET", "meshes", "list_meshes", "Built-in and uploaded meshes",
-          json_responses("MeshList")),
-    Route("/v1/meshes/{mesh}", mesh_info, "GET", "meshes", "mesh_info", "A mesh's counts, parts and materials",
-          json_responses("MeshInfo"), {"parameters": [MESH_PARAMETER]}),
-    Route("/v1/meshes", upload_mesh, "POST", "meshes", "upload_mesh", "Upload a mesh; answers its hash",
-          json_responses("MeshInfo", 201, "stored: its hash and counts"),
-          request_body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT), status=201),
-    Route("/healthz", healthz, "GET", "ops", "health", "The process is alive (no auth)", json_responses("Health")),
-    Route("/readyz", readyz, "GET", "ops", "ready",
-          "A worker rendered a non-blank probe image recently (no auth; its details need the token)", _READY),
-    Route("/metrics", metrics, "GET", "ops", "metrics", "Prometheus metrics", _METRICS),
-]

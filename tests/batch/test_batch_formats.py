@@ -54,7 +54,8 @@ def test_thumbs_format_names_writes_and_records_it(tmp_path: Path) -> None:
 def test_lossless_webp_thumbnail_equals_the_png_render(tmp_path: Path, renderer) -> None:  # type: ignore[no-untyped-def]
     src, out = tmp_path / "src", tmp_path / "out"
     box = _sources(src)[0]
-    scene = Scene.model_validate({"output": {"width": SIZE, "height": 32, "format": "webp", "lossless": True}})
+    lossless = {"width": SIZE, "height": 32, "format": "webp", "lossless": True}
+    scene = Scene.model_validate({"output": lossless})
     summary = thumbnails([box], out, scene=scene, views="front", progress=False)
     assert (summary.succeeded, summary.failed) == (1, 0)
     as_png = Scene.model_validate({"output": {"width": SIZE, "height": 32}})

@@ -130,9 +130,11 @@ def test_render_writes_atomically(tmp_path: Path) -> None:
     assert np.asarray(decode_png(out.read_bytes())).shape == (16, 16, 3)
 
 
-@pytest.mark.parametrize(("name", "pillow_format"), [("x.webp", "WEBP"), ("x.avif", "AVIF"), ("x.JPG", "JPEG"),
-                                                     ("x.png", "PNG"), ("x.img", "PNG")])
-def test_render_takes_the_format_from_the_output_extension(tmp_path: Path, name: str, pillow_format: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "pillow_format"),
+    [("x.webp", "WEBP"), ("x.avif", "AVIF"), ("x.JPG", "JPEG"), ("x.png", "PNG"), ("x.img", "PNG")],
+)
+def test_render_takes_the_format_from_the_output_extension(tmp_path: Path, name: str, pillow_format: str):
     out = tmp_path / name
     assert main(["render", "cube", "-o", str(out), "--size", "40x24", "--samples", "1"]) == 0
     with Image.open(out) as image:
@@ -143,7 +145,8 @@ def test_render_lossless_webp_equals_the_png_and_format_conflicts_exit_2(tmp_pat
     flags = ["--size", "40x24", "--samples", "1"]
     assert main(["render", "teapot", "-o", str(tmp_path / "a.png"), *flags]) == 0
     assert main(["render", "teapot", "-o", str(tmp_path / "a.webp"), "--lossless", *flags]) == 0
-    assert np.array_equal(decode_image((tmp_path / "a.webp").read_bytes()), decode_png((tmp_path / "a.png").read_bytes()))
+    webp, png = (tmp_path / "a.webp").read_bytes(), (tmp_path / "a.png").read_bytes()
+    assert np.array_equal(decode_image(webp), decode_png(png))
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps({"output": {"format": "avif"}}))
     done = _run("render", "cube", "-o", str(tmp_path / "b.webp"), "--scene", str(scene))

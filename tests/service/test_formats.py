@@ -96,7 +96,8 @@ def test_etags_differ_per_format_and_304_keeps_vary(client):
     for accept, tag in tags.items():
         again = client.get(URL, params=QUERY, headers={"Accept": accept, "If-None-Match": tag})
         assert again.status_code == 304 and again.headers["etag"] == tag and again.headers["vary"] == "Accept"
-    other = client.get(URL, params=QUERY, headers={"Accept": "image/webp", "If-None-Match": tags["image/png"]})
+    stale = {"Accept": "image/webp", "If-None-Match": tags["image/png"]}
+    other = client.get(URL, params=QUERY, headers=stale)
     assert other.status_code == 200 and other.headers["content-type"] == "image/webp"
 
 
@@ -115,7 +116,8 @@ def test_post_and_sheet_negotiate_too(client):
 def test_16_bit_is_png_only_and_nothing_acceptable_is_406(client):
     response = get(client, "image/avif,image/webp,*/*", bits="16")
     assert response.status_code == 200 and response.headers["content-type"] == "image/png"
-    for accept, query in (("text/html", {}), ("image/webp", {"bits": "16"}), ("image/jpeg", {"transparent": "true"})):
+    refusals = (("text/html", {}), ("image/webp", {"bits": "16"}), ("image/jpeg", {"transparent": "true"}))
+    for accept, query in refusals:
         refused = get(client, accept, **query)
         assert refused.status_code == 406, refused.text
         assert refused.headers["vary"] == "Accept"
