@@ -1,5 +1,7 @@
 #!/usr/bin/env python3
 """Regenerate the gallery: docs/gallery/<name>.png from the real renderer (app.pipeline.render_png),
+the same pixels as docs/gallery/<name>.webp (lossy WebP at its default quality, about a fifth of the
+bytes: the pages show it where the browser takes it, through <picture>, the PNG elsewhere),
 docs/gallery/<name>.json (the POST /v1/render body that makes the same picture) and docs/gallery.md.
 
     .venv/bin/python scripts/make_gallery.py            # everything
@@ -27,6 +29,7 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from gallery_meshes import write_all as write_meshes  # noqa: E402
 
 from app.common.files import write_atomic  # noqa: E402
+from app.image.encode import Encoding, encode_image  # noqa: E402
 from app.scene import Scene  # noqa: E402
 
 OUT = ROOT / "docs" / "gallery"
@@ -327,10 +330,16 @@ facet render teapot -o fog.png --scene fog.json --azimuth 75
 """
 
 
+def picture(path: str, alt: str, width: int | None = None) -> str:
+    """``<picture>``: the WebP where the browser takes it, else the PNG (``path`` without suffix)."""
+    size = f' width="{width}"' if width else ""
+    return (f'<picture><source srcset="{path}.webp" type="image/webp">'
+            f'<img src="{path}.png"{size} alt="{alt}"></picture>')
+
+
 def readme_section(shots: list[tuple[str, Shot]]) -> str:
     cells = " | ".join(
-        f'<a href="docs/gallery.md"><img src="docs/gallery/{s.name}.png" width="150" alt="{label}"></a>'
-        for label, s in shots
+        f'<a href="docs/gallery.md">{picture(f"docs/gallery/{s.name}", label, 150)}</a>' for label, s in shots
     )
     captions = " | ".join(label for label, _ in shots)
     return f"""\
@@ -400,7 +409,7 @@ def markdown() -> str:
         parts += [f"## {heading}", "", text, ""]
         parts.append("| " + " | ".join(s.caption for s in shots) + " |")
         parts.append("|" + "---|" * len(shots))
-        parts.append("| " + " | ".join(f"![{s.caption}](gallery/{s.name}.png)" for s in shots) + " |")
+        parts.append("| " + " | ".join(picture(f"gallery/{s.name}", s.caption) for s in shots) + " |")
         parts.append("")
         for s in shots:
             how = [] if not s.upload else ["```sh", s.curl(), "```", ""]
@@ -439,6 +448,7 @@ def render_all() -> None:
                 mesh = load_mesh(MESHES / shot.mesh) if shot.upload else load_builtin(shot.mesh)
                 result = render_png(renderer, scene, mesh)
                 write_atomic(OUT / f"{shot.name}.png", result.png)
+                write_atomic(OUT / f"{shot.name}.webp", encode_image(result.pixels, Encoding("webp")))
                 write_atomic(OUT / f"{shot.name}.json", request_text(shot).encode())
                 print(
                     f"{shot.name:22s} {shot.mesh:10s} {result.variant:32s} {len(result.png) // 1024:4d} KiB"
