@@ -171,13 +171,13 @@ window.FacetUI = (() => {
       controls = [box, el("label", { class: "inline", title: spec.noneHint || "" }, none, ` ${spec.noneLabel}`)];
     } else if (kind === "select") {
       const select = el("select", { id, "data-path": path, "aria-label": spec.label });
-      for (const o of spec.options) select.append(el("option", { value: o, title: spec.titles?.[o] }, String(o)));
+      for (const o of spec.options) select.append(el("option", { value: o, title: spec.titles?.[o] }, spec.labels?.[o] ?? String(o)));
       select.addEventListener("change", () => {
         const v = select.value;
-        set(typeof spec.options[0] === "number" ? Number(v) : v);
+        set(spec.parse ? spec.parse(v) : typeof spec.options[0] === "number" ? Number(v) : v);
       });
       refresh = () => {
-        select.value = String(get());
+        select.value = String(get() ?? "");
       };
       controls = [select];
     } else if (kind === "check") {

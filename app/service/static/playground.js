@@ -1,4 +1,5 @@
-// Facet playground: edits a Scene, asks POST /v1/render for the PNG, shows it.
+// Facet playground: edits a Scene, asks POST /v1/render for the image (PNG unless output.format
+// names another: the page's fetch sends Accept */*), shows it.
 // Plain browser JavaScript, no build step, no dependencies.
 //
 // The scene starts from a preset (defaults.json's "preset", the studio look) or from none (the
@@ -145,6 +146,17 @@
       { path: "output.srgb", label: "sRGB", kind: "check" },
       { path: "output.transparent", label: "Transparent", kind: "check" },
       { path: "output.background", label: "Background", kind: "color" },
+      {
+        path: "output.format",
+        label: "Format",
+        kind: "select",
+        options: ["", "png", "webp", "avif", "jpeg"],
+        labels: { "": "auto (Accept)" },
+        parse: (v) => v || null,
+        hint: "auto: the browser's Accept picks (a page's fetch sends */*: PNG, the exact pixels the shading modes are compared by); webp, avif, jpeg: a fraction of the bytes, lossy",
+      },
+      { path: "output.quality", label: "Quality", kind: "int", min: 1, max: 100, placeholder: "default", hint: "webp, avif, jpeg: 1-100 (empty: the format's default)" },
+      { path: "output.lossless", label: "Lossless", kind: "check", hint: "webp: the same pixels as the PNG" },
     ],
   };
   const DEPTH_ROWS = [
@@ -610,8 +622,11 @@
     }
     if (!res.ok) return { error: await errorOf(res) };
     const h = (k) => res.headers.get(k);
+    const blob = await res.blob();
     return {
-      blob: await res.blob(),
+      blob,
+      type: h("Content-Type"),
+      bytes: blob.size,
       time: Number(h("X-Render-Time")),
       shading: h("X-Shading"),
       variant: h("X-Variant"),
@@ -624,17 +639,18 @@
     if (!state.mesh) return "";
     const url = `${location.origin}/v1/render`;
     const scene = JSON.stringify(requestScene());
+    const out = `facet.${{ webp: "webp", avif: "avif", jpeg: "jpg" }[state.scene.output.format] || "png"}`;
     const auth = $("#api-token").value.trim() ? ` \\\n  -H "Authorization: Bearer $FACET_API_TOKEN"` : "";
     if (state.mesh.kind === "builtin") {
       const body = JSON.stringify({ mesh: state.mesh.name, scene: requestScene() });
-      return `curl -sS -o facet.png${auth} \\\n  -H 'Content-Type: application/json' \\\n  --data-binary ${shellQuote(body)} \\\n  ${shellQuote(url)}`;
+      return `curl -sS -o ${out}${auth} \\\n  -H 'Content-Type: application/json' \\\n  --data-binary ${shellQuote(body)} \\\n  ${shellQuote(url)}`;
     }
     // -F NAME=@FILE: curl reads FILE (in the folder the command runs in) and sends it as the part
     // NAME; the mesh as "mesh", each sibling under the name the mesh gives it
     const file = (n) => (/[;,"]/.test(n) ? `"${n.replace(/["\\]/g, "\\$&")}"` : n);
     const parts = [["mesh", state.mesh.file ? state.mesh.file.name : state.mesh.name], ...(state.mesh.siblings || []).map((x) => [x.name, x.file.name])];
     const forms = parts.map(([part, n]) => ` \\\n  -F ${shellQuote(`${part}=@${file(n)}`)}`).join("");
-    return `curl -sS -o facet.png${auth}${forms} \\\n  --form-string ${shellQuote(`scene=${scene}`)} \\\n  ${shellQuote(url)}`;
+    return `curl -sS -o ${out}${auth}${forms} \\\n  --form-string ${shellQuote(`scene=${scene}`)} \\\n  ${shellQuote(url)}`;
   }
 
   function sceneJSON() {
@@ -718,6 +734,8 @@
       el("span", { id: "render-shading" }, results.map((x) => x.shading).join(" / ")),
       " · ",
       el("span", { id: "render-variant", title: "shader variant" }, r.variant),
+      " · ",
+      el("span", { id: "render-format", title: "Content-Type and size of the image" }, `${r.type} ${(r.bytes / 1024).toFixed(1)} KiB`),
     );
     root.dataset.renderState = "ok";
     root.dataset.renderSeq = String(mine);
