@@ -3,8 +3,10 @@ lossless), AVIF and JPEG (lossy, 8 bits) through Pillow; their media types and f
 
 Lossy settings (what docs/speed-accuracy.md measures): chroma is kept at full resolution (4:4:4)
 for AVIF and JPEG, since renders have sharp coloured edges that 4:2:0 smears over two pixels; AVIF
-encodes at libavif speed 6 on one thread (a render worker owns one core); quality defaults to
-``app.settings.LOSSY_QUALITY``.
+encodes at libavif speed 8 on one thread (a render worker owns one core; at 1024² speed 8 takes a
+third of speed 6's time for 17% more bytes); lossless WebP at effort 50 (less than half the time of
+100 for 4% more bytes); quality defaults to ``app.settings.LOSSY_QUALITY``. Measured by
+``facet bench formats`` (docs/speed-accuracy.md).
 """
 
 from __future__ import annotations
@@ -30,10 +32,11 @@ FORMAT_OF_SUFFIX: Mapping[str, str] = {
     ".png": "png", ".webp": "webp", ".avif": "avif", ".jpg": "jpeg", ".jpeg": "jpeg"
 }
 SUFFIX_OF_FORMAT: Mapping[str, str] = {"png": ".png", "webp": ".webp", "avif": ".avif", "jpeg": ".jpg"}
+LOSSLESS_EFFORT = 50  # lossless WebP's "quality": the effort spent on compression, 0-100
 _PILLOW_FEATURE = {"webp": "webp", "avif": "avif", "jpeg": "jpg"}
 _PILLOW_OPTIONS: Mapping[str, dict[str, object]] = {
     "webp": {"method": 4},
-    "avif": {"subsampling": "4:4:4", "speed": 6, "max_threads": 1},
+    "avif": {"subsampling": "4:4:4", "speed": 8, "max_threads": 1},
     "jpeg": {"subsampling": 0},
 }
 
@@ -86,7 +89,7 @@ def encode_image(pixels: np.ndarray, encoding: Encoding) -> bytes:
         raise FacetError("output.format: jpeg has no alpha channel", 422, "output.format")
     options = dict(_PILLOW_OPTIONS[image_format])
     if encoding.lossless and image_format == "webp":
-        options.update(lossless=True, quality=100, exact=True)
+        options.update(lossless=True, quality=LOSSLESS_EFFORT, exact=True)
     else:
         options["quality"] = encoding.quality or LOSSY_QUALITY[image_format]
     buffer = io.BytesIO()
