@@ -7,7 +7,8 @@
 name, a ``trimesh.Trimesh`` (or ``trimesh.Scene``), a ``Mesh``, or ``(vertices, faces[, normals])``
 arrays; a ``Scene`` (or its JSON-like dict) and the same short overrides as the CLI flags
 (``shading="gouraud"``, ``ks=0.5``, ``size=512`` or ``size=(640, 480)``, ``light=["dir:0,1,1"]``,
-``azimuth=30``...). It returns a ``RenderResult`` (``.png``, ``.to_numpy()``, ``.to_pil()``,
+``azimuth=30``, ``format="webp"``...). It returns a ``RenderResult`` (``.data`` in its
+``.format``, PNG unless the scene names another; ``.png``, ``.to_numpy()``, ``.to_pil()``,
 ``.save(path)``, the chosen shading, variant and precision, and timings; notebooks show it).
 
 A GL context belongs to one thread. ``render`` keeps one warm renderer per thread; a ``Renderer``
