@@ -27,7 +27,7 @@ from app.image.sheet import compose_sheet
 from app.image.tone import clamp_to_8bit, quantize, tone_map
 from app.mesh import Mesh
 from app.plan import FramePlan, build_plan
-from app.scene import Output, Scene
+from app.scene import Scene
 from app.settings import DEFAULT_COMPRESS_LEVEL
 
 
@@ -132,17 +132,12 @@ def pixels_of(drawn: Drawn) -> np.ndarray:
     return quantize(tone_map(frame.rgb, frame.alpha, out), out.bits)
 
 
-def encoding_of(output: Output, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> Encoding:
-    """How the scene's output is written: its format (PNG when unset), quality, lossless flag."""
-    return Encoding(output.format or "png", output.quality, output.lossless, compress_level)
-
-
 def finish(drawn: Drawn, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> RenderResult:
     """Pixels and the image file of a drawn frame (any thread)."""
     start = time.perf_counter()
     pixels = pixels_of(drawn)
     encode_start = time.perf_counter()
-    encoding = encoding_of(drawn.plan.output, compress_level)
+    encoding = Encoding.of(drawn.plan.output, compress_level)
     data = encode_image(pixels, encoding)
     end = time.perf_counter()
     frame = drawn.frame
@@ -186,7 +181,7 @@ def render_sheet(
         precisions.append(drawn.plan.precision)
     sheet = compose_sheet(tiles, columns, gap, scenes[0].output)
     encode_start = time.perf_counter()
-    encoding = encoding_of(scenes[0].output, compress_level)
+    encoding = Encoding.of(scenes[0].output, compress_level)
     data = encode_image(sheet, encoding)
     end = time.perf_counter()
     shading = shadings[0] if len(set(shadings)) == 1 else "mixed"

@@ -7,6 +7,9 @@ encodes at libavif speed 8 on one thread (a render worker owns one core; at 1024
 third of speed 6's time for 17% more bytes); lossless WebP at effort 50 (less than half the time of
 100 for 4% more bytes); quality defaults to ``app.settings.LOSSY_QUALITY``. Measured by
 ``facet bench formats`` (docs/speed-accuracy.md).
+
+Pillow is imported on first use (as in app/image/png.py): a PNG render, the common case and the
+CLI's cold start, never loads it.
 """
 
 from __future__ import annotations
@@ -16,10 +19,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from PIL import Image, features
 
 from app.common.errors import FacetError
 from app.image.png import encode_png
+from app.scene import Output
 from app.settings import DEFAULT_COMPRESS_LEVEL, IMAGE_FORMATS, LOSSY_QUALITY
 
 MEDIA_TYPES: Mapping[str, str] = {
@@ -51,6 +54,11 @@ class Encoding:
     lossless: bool = False
     compress_level: int = DEFAULT_COMPRESS_LEVEL  # PNG's zlib level
 
+    @classmethod
+    def of(cls, output: Output, compress_level: int = DEFAULT_COMPRESS_LEVEL) -> Encoding:
+        """How a scene's output is written: its format (PNG when unset), quality, lossless flag."""
+        return cls(output.format or "png", output.quality, output.lossless, compress_level)
+
     @property
     def media_type(self) -> str:
         return MEDIA_TYPES[self.format]
@@ -58,7 +66,22 @@ class Encoding:
 
 def available(image_format: str) -> bool:
     """Whether this Pillow can write ``image_format`` (PNG always: Facet writes it itself)."""
-    return image_format == "png" or bool(features.check(_PILLOW_FEATURE[image_format]))
+    if image_format == "png":
+        return True
+    from PIL import features  # only for the formats Pillow writes
+
+    return bool(features.check(_PILLOW_FEATURE[image_format]))
+
+
+def encoder_label(encoding: Encoding) -> str:
+    """What decides the bytes of an encoding besides the pixels (part of the service's ETags):
+    the format, its settings and, for Pillow's formats, Pillow's version."""
+    if encoding.format == "png":
+        return f"png-{encoding.compress_level}"
+    from PIL import __version__ as pillow_version  # only for the formats Pillow writes
+
+    options = sorted(_PILLOW_OPTIONS[encoding.format].items())
+    return f"{encoding.format}-{encoding.quality}-{encoding.lossless}-{options}-pillow{pillow_version}"
 
 
 def image_suffix(image_format: str | None) -> str:
@@ -92,6 +115,8 @@ def encode_image(pixels: np.ndarray, encoding: Encoding) -> bytes:
         options.update(lossless=True, quality=LOSSLESS_EFFORT, exact=True)
     else:
         options["quality"] = encoding.quality or LOSSY_QUALITY[image_format]
+    from PIL import Image  # only for the formats Pillow writes
+
     buffer = io.BytesIO()
     Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format=image_format.upper(), **options)
     return buffer.getvalue()
@@ -99,5 +124,7 @@ def encode_image(pixels: np.ndarray, encoding: Encoding) -> bytes:
 
 def decode_image(data: bytes) -> np.ndarray:
     """Any 8-bit image file Pillow reads -> (H, W, 3|4) uint8, top row first."""
+    from PIL import Image  # decoding is for tests and benchmarks
+
     with Image.open(io.BytesIO(data)) as image:
         return np.asarray(image.convert("RGBA" if "A" in image.getbands() else "RGB"))

@@ -24,7 +24,6 @@ _ERRORS = {
     400: "malformed request",
     401: "a bearer token is required (when the server has one)",
     404: "unknown mesh",
-    406: "no image type this render can be sent as is acceptable (Accept)",
     413: "body, mesh or image over a limit",
     415: "unsupported Content-Type or mesh format",
     422: "invalid request: the field at fault is named",
@@ -62,6 +61,8 @@ IMAGE_RESPONSES: Responses = {
         "content": {media_type: _BINARY for media_type in MEDIA_TYPES.values()},
     },
     304: {"description": "not modified (If-None-Match matched the ETag)"},
+    406: {"description": "no image type this render can be sent as is acceptable (Accept; JSON error)",
+          "content": _ERROR},
     **ERROR_RESPONSES,
 }
 MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF/3MF file"}

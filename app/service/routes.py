@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.datastructures import UploadFile
 
 from app.common.errors import FacetError
+from app.image.encode import Encoding, encoder_label
 from app.plan.frame_plan import choose_target
 from app.pool import ParseWork, RenderWork, SheetWork
 from app.scene import Scene
@@ -123,7 +124,8 @@ async def _render(request: Request, service: Service, scene: Scene, mesh: Resolv
     service.check_limits(scene)
     [scene], varies = negotiated(request, [scene])  # the format is part of the canonical scene
     precision = choose_target(scene.output)[0]  # the framebuffer is part of what the image is
-    tag = etag(mesh.ref.hash, scene.canonical_json(), f"png-{service.settings.compress_level}", precision)
+    encoder = encoder_label(Encoding.of(scene.output, service.settings.compress_level))
+    tag = etag(mesh.ref.hash, scene.canonical_json(), encoder, precision)
     if if_none_match(request, tag):
         return _varied(service.not_modified(tag), varies)
     reply = await service.run(request, RenderWork(scene), mesh)
@@ -168,7 +170,8 @@ async def render_sheet(request: Request) -> Response:
     columns = sheet_columns(sheet, scenes, service.settings.max_pixels)
     canonical = json.dumps([s.canonical_json() for s in scenes])
     precision = choose_target(scenes[0].output)[0]
-    tag = etag(mesh.ref.hash, canonical, f"png-{service.settings.compress_level}", f"{columns},{sheet.gap}",
+    encoder = encoder_label(Encoding.of(scenes[0].output, service.settings.compress_level))
+    tag = etag(mesh.ref.hash, canonical, encoder, f"{columns},{sheet.gap}",
                precision)
     if if_none_match(request, tag):
         return _varied(service.not_modified(tag), varies)
