@@ -24,6 +24,7 @@ _ERRORS = {
     400: "malformed request",
     401: "a bearer token is required (when the server has one)",
     404: "unknown mesh",
+    408: "the body did not arrive in time (then the connection is closed)",
     413: "body, mesh or image over a limit",
     415: "unsupported Content-Type or mesh format",
     422: "invalid request: the field at fault is named",
