@@ -1,7 +1,9 @@
 """The routes of the HTTP API. Thin: validate the request, resolve the mesh (built-in name or
-content hash, never a path or URL), ask the render pool, answer with a PNG and its cache headers.
-Errors are JSON (app/service/errors.py); auth, the body limit and the access log are the edge
-middleware (app/service/middleware.py); GET query parameters are parsed in app/service/query.py.
+content hash, never a path or URL), ask the render pool, answer with the image (in
+``output.format``, else the type ``Accept`` picks: app/service/negotiate.py) and its cache headers.
+The table of routes with their OpenAPI descriptions is app/service/route_table.py. Errors are
+JSON (app/service/errors.py); auth, the body limit and the access log are the edge middleware
+(app/service/middleware.py); GET query parameters are parsed in app/service/query.py.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from app.common.errors import FacetError
 from app.image.encode import Encoding, encoder_label
 from app.plan.frame_plan import choose_target
 from app.pool import ParseWork, RenderWork, SheetWork
-from app.scene import Scene
+from app.scene import Output, Scene
 from app.service.errors import validation_error
 from app.service.middleware import BodyAborted, authorized
 from app.service.negotiate import VARY, negotiated
@@ -114,6 +116,13 @@ async def render_post(request: Request) -> Response:
     return await _render(request, service, scene, mesh)
 
 
+def _image_etag(service: Service, mesh: ResolvedMesh, canonical: str, output: Output, *extra: str) -> str:
+    """The ETag of an image: mesh, canonical scene(s) (the format included), the encoder's
+    settings, ``extra`` (a sheet's layout) and the framebuffer's precision (part of the pixels)."""
+    encoder = encoder_label(Encoding.of(output, service.settings.compress_level))
+    return etag(mesh.ref.hash, canonical, encoder, *extra, choose_target(output)[0])
+
+
 def _varied(response: Response, varies: bool) -> Response:
     if varies:
         response.headers.update(VARY)
@@ -123,9 +132,7 @@ def _varied(response: Response, varies: bool) -> Response:
 async def _render(request: Request, service: Service, scene: Scene, mesh: ResolvedMesh) -> Response:
     service.check_limits(scene)
     [scene], varies = negotiated(request, [scene])  # the format is part of the canonical scene
-    precision = choose_target(scene.output)[0]  # the framebuffer is part of what the image is
-    encoder = encoder_label(Encoding.of(scene.output, service.settings.compress_level))
-    tag = etag(mesh.ref.hash, scene.canonical_json(), encoder, precision)
+    tag = _image_etag(service, mesh, scene.canonical_json(), scene.output)
     if if_none_match(request, tag):
         return _varied(service.not_modified(tag), varies)
     reply = await service.run(request, RenderWork(scene), mesh)
@@ -169,10 +176,7 @@ async def render_sheet(request: Request) -> Response:
     scenes, varies = negotiated(request, tiles)
     columns = sheet_columns(sheet, scenes, service.settings.max_pixels)
     canonical = json.dumps([s.canonical_json() for s in scenes])
-    precision = choose_target(scenes[0].output)[0]
-    encoder = encoder_label(Encoding.of(scenes[0].output, service.settings.compress_level))
-    tag = etag(mesh.ref.hash, canonical, encoder, f"{columns},{sheet.gap}",
-               precision)
+    tag = _image_etag(service, mesh, canonical, scenes[0].output, f"{columns},{sheet.gap}")
     if if_none_match(request, tag):
         return _varied(service.not_modified(tag), varies)
     reply = await service.run(request, SheetWork(tuple(scenes), columns, sheet.gap), mesh)

@@ -91,6 +91,9 @@ def test_generated_python_client_drops_nothing_and_renders(server, tmp_path, mon
     package = tmp_path / "facet-client" / "facet_client"
     for operation in OPERATIONS:  # one module per operation, under its tag
         assert list(package.glob(f"api/*/{operation}.py")), operation
+    for operation in ("render", "render_sheet", "render_builtin"):  # the image is read as a file
+        code = (package / "api" / "render" / f"{operation}.py").read_text()
+        assert "response_200 = File(" in code and "ErrorBody.from_dict" in code, operation
     monkeypatch.syspath_prepend(str(tmp_path / "facet-client"))
     for name in [m for m in sys.modules if m == "facet_client" or m.startswith("facet_client.")]:
         monkeypatch.delitem(sys.modules, name)
