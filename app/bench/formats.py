@@ -79,9 +79,10 @@ def run(args: argparse.Namespace) -> int:
             pixels = pipeline.render_png(renderer, scene, mesh).pixels
             rows += [{"scene": scene_name, "size": size, **row} for row in measure(pixels, frames)]
     renderer.release()
-    print(f"facet bench formats: {args.mesh}, {frames} encodes each; {describe_machine(machine)}")
+    print(f"machine: {describe_machine(machine)}")
+    print(f"facet bench formats: {args.mesh}, {frames} encodes each")
     print(format_table(rows, COLUMNS))
-    settings = {"mesh": args.mesh, "sizes": sizes, "frames": frames,
+    settings = {"mesh": args.mesh, "sizes": sizes, "frames": frames, "quick": args.quick,
                 "encodings": {k: vars(v) for k, v in ENCODINGS.items()}}
     for path in write_results(args.out, "formats", machine, settings, rows):
         print(f"wrote {path}", file=sys.stderr)
