@@ -19,8 +19,17 @@ import hashlib
 import json
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.scene.image_file import (
+    FORMAT,
+    LOSSLESS,
+    QUALITY,
+    ImageFormat,
+    format_holds_output,
+    lossless_is_webp,
+    quality_is_lossy,
+)
 from app.scene.presets import apply_preset
 from app.settings import (
     DEFAULT_CREASE_ANGLE,
@@ -168,6 +177,13 @@ class Output(_Model):
         "and 8 bits, its sRGB8 form for sRGB output, float16 for normalize/log, float32 for 16 bits); "
         "unorm8 needs tone clamp or fit, 8 bits and no alpha channel",
     )
+
+    format: ImageFormat | None = FORMAT
+    quality: int | None = QUALITY
+    lossless: bool = LOSSLESS
+    _format_holds_output = field_validator("format")(format_holds_output)
+    _quality_is_lossy = field_validator("quality")(quality_is_lossy)
+    _lossless_is_webp = field_validator("lossless")(lossless_is_webp)
 
     @model_validator(mode="after")
     def _check(self) -> Output:

@@ -1,7 +1,9 @@
 """The routes of the HTTP API. Thin: validate the request, resolve the mesh (built-in name or
-content hash, never a path or URL), ask the render pool, answer with a PNG and its cache headers.
-Errors are JSON (app/service/errors.py); auth, the body limit and the access log are the edge
-middleware (app/service/middleware.py); GET query parameters are parsed in app/service/query.py.
+content hash, never a path or URL), ask the render pool, answer with the image (in
+``output.format``, else the type ``Accept`` picks: app/service/negotiate.py) and its cache headers.
+The table of routes with their OpenAPI descriptions is app/service/route_table.py. Errors are
+JSON (app/service/errors.py); auth, the body limit and the access log are the edge middleware
+(app/service/middleware.py); GET query parameters are parsed in app/service/query.py.
 """
 
 from __future__ import annotations
@@ -17,14 +19,15 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.datastructures import UploadFile
 
 from app.common.errors import FacetError
+from app.image.encode import Encoding, encoder_label
 from app.plan.frame_plan import choose_target
 from app.pool import ParseWork, RenderWork, SheetWork
-from app.scene import Scene
+from app.scene import Output, Scene
 from app.service.bounds import json_part
 from app.service.errors import validation_error
 from app.service.middleware import BodyAborted, authorized
-from app.service.openapi import MESH_FILE, MESH_FORMAT, json_text, request_body
-from app.service.query import QUERY_DOC, query_field, scene_from_query
+from app.service.negotiate import VARY, negotiated
+from app.service.query import query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
 from app.service.state import HASH_RE, ResolvedMesh, Service, etag, if_none_match
 from app.settings import FORMATS, MAX_SIBLINGS, VERSION
@@ -109,14 +112,27 @@ async def render_post(request: Request) -> Response:
     return await _render(request, service, scene, mesh)
 
 
+def _image_etag(service: Service, mesh: ResolvedMesh, canonical: str, output: Output, *extra: str) -> str:
+    """The ETag of an image: mesh, canonical scene(s) (the format included), the encoder's
+    settings, ``extra`` (a sheet's layout) and the framebuffer's precision (part of the pixels)."""
+    encoder = encoder_label(Encoding.of(output, service.settings.compress_level))
+    return etag(mesh.ref.hash, canonical, encoder, *extra, choose_target(output)[0])
+
+
+def _varied(response: Response, varies: bool) -> Response:
+    if varies:
+        response.headers.update(VARY)
+    return response
+
+
 async def _render(request: Request, service: Service, scene: Scene, mesh: ResolvedMesh) -> Response:
     service.check_limits(scene)
-    precision = choose_target(scene.output)[0]  # the framebuffer is part of what the image is
-    tag = etag(mesh.ref.hash, scene.canonical_json(), f"png-{service.settings.compress_level}", precision)
+    [scene], varies = negotiated(request, [scene])  # the format is part of the canonical scene
+    tag = _image_etag(service, mesh, scene.canonical_json(), scene.output)
     if if_none_match(request, tag):
-        return service.not_modified(tag)
+        return _varied(service.not_modified(tag), varies)
     reply = await service.run(request, RenderWork(scene), mesh)
-    return service.png(reply, tag)
+    return _varied(service.png(reply, tag), varies)
 
 
 async def render_get(request: Request) -> Response:
@@ -152,16 +168,15 @@ async def render_sheet(request: Request) -> Response:
         if sheet.mesh is None:
             raise FacetError("mesh: name a built-in or an uploaded hash, or send a file", 422, "mesh")
         mesh = service.resolve(sheet.mesh)
-    scenes = sheet_scenes(sheet, service.settings.max_sheet_tiles, service.check_limits)
+    tiles = sheet_scenes(sheet, service.settings.max_sheet_tiles, service.check_limits)
+    scenes, varies = negotiated(request, tiles)
     columns = sheet_columns(sheet, scenes, service.settings.max_pixels)
     canonical = json.dumps([s.canonical_json() for s in scenes])
-    precision = choose_target(scenes[0].output)[0]
-    tag = etag(mesh.ref.hash, canonical, f"png-{service.settings.compress_level}", f"{columns},{sheet.gap}",
-               precision)
+    tag = _image_etag(service, mesh, canonical, scenes[0].output, f"{columns},{sheet.gap}")
     if if_none_match(request, tag):
-        return service.not_modified(tag)
+        return _varied(service.not_modified(tag), varies)
     reply = await service.run(request, SheetWork(tuple(scenes), columns, sheet.gap), mesh)
-    response = service.png(reply, tag)
+    response = _varied(service.png(reply, tag), varies)
     response.headers["X-Sheet"] = f"{len(scenes)} tiles, {columns} columns"
     return response
 
@@ -216,69 +231,3 @@ async def readyz(request: Request) -> JSONResponse:
 
 async def metrics(request: Request) -> Response:
     return Response(generate_latest(request.app.state.service.registry), media_type=CONTENT_TYPE_LATEST)
-
-
-# path, endpoint, methods, tag, summary, OpenAPI extra
-Route = tuple[str, Any, str, str, str, dict[str, Any] | None]
-
-
-# every route of the API with its OpenAPI description
-_GET_PARAMS = {
-    "parameters": [
-        {"name": "mesh", "in": "path", "required": True, "schema": {"type": "string"}},
-        *QUERY_DOC,
-    ]
-}
-ROUTES: list[Route] = [
-    (
-        "/v1/render",
-        render_post,
-        "POST",
-        "render",
-        "Render a mesh: an upload, a built-in or a hash",
-        request_body(
-            "RenderRequest", ["mesh"], mesh=MESH_FILE, scene=json_text("Scene"), format=MESH_FORMAT
-        ),
-    ),
-    (
-        "/v1/render/sheet",
-        render_sheet,
-        "POST",
-        "render",
-        "A contact sheet of several scenes of one mesh",
-        request_body(
-            "SheetRequest",
-            ["mesh", "sheet"],
-            mesh=MESH_FILE,
-            sheet=json_text("SheetRequest, without mesh"),
-        ),
-    ),
-    (
-        "/v1/render/{mesh}",
-        render_get,
-        "GET,HEAD",
-        "render",
-        "Render a built-in mesh (cacheable GET)",
-        _GET_PARAMS,
-    ),
-    ("/v1/meshes", list_meshes, "GET", "meshes", "Built-in and uploaded meshes", None),
-    ("/v1/meshes/{mesh}", mesh_info, "GET", "meshes", "A mesh's counts, parts and materials", None),
-    (
-        "/v1/meshes",
-        upload_mesh,
-        "POST",
-        "meshes",
-        "Upload a mesh; answers its hash",
-        request_body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT),
-    ),
-    ("/healthz", healthz, "GET", "ops", "The process is alive (no auth)", None),
-    (
-        "/readyz",
-        readyz,
-        "GET",
-        "ops",
-        "A worker rendered a non-blank probe image recently (no auth; its details need the token)",
-        None,
-    ),
-    ("/metrics", metrics, "GET", "ops", "Prometheus metrics", None),
-]

@@ -18,6 +18,7 @@ from starlette.responses import Response
 
 from app.common.errors import FacetError
 from app.common.lru import ByteLRU
+from app.image.encode import MEDIA_TYPES
 from app.mesh import builtin_info, content_digest, load_builtin
 from app.mesh.content_hash import etag_digest
 from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
@@ -212,4 +213,4 @@ class Service:
         }
         if reply.mesh.notes:  # what the file has that Facet does not draw (e.g. textures)
             headers["X-Mesh-Notes"] = header_text("; ".join(reply.mesh.notes), MAX_NOTES_HEADER)
-        return Response(image.png, media_type=PNG, headers=headers)
+        return Response(image.png, media_type=MEDIA_TYPES[image.format], headers=headers)
