@@ -71,6 +71,14 @@ def subdivide(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v, faces
 
 
+def displace(v: np.ndarray, f: np.ndarray, sigma_edges: float, seed: int) -> np.ndarray:
+    """A unit sphere's vertices moved along their normals (the radius) by Gaussian noise of
+    ``sigma_edges`` mean edge lengths (a fixed seed: the same mesh in every run)."""
+    edge = float(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean())
+    noise = np.random.default_rng(seed).normal(0.0, sigma_edges * edge, len(v))
+    return v * (1.0 + noise)[:, None]
+
+
 def write_stl(path: str | Path, v: np.ndarray, f: np.ndarray) -> None:
     tri = v[f].astype(np.float32)
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])

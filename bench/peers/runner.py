@@ -70,7 +70,12 @@ class Plan:
 MESHES: dict[str, tuple[str, int]] = {  # name -> (base, subdivisions)
     "ico300": ("ico", 2), "ico1k": ("ico", 3), "ico100k": ("ico", 6), "ico1m": ("ico", 8),
     "teapot6k": ("teapot", 0), "teapot100k": ("teapot", 2), "teapot1m": ("teapot", 4),
+    "ico1m-scan": ("ico", 8), "ico1m-noisy": ("ico", 8), "ico5m": ("ico", 9), "ico5m-scan": ("ico", 9),
 }
+# issue 21's big real meshes: each vertex moved along its normal by Gaussian noise of this many mean
+# edge lengths (0.2: a laser/photogrammetry scan; 5: noise far above the edge, every edge a crease)
+NOISE: dict[str, float] = {"ico1m-scan": 0.2, "ico1m-noisy": 5.0, "ico5m-scan": 0.2}
+BIG_MESHES = ["ico1m", "ico1m-scan", "ico1m-noisy"]  # `--meshes` for the 1.3 M rows (ico5m*: 5.2 M)
 
 
 def _teapot() -> tuple[np.ndarray, np.ndarray]:
@@ -83,7 +88,8 @@ def _teapot() -> tuple[np.ndarray, np.ndarray]:
 def make_mesh(name: str) -> tuple[np.ndarray, np.ndarray]:
     base, level = MESHES[name]
     if base == "ico":
-        return common.icosphere(level)
+        v, f = common.icosphere(level)
+        return (common.displace(v, f, NOISE[name], seed=21), f) if name in NOISE else (v, f)
     v, f = _teapot()
     for _ in range(level):
         v, f = common.subdivide(v, f)

@@ -1,0 +1,235 @@
+"""Crease normals in linear time and memory (issue 21): Facet's fan rule, computed by a sort and a
+scan instead of every pair of faces at once.
+
+The rule (docs/crease-angle.md): a corner's normal is the weighted sum of the normals of the faces
+around its vertex whose normals lie within the crease angle of its own face's normal
+(``dot >= cos(crease) - 1e-12``). Vertices whose face normals all lie within crease/2 of the smooth
+normal keep it (every pair is then within the crease). The corners of the other vertices are
+sorted by vertex; the pairs of one vertex are visited diagonal by diagonal (corner p with p+d, for
+d = 1, 2, ...), so the work is the number of pairs, k(k-1)/2 per vertex of k corners, and never
+more than 3 arrays of the corners at a time. A vertex of more than ``HEAVY_CORNERS`` corners (a
+cone's apex) has its face normals bucketed first (equal normals to 1e-9, coarser by 4x until at
+most ``MAX_BUCKETS`` buckets remain), and the scan runs over its buckets: at most
+MAX_BUCKETS²/2 pair tests per such vertex, so at most MAX_BUCKETS²/(2·HEAVY_CORNERS) = 512 per
+corner whatever the fan. Corners of one vertex with equal resulting normals share a vertex.
+
+When nearly every edge is a crease (``FACES_SHARE``: 90 % of the corners at vertices that need
+splitting and 90 % of the edges between two faces creases), the mesh is drawn as its faces: one
+vertex per corner with its face's normal, no splitting computed at all (``drawn_as_faces``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.mesh.vector_rows import dot_rows, group_rows, sum_rows_by, unitize_rows
+
+HEAVY_CORNERS = 64  # corners at one vertex above which its normals are bucketed
+MAX_BUCKETS = 256  # buckets of normals at one heavy vertex at most
+FACES_SHARE = 0.9  # share of creased edges (and of corners at split vertices): drawn as faces
+_KEY_QUANTUM = 1e-9  # normals closer than this (per component) count as equal
+_COARSER = 4.0  # bucket growth per round at a heavy vertex
+_TIE = 1e-12  # faces meeting at exactly the crease angle are smooth (cos >= cos_t - _TIE)
+_BANDS = (4, 16, 64, MAX_BUCKETS)  # vertices are scanned in bands of their unit counts
+_CHUNK = 1 << 16  # units per scan step (whole vertices): temporaries of about 3 MB, reused
+
+
+@dataclass(frozen=True)
+class Corners:
+    """The corners of a mesh (face-major, 3 per face) with what the crease needs of them."""
+
+    vertex: np.ndarray  # (3F,) int64 vertex of each corner
+    face_normal: np.ndarray  # (3F, 3) unit normal of the corner's face, 0 if degenerate
+    weight: np.ndarray  # (3F,) weight of the face at this corner (mean/area/angle)
+    good: np.ndarray  # (3F,) bool: the face is not degenerate
+    smooth: np.ndarray  # (V, 3) unit smooth vertex normals
+
+
+def drawn_as_faces(positions: np.ndarray, faces: np.ndarray) -> bool:
+    """True when every corner has a vertex of its own (split_creases drew the mesh as its faces)."""
+    return len(faces) > 0 and len(positions) == faces.size
+
+
+def crease_edge_share(faces: np.ndarray, face_normal: np.ndarray, cos_t: float) -> float:
+    """Share of the edges between two non-degenerate faces whose dihedral angle exceeds the
+    crease (``dot < cos_t - 1e-12``, signed as the fan rule compares); 0 when there are none.
+    One sort of the 3F edge keys (8 bytes each) and a scan of neighbours."""
+    f = np.asarray(faces, dtype=np.int64)
+    a = f.ravel()
+    b = np.roll(f, -1, axis=1).ravel()
+    key = np.minimum(a, b) * (int(f.max()) + 1) + np.maximum(a, b)
+    order = np.argsort(key)
+    same = key[order[1:]] == key[order[:-1]]
+    left, right = order[:-1][same] // 3, order[1:][same] // 3
+    n_left, n_right = face_normal[3 * left], face_normal[3 * right]
+    valid = np.any(n_left != 0, axis=1) & np.any(n_right != 0, axis=1)
+    if not valid.any():
+        return 0.0
+    return float(np.mean(dot_rows(n_left[valid], n_right[valid]) < cos_t - _TIE))
+
+
+def split_creases(
+    v: np.ndarray, corners: Corners, crease_angle: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(positions, normals, faces) with vertices split along creases; unreferenced vertices dropped."""
+    cv, cfn, smooth = corners.vertex, corners.face_normal, corners.smooth
+    cos_t = math.cos(math.radians(crease_angle))
+    at_sharp = _at_sharp_vertices(corners, math.cos(math.radians(crease_angle) / 2.0), len(v))
+    share = float(at_sharp.mean()) if len(cv) else 0.0
+    if share >= FACES_SHARE and crease_edge_share(cv.reshape(-1, 3), cfn, cos_t) >= FACES_SHARE:
+        normals = np.where(corners.good[:, None], cfn, smooth[cv])
+        return v[cv], normals, np.arange(len(cv), dtype=np.int64).reshape(-1, 3)
+    sub = np.flatnonzero(at_sharp)
+    kept = np.zeros(len(v), dtype=bool)
+    kept[cv[~at_sharp]] = True  # vertices still referenced as they are
+    new_id = np.cumsum(kept, dtype=np.int64) - 1
+    corner_vertex = new_id[cv]
+    if not sub.size:
+        return v[kept], smooth[kept], corner_vertex.reshape(-1, 3)
+    sub_n, group, _ = fan_normals(cv, cfn, corners.weight, smooth, cos_t, sub)
+    first = np.zeros(len(sub), dtype=bool)
+    first[group] = True
+    corner_vertex[sub] = int(kept.sum()) + (np.cumsum(first, dtype=np.int64) - 1)[group]
+    positions = np.concatenate([v[kept], v[cv[sub[first]]]])
+    normals = np.concatenate([smooth[kept], sub_n[first]])
+    return positions, normals, corner_vertex.reshape(-1, 3)
+
+
+def _at_sharp_vertices(corners: Corners, cos_half: float, nv: int) -> np.ndarray:
+    """(3F,) bool: the corner's vertex has a face beyond crease/2 of its smooth normal (in steps
+    of _CHUNK corners, so no (3F, 3) temporary)."""
+    cv, cfn = corners.vertex, corners.face_normal
+    sharp = np.empty(len(cv), dtype=bool)
+    for start in range(0, len(cv), 4 * _CHUNK):
+        part = slice(start, start + 4 * _CHUNK)
+        sharp[part] = dot_rows(cfn[part], corners.smooth[cv[part]]) < cos_half - _TIE
+    sharp &= corners.good
+    return (np.bincount(cv[sharp], minlength=nv) > 0)[cv]
+
+
+def fan_normals(
+    cv: np.ndarray, cfn: np.ndarray, w: np.ndarray, smooth: np.ndarray, cos_t: float, sub: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The fan rule at the corners ``sub`` (indices into cv/cfn/w, whole vertices): (normals
+    (n, 3), group (n,), pair tests). Corners of one vertex with equal normals (to 1e-9) have the
+    same group: the position in ``sub`` of the first of them."""
+    units, unit_of = _buckets(cv[sub], cfn, sub)
+    if len(units) == len(sub):  # every corner its own unit: its face normal and weight
+        fan = _Fan(cv, cfn, None, w, smooth, sub, units)
+    else:
+        sums, wsums = sum_rows_by(unit_of, cfn[sub], w[sub], len(units))
+        direction = unitize_rows(sums, np.zeros(len(units)), np.zeros((len(units), 3)))
+        fan = _Fan(cv[sub[units]], direction, sums, wsums, smooth, np.arange(len(units)), units)
+    order = sort_order(fan.vertex[fan.index])
+    sorted_vertex = fan.vertex[fan.index[order]]
+    starts = np.flatnonzero(np.r_[True, sorted_vertex[1:] != sorted_vertex[:-1]])
+    lengths = np.diff(np.r_[starts, len(order)])
+    tests, low = 0, 0
+    for high in _BANDS:
+        pick = (lengths > low) & (lengths <= high)
+        low = high
+        band_starts, band_lengths = starts[pick], lengths[pick]
+        cuts = np.searchsorted(np.cumsum(band_lengths), np.arange(_CHUNK, int(band_lengths.sum()), _CHUNK))
+        for first, last in zip(np.r_[0, cuts], np.r_[cuts, len(band_lengths)], strict=True):
+            if last > first:
+                sel = order[_ranges(band_starts[first:last], band_lengths[first:last])]
+                tests += fan.scan(sel, band_lengths[first:last], cos_t)
+    if len(units) == len(sub):
+        return fan.normal, fan.group, tests
+    return fan.normal[unit_of], fan.group[unit_of], tests
+
+
+class _Fan:
+    """Units (a corner, or a bucket of equal normals at a heavy vertex) and their results. A scan
+    takes whole vertices laid out one after another (columns contiguous) and visits the pairs of
+    each vertex diagonal by diagonal, (p, p + d) for d = 1 .. count - 1, with slices instead of
+    gathers: (largest count) passes over at most _CHUNK units, so the temporaries stay small."""
+
+    def __init__(self, vertex: np.ndarray, direction: np.ndarray, sums: np.ndarray | None,
+                 weights: np.ndarray, smooth: np.ndarray, index: np.ndarray, units: np.ndarray):
+        self.vertex, self.direction, self.sums, self.weights = vertex, direction, sums, weights
+        self.smooth, self.index, self.units = smooth, index, units  # unit -> row of the arrays; -> group
+        self.normal = np.empty((len(index), 3))
+        self.group = np.empty(len(index), dtype=np.int64)
+
+    def scan(self, sel: np.ndarray, lengths: np.ndarray, cos_t: float) -> int:
+        """Results for the units ``sel`` (whole vertices of ``lengths`` units each); pair tests."""
+        n = len(sel)
+        rows = self.index[sel]
+        rank = np.arange(n) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        after = (np.repeat(lengths, lengths) - rank - 1).astype(np.int16)  # units after p, same vertex
+        x, y, z = np.ascontiguousarray(self.direction[rows].T)
+        w = self.weights[rows]
+        own = np.vstack([x * w, y * w, z * w, w]) if self.sums is None else np.vstack([self.sums[rows].T, w])
+        acc = own.copy()  # itself included
+        dot, weight = np.empty(n), np.empty((4, n))
+        for d in range(1, int(lengths.max())):
+            m = n - d
+            close = after[:-d] >= d
+            np.multiply(x[:-d], x[d:], out=dot[:m])
+            dot[:m] += y[:-d] * y[d:]
+            dot[:m] += z[:-d] * z[d:]
+            close &= dot[:m] >= cos_t - _TIE
+            mask = close.view(np.uint8)
+            np.multiply(own[:, d:], mask, out=weight[:, :m])
+            acc[:, :-d] += weight[:, :m]
+            np.multiply(own[:, :-d], mask, out=weight[:, :m])
+            acc[:, d:] += weight[:, :m]
+        normal = unitize_rows(acc[:3].T, acc[3], self.smooth[self.vertex[rows]])
+        self.normal[sel] = normal
+        self.group[sel] = self.units[sel[_first_equal(np.rint(normal / _KEY_QUANTUM), after)]]
+        return int(np.sum(lengths * (lengths - 1)) // 2)
+
+def _first_equal(keys: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Per unit, the first unit of its vertex with an equal key row (itself when none before)."""
+    n = len(keys)
+    first = np.arange(n)
+    kx, ky, kz = np.ascontiguousarray(keys.T)
+    for d in range(1, int(after.max(initial=0)) + 1):  # the largest d last: the first index wins
+        same = (after[:-d] >= d) & (kx[:-d] == kx[d:]) & (ky[:-d] == ky[d:]) & (kz[:-d] == kz[d:])
+        np.copyto(first[d:], first[:-d], where=same)
+    return first
+
+
+def _buckets(sub_vertex: np.ndarray, cfn: np.ndarray, sub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(first corner of each unit, unit of each corner), positions in ``sub``. At light vertices
+    every corner is its own unit; at heavy ones corners with equal normals (to the vertex's
+    quantum) share one."""
+    n = len(sub)
+    counts = np.bincount(sub_vertex)
+    heavy = np.flatnonzero(counts[sub_vertex] > HEAVY_CORNERS)
+    unit_of = np.arange(n, dtype=np.int64)
+    if heavy.size == 0:
+        return unit_of, unit_of
+    heavy_vertex, heavy_normal = sub_vertex[heavy], cfn[sub[heavy]]
+    quantum = np.full(heavy.size, _KEY_QUANTUM)
+    while True:
+        first, inverse = group_rows(np.column_stack([heavy_vertex, np.rint(heavy_normal / quantum[:, None])]))
+        coarse = np.bincount(heavy_vertex[first], minlength=len(counts))[heavy_vertex] > MAX_BUCKETS
+        if not coarse.any():
+            break
+        quantum[coarse] *= _COARSER  # reaches > 2 (at most 27 buckets) within 20 rounds
+    unit_of[heavy] = heavy[first][inverse]  # a heavy corner's unit: the first corner of its bucket
+    keep = unit_of == np.arange(n)
+    return np.flatnonzero(keep), (np.cumsum(keep) - 1)[unit_of]
+
+
+def sort_order(keys: np.ndarray) -> np.ndarray:
+    """argsort of non-negative integer keys, by one value sort of (key << bits | index): numpy's
+    SIMD sort of values is several times faster than its argsort. Ties keep index order."""
+    n = len(keys)
+    bits = max(1, int(n).bit_length())
+    if n == 0 or int(keys.max()).bit_length() + bits > 63:
+        return np.argsort(keys, kind="stable")
+    packed = (keys.astype(np.int64) << bits) | np.arange(n, dtype=np.int64)
+    packed.sort()
+    return packed & ((1 << bits) - 1)
+
+
+def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Concatenation of arange(s, s + l) for each (s, l)."""
+    offsets = np.repeat(np.cumsum(lengths) - lengths, lengths)
+    return np.repeat(starts, lengths) + np.arange(int(lengths.sum())) - offsets
