@@ -34,7 +34,7 @@ _KEY_QUANTUM = 1e-9  # normals closer than this (per component) count as equal
 _COARSER = 4.0  # bucket growth per round at a heavy vertex
 _TIE = 1e-12  # faces meeting at exactly the crease angle are smooth (cos >= cos_t - _TIE)
 _BANDS = (4, 16, 64, MAX_BUCKETS)  # vertices are scanned in bands of their unit counts
-_CHUNK = 1 << 16  # units per scan step (whole vertices): temporaries of about 3 MB, reused
+_CHUNK = 1 << 14  # units per scan step (whole vertices): its temporaries stay near 5 MB
 
 
 @dataclass(frozen=True)
@@ -89,12 +89,10 @@ def split_creases(
     corner_vertex = new_id[cv]
     if not sub.size:
         return v[kept], smooth[kept], corner_vertex.reshape(-1, 3)
-    sub_n, group, _ = fan_normals(cv, cfn, corners.weight, smooth, cos_t, sub)
-    first = np.zeros(len(sub), dtype=bool)
-    first[group] = True
-    corner_vertex[sub] = int(kept.sum()) + (np.cumsum(first, dtype=np.int64) - 1)[group]
+    first, new_normals, new_vertex, _ = fan_normals(cv, cfn, corners.weight, smooth, cos_t, sub)
+    corner_vertex[sub] = int(kept.sum()) + new_vertex
     positions = np.concatenate([v[kept], v[cv[sub[first]]]])
-    normals = np.concatenate([smooth[kept], sub_n[first]])
+    normals = np.concatenate([smooth[kept], new_normals])
     return positions, normals, corner_vertex.reshape(-1, 3)
 
 
@@ -112,10 +110,10 @@ def _at_sharp_vertices(corners: Corners, cos_half: float, nv: int) -> np.ndarray
 
 def fan_normals(
     cv: np.ndarray, cfn: np.ndarray, w: np.ndarray, smooth: np.ndarray, cos_t: float, sub: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """The fan rule at the corners ``sub`` (indices into cv/cfn/w, whole vertices): (normals
-    (n, 3), group (n,), pair tests). Corners of one vertex with equal normals (to 1e-9) have the
-    same group: the position in ``sub`` of the first of them."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The fan rule at the corners ``sub`` (indices into cv/cfn/w, whole vertices). Corners of one
+    vertex with equal normals (to 1e-9) share a new vertex. Returns (first (G,): a corner of each
+    new vertex, as a position in ``sub``; normals (G, 3); new vertex of each corner (n,); pair tests)."""
     units, unit_of = _buckets(cv[sub], cfn, sub)
     if len(units) == len(sub):  # every corner its own unit: its face normal and weight
         fan = _Fan(cv, cfn, None, w, smooth, sub, units)
@@ -137,9 +135,8 @@ def fan_normals(
             if last > first:
                 sel = order[_ranges(band_starts[first:last], band_lengths[first:last])]
                 tests += fan.scan(sel, band_lengths[first:last], cos_t)
-    if len(units) == len(sub):
-        return fan.normal, fan.group, tests
-    return fan.normal[unit_of], fan.group[unit_of], tests
+    first_rows, normals = np.concatenate(fan.first_rows), np.concatenate(fan.normals)
+    return first_rows, normals, fan.new_vertex if len(units) == len(sub) else fan.new_vertex[unit_of], tests
 
 
 class _Fan:
@@ -151,9 +148,11 @@ class _Fan:
     def __init__(self, vertex: np.ndarray, direction: np.ndarray, sums: np.ndarray | None,
                  weights: np.ndarray, smooth: np.ndarray, index: np.ndarray, units: np.ndarray):
         self.vertex, self.direction, self.sums, self.weights = vertex, direction, sums, weights
-        self.smooth, self.index, self.units = smooth, index, units  # unit -> row of the arrays; -> group
-        self.normal = np.empty((len(index), 3))
-        self.group = np.empty(len(index), dtype=np.int64)
+        self.smooth, self.index, self.units = smooth, index, units  # unit -> row of the arrays, -> corner
+        self.new_vertex = np.empty(len(index), dtype=np.int64)
+        self.first_rows: list[np.ndarray] = [np.zeros(0, dtype=np.int64)]
+        self.normals: list[np.ndarray] = [np.zeros((0, 3))]
+        self.count = 0
 
     def scan(self, sel: np.ndarray, lengths: np.ndarray, cos_t: float) -> int:
         """Results for the units ``sel`` (whole vertices of ``lengths`` units each); pair tests."""
@@ -179,9 +178,14 @@ class _Fan:
             np.multiply(own[:, :-d], mask, out=weight[:, :m])
             acc[:, d:] += weight[:, :m]
         normal = unitize_rows(acc[:3].T, acc[3], self.smooth[self.vertex[rows]])
-        self.normal[sel] = normal
-        self.group[sel] = self.units[sel[_first_equal(np.rint(normal / _KEY_QUANTUM), after)]]
+        first = _first_equal(np.rint(normal / _KEY_QUANTUM), after)
+        is_first = first == np.arange(n)
+        self.new_vertex[sel] = self.count + (np.cumsum(is_first) - 1)[first]
+        self.first_rows.append(self.units[sel[is_first]])
+        self.normals.append(normal[is_first])
+        self.count += int(np.count_nonzero(is_first))
         return int(np.sum(lengths * (lengths - 1)) // 2)
+
 
 def _first_equal(keys: np.ndarray, after: np.ndarray) -> np.ndarray:
     """Per unit, the first unit of its vertex with an equal key row (itself when none before)."""

@@ -34,6 +34,7 @@ import numpy as np
 
 from app.common.lru import ByteLRU
 from app.mesh import Mesh
+from app.mesh.crease import FACES_SHARE, drawn_as_faces
 from app.plan import auto_table
 from app.plan.auto_table import angle_weights, diffuse_error, load_table, safety, specular_error
 from app.plan.lighting import Lighting
@@ -252,6 +253,9 @@ def choose_shading(scene: Scene, mesh: Mesh, view: View, lighting: Lighting) -> 
     )
     if pred.theta_err > 0.5:
         features += f", vertex normals smoothed across creases by {pred.theta_err:.2g} deg"
+    smooth = mesh.vertex_normals(scene.normals)  # cached: the prediction computed it
+    if drawn_as_faces(smooth.positions, smooth.faces):
+        features += f", drawn as its faces (every corner its own vertex: {FACES_SHARE:.0%}+ of edges creases)"
     detail = f"(predicted {summary}; {features})"
     for mode in MODES:
         if safety(mode) * pred.rmse[mode] <= budget:
