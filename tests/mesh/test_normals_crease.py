@@ -59,7 +59,8 @@ def assert_same_rule(mesh: Mesh, weighting: str, crease: float) -> None:
     assert_allclose(np.linalg.norm(normals, axis=2), 1.0, atol=1e-12)
     corners = corner_data(mesh, weighting)
     if drawn_as_faces(new[0], new[2]) and not drawn_as_faces(old[0], old[2]):
-        assert crease_edge_share(mesh.faces, corners.face_normal, math.cos(math.radians(crease))) >= FACES_SHARE
+        cos_t = math.cos(math.radians(crease))
+        assert crease_edge_share(mesh.faces, corners.face_normal, cos_t) >= FACES_SHARE
         expected = np.where(corners.good[:, None], corners.face_normal, corners.smooth[corners.vertex])
         assert_allclose(normals.reshape(-1, 3), expected, atol=0)
         return
@@ -68,6 +69,16 @@ def assert_same_rule(mesh: Mesh, weighting: str, crease: float) -> None:
 
 
 # -- random meshes ------------------------------------------------------------------------------
+
+
+def noisy_sphere(level: int, noise: float, seed: int = 21) -> Mesh:
+    """An icosphere with each vertex moved along its normal by Gaussian noise of ``noise`` mean
+    edge lengths (bench/peers/_common.py's displace, which makes issue 21's big meshes)."""
+    sphere = load_builtin(f"icosphere{level}")
+    v, f = sphere.vertices, sphere.faces
+    edge = float(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean())
+    moved = v * (1.0 + np.random.default_rng(seed).normal(0.0, noise * edge, len(v)))[:, None]
+    return mesh_from_arrays(moved, f)
 
 coordinate = st.sampled_from([0.0, 1.0, -1.0, 0.5, 2.0, 1e-3]) | st.floats(-4, 4, allow_nan=False)
 
@@ -99,13 +110,8 @@ def test_random_arrays_match_the_pairwise_method(vertices, faces, weighting, cre
     crease=st.sampled_from(ANGLES),
 )
 def test_noisy_spheres_match_the_pairwise_method(level, noise, seed, weighting, crease):
-    """Closed meshes with real fans: icospheres with each vertex moved along its normal by noise
-    of ``noise`` edge lengths (0.2: scan-like; 5: every other edge a crease)."""
-    sphere = load_builtin(f"icosphere{level}")
-    v, f = sphere.vertices, sphere.faces
-    edge = float(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean())
-    v = v * (1.0 + np.random.default_rng(seed).normal(0.0, noise * edge, len(v)))[:, None]
-    assert_same_rule(mesh_from_arrays(v, f), weighting, crease)
+    """Closed meshes with real fans (0.2: scan-like; 5: about every other edge a crease)."""
+    assert_same_rule(noisy_sphere(level, noise, seed), weighting, crease)
 
 
 def test_degenerate_and_crease_test_meshes_match_the_pairwise_method():
@@ -135,7 +141,8 @@ def pair_tests(mesh: Mesh, crease: float) -> int:
     corners = corner_data(mesh, "mean")
     everything = np.arange(len(corners.vertex))
     cos_t = math.cos(math.radians(crease))
-    return fan_normals(corners.vertex, corners.face_normal, corners.weight, corners.smooth, cos_t, everything)[3]
+    *_, tests = fan_normals(corners.vertex, corners.face_normal, corners.weight, corners.smooth, cos_t, everything)
+    return tests
 
 
 def test_cone_apex_cost_is_linear_in_its_faces():
@@ -183,13 +190,6 @@ def test_bucketed_apex_is_no_worse_than_the_pairwise_method(crease):
 
 
 # -- memory and the faces rule --------------------------------------------------------------------
-
-
-def noisy_sphere(level: int, noise: float) -> Mesh:
-    sphere = load_builtin(f"icosphere{level}")
-    v, f = sphere.vertices, sphere.faces
-    edge = float(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean())
-    return mesh_from_arrays(v * (1.0 + np.random.default_rng(21).normal(0.0, noise * edge, len(v)))[:, None], f)
 
 
 @pytest.mark.parametrize("noise", [0.2, 5.0])
