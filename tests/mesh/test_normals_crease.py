@@ -141,7 +141,8 @@ def pair_tests(mesh: Mesh, crease: float) -> int:
     corners = corner_data(mesh, "mean")
     everything = np.arange(len(corners.vertex))
     cos_t = math.cos(math.radians(crease))
-    *_, tests = fan_normals(corners.vertex, corners.face_normal, corners.weight, corners.smooth, cos_t, everything)
+    c = corners
+    *_, tests = fan_normals(c.vertex, c.face_normal, c.weight, c.smooth, cos_t, everything)
     return tests
 
 
