@@ -111,17 +111,21 @@ def _unique_names(parsed: ParsedMesh) -> None:
 
 
 def _mesh(parsed: ParsedMesh, name: str, max_triangles: int, digest: str) -> Mesh:
-    v = np.asarray(parsed.vertices, dtype=np.float64)
+    raw = np.asarray(parsed.vertices)  # float32 from a binary STL: merged before the float64 copy
+    if raw.dtype != np.float32:
+        raw = raw.astype(np.float64, copy=False)
     f = np.asarray(parsed.faces)
-    validate_arrays(v, f, max_triangles)
+    validate_arrays(raw, f, max_triangles)
     f = f.astype(np.int64, copy=False)
-    n = unit_normals(parsed.normals, len(v))
+    n = unit_normals(parsed.normals, len(raw))
     # merge duplicate vertices (STL stores none shared); with normals only equal position+normal.
     # Faces keep their order, so the part of each face and its corner colours stay aligned.
-    first, inverse = group_rows(v if n is None else np.hstack([v, n]))
-    if len(first) < len(v):
-        v, f = v[first], inverse[f]
+    first, inverse = group_rows(raw if n is None else np.hstack([raw, n]))
+    if len(first) < len(raw):
+        raw, f = raw[first], inverse[f]
         n = None if n is None else n[first]
+    v = raw.astype(np.float64, copy=False)
+    del raw
     _unique_names(parsed)
     materials = validate_materials(parsed.parts, parsed.face_parts, parsed.corner_colors, len(f))
     notes = tuple(dict.fromkeys(parsed.notes))

@@ -46,9 +46,13 @@ def _colors(mesh: ParsedMesh, header: bytes, attributes: np.ndarray) -> None:
 
 def read_binary_stl(data: bytes, count: int) -> ParsedMesh:
     """A well-formed binary STL (what trimesh's loader does with process=False, without importing
-    trimesh): one vertex per corner, faces in order; colours by the conventions above."""
+    trimesh): one vertex per corner, faces in order; colours by the conventions above.
+
+    The corners stay float32, as stored (one copy out of the 50-byte records, 36 bytes per
+    triangle, no Python per triangle): the loader merges them exactly on their bit patterns and
+    makes float64 only of the merged vertices (app/mesh/load.py)."""
     records = np.frombuffer(data, dtype=STL_RECORD, count=count, offset=84)
     faces = np.arange(3 * count, dtype=np.int64).reshape(-1, 3)
-    mesh = ParsedMesh(records["corners"].reshape(-1, 3).astype(np.float64), faces)
+    mesh = ParsedMesh(records["corners"].reshape(-1, 3), faces)
     _colors(mesh, data[:80], records["attributes"])
     return mesh

@@ -36,36 +36,67 @@ def sum_rows_by(
 def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Group identical rows: returns (first, inverse) with rows[first][inverse] == rows.
 
-    Groups are numbered in order of first occurrence. Hash-and-sort instead of np.unique(axis=0)
-    (several times faster); rows are compared exactly, so distinct rows are never merged (a hash
-    collision can at worst leave a duplicate unmerged). Floats: -0.0 equals 0.0.
+    Groups are numbered in order of first occurrence; rows are compared exactly (bit patterns;
+    -0.0 equals 0.0), so distinct rows are never merged and equal ones always are. Instead of
+    np.unique(axis=0) (a lexicographic sort of whole rows): a 64-bit hash per row, one value sort
+    of (hash prefix, index) packed into an int64 (numpy's SIMD sort; several times faster than an
+    argsort), a scan of neighbours, and an exact re-sort of the rare runs whose prefixes collide.
+    float32 rows (binary STL) are hashed as 32-bit words, without a float64 copy.
     """
     a = np.asarray(rows)
     n = len(a)
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     if a.dtype.kind == "f":
-        a = a.astype(np.float64) + 0.0
+        a = a + a.dtype.type(0.0)  # -0.0 -> 0.0 (a copy, in the rows' own precision)
+        word = np.uint32 if a.dtype.itemsize == 4 else np.uint64
     else:
-        a = a.astype(np.int64)
-    bits = np.ascontiguousarray(a).reshape(n, -1).view(np.uint64)
+        a, word = a.astype(np.int64), np.uint64
+    flat = np.ascontiguousarray(a).reshape(n, -1)
+    cols = [np.ascontiguousarray(flat[:, k]).view(word if flat.dtype.itemsize == np.dtype(word).itemsize
+                                                  else np.uint64) for k in range(flat.shape[1])]
     h = np.full(n, 0x243F6A8885A308D3, dtype=np.uint64)
-    for col in bits.T:
+    for col in cols:
         h ^= col
         h *= _MIX
         h ^= h >> _SHIFT
-    order = np.argsort(h)
-    hs = h[order]
+    bits = int(n).bit_length()
+    packed = ((h >> np.uint64(bits)) << np.uint64(bits)).view(np.int64) ^ np.arange(n, dtype=np.int64)
+    packed.sort()  # signed order is fine: only equal prefixes need to be adjacent
+    order = packed & ((1 << bits) - 1)
+    prefix_same = (packed[1:] >> bits) == (packed[:-1] >> bits)
+    differs = _neighbours_differ(cols, order)
+    if (prefix_same & differs).any():  # different rows share a prefix: sort those runs exactly
+        _sort_runs_exactly(order, prefix_same, differs, cols)
+        differs = _neighbours_differ(cols, order)
     new = np.empty(n, dtype=bool)
     new[0] = True
-    np.not_equal(hs[1:], hs[:-1], out=new[1:])
-    for col in bits.T:  # column-wise gathers are much faster than gathering whole rows
-        cs = np.take(col, order)
-        new[1:] |= cs[1:] != cs[:-1]
+    np.logical_or(~prefix_same, differs, out=new[1:])
     first = np.minimum.reduceat(order, np.flatnonzero(new))  # first occurrence of each group
-    rank = np.argsort(first)
-    remap = np.empty_like(rank)
-    remap[rank] = np.arange(len(rank))
+    is_first = np.zeros(n, dtype=bool)
+    is_first[first] = True
+    rank = (np.cumsum(is_first, dtype=np.int64) - 1)[first]  # groups by first occurrence
     inverse = np.empty(n, dtype=np.int64)
-    inverse[order] = remap[np.cumsum(new.view(np.int8), dtype=np.int64) - 1]
-    return first[rank], inverse
+    inverse[order] = rank[np.cumsum(new, dtype=np.int64) - 1]
+    return np.flatnonzero(is_first), inverse
+
+
+def _neighbours_differ(cols: list[np.ndarray], order: np.ndarray) -> np.ndarray:
+    """(n-1,) bool: the row at sorted position i+1 differs from the one at i."""
+    differs = np.zeros(len(order) - 1, dtype=bool)
+    for col in cols:  # column-wise gathers are much faster than gathering whole rows
+        sorted_col = np.take(col, order)
+        differs |= sorted_col[1:] != sorted_col[:-1]
+    return differs
+
+
+def _sort_runs_exactly(order: np.ndarray, prefix_same: np.ndarray, differs: np.ndarray,
+                       cols: list[np.ndarray]) -> None:
+    """Re-sort, in place, the runs of equal hash prefix that hold different rows, by the rows."""
+    run = np.cumsum(np.r_[True, ~prefix_same]) - 1
+    bad = np.zeros(int(run[-1]) + 1, dtype=bool)
+    bad[run[1:][prefix_same & differs]] = True
+    at = np.flatnonzero(bad[run])
+    members = order[at]
+    keys = [col[members] for col in reversed(cols)] + [run[at]]
+    order[at] = members[np.lexsort(keys)]
