@@ -53,11 +53,10 @@ def group_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     else:
         a, word = a.astype(np.int64), np.uint64
     flat = np.ascontiguousarray(a).reshape(n, -1)
-    cols = [np.ascontiguousarray(flat[:, k]).view(word if flat.dtype.itemsize == np.dtype(word).itemsize
-                                                  else np.uint64) for k in range(flat.shape[1])]
+    cols = [np.ascontiguousarray(flat[:, k]).view(word) for k in range(flat.shape[1])]
     h = np.full(n, 0x243F6A8885A308D3, dtype=np.uint64)
     for col in cols:
-        h ^= col
+        np.bitwise_xor(h, col, out=h)
         h *= _MIX
         h ^= h >> _SHIFT
     bits = int(n).bit_length()
