@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.bench.peers import load_runner
@@ -106,3 +107,21 @@ def test_a_missing_stl_thumb_is_skipped(tmp_path: Path, monkeypatch: pytest.Monk
     assert runner.find_runners(["stl-thumb", "nope"], str(tmp_path / "python"), said.append) == {}
     assert said[0].startswith("skipped stl-thumb: not installed (cargo install stl-thumb")
     assert said[1].startswith("skipped nope: unknown peer")
+
+
+def test_big_mesh_rows_are_noisy_icospheres() -> None:
+    """Issue 21's rows: the scan-like and pathological meshes are the icosphere of their level with
+    each vertex moved along its normal (the radius) by Gaussian noise of NOISE[name] mean edge
+    lengths: no move across the normal (1e-12), the moves' spread within 10 % of the stated sigma
+    (2,562 vertices at level 4), the same mesh in every run (a fixed seed)."""
+    common = sys.modules["_common"]
+    assert set(runner.BIG_MESHES) <= set(runner.MESHES) and set(runner.NOISE) <= set(runner.MESHES)
+    assert {runner.MESHES[name] for name in runner.BIG_MESHES} == {("ico", 8)}
+    v, f = common.icosphere(4)
+    edge = float(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean())
+    for sigma in sorted(set(runner.NOISE.values())):
+        moved = common.displace(v, f, sigma, seed=21)
+        along = np.einsum("ij,ij->i", moved, v)  # signed radius: v is the unit normal
+        assert np.abs(moved - along[:, None] * v).max() <= 1e-12
+        assert abs(float(np.std(along - 1.0)) / (sigma * edge) - 1.0) <= 0.1
+        assert np.array_equal(moved, common.displace(v, f, sigma, seed=21))
