@@ -33,8 +33,7 @@ FACES_SHARE = 0.9  # share of creased edges (and of corners at split vertices): 
 _KEY_QUANTUM = 1e-9  # normals closer than this (per component) count as equal
 _COARSER = 4.0  # bucket growth per round at a heavy vertex
 _TIE = 1e-12  # faces meeting at exactly the crease angle are smooth (cos >= cos_t - _TIE)
-_BANDS = (4, 16, 64, MAX_BUCKETS)  # vertices are scanned in bands of their unit counts
-_CHUNK = 1 << 14  # units per scan step (whole vertices): its temporaries stay near 5 MB
+_CHUNK = 1 << 14  # units (padded) per scan step, whole vertices: its temporaries stay near 5 MB
 
 
 @dataclass(frozen=True)
@@ -125,25 +124,23 @@ def fan_normals(
     sorted_vertex = fan.vertex[fan.index[order]]
     starts = np.flatnonzero(np.r_[True, sorted_vertex[1:] != sorted_vertex[:-1]])
     lengths = np.diff(np.r_[starts, len(order)])
-    tests, low = 0, 0
-    for high in _BANDS:
-        pick = (lengths > low) & (lengths <= high)
-        low = high
-        band_starts, band_lengths = starts[pick], lengths[pick]
-        cuts = np.searchsorted(np.cumsum(band_lengths), np.arange(_CHUNK, int(band_lengths.sum()), _CHUNK))
-        for first, last in zip(np.r_[0, cuts], np.r_[cuts, len(band_lengths)], strict=True):
-            if last > first:
-                sel = order[_ranges(band_starts[first:last], band_lengths[first:last])]
-                tests += fan.scan(sel, band_lengths[first:last], cos_t)
+    # vertices of up to 16 units in bands of their own count, bigger ones padded to a power of two
+    widths = np.where(lengths <= 16, lengths, 1 << np.ceil(np.log2(np.maximum(lengths, 1))).astype(np.int64))
+    tests = 0
+    for width in np.unique(widths).tolist():
+        band = np.flatnonzero(widths == width)
+        step = max(1, _CHUNK // width)
+        for at in range(0, len(band), step):
+            tests += fan.scan(order, starts[band[at:at + step]], lengths[band[at:at + step]], width, cos_t)
     first_rows, normals = np.concatenate(fan.first_rows), np.concatenate(fan.normals)
     return first_rows, normals, fan.new_vertex if len(units) == len(sub) else fan.new_vertex[unit_of], tests
 
 
 class _Fan:
     """Units (a corner, or a bucket of equal normals at a heavy vertex) and their results. A scan
-    takes whole vertices laid out one after another (columns contiguous) and visits the pairs of
-    each vertex diagonal by diagonal, (p, p + d) for d = 1 .. count - 1, with slices instead of
-    gathers: (largest count) passes over at most _CHUNK units, so the temporaries stay small."""
+    takes vertices of about the same unit count as rows of a 2-D array and visits the pairs of
+    each row diagonal by diagonal, (p, p + d) for d = 1 .. width - 1, with slices instead of
+    gathers: k(k - 1)/2 tests per vertex of k units, at most _CHUNK units at a time."""
 
     def __init__(self, vertex: np.ndarray, direction: np.ndarray, sums: np.ndarray | None,
                  weights: np.ndarray, smooth: np.ndarray, index: np.ndarray, units: np.ndarray):
@@ -154,46 +151,52 @@ class _Fan:
         self.normals: list[np.ndarray] = [np.zeros((0, 3))]
         self.count = 0
 
-    def scan(self, sel: np.ndarray, lengths: np.ndarray, cos_t: float) -> int:
-        """Results for the units ``sel`` (whole vertices of ``lengths`` units each); pair tests."""
-        n = len(sel)
+    def scan(
+        self, order: np.ndarray, starts: np.ndarray, lengths: np.ndarray, width: int, cos_t: float
+    ) -> int:
+        """Results for m vertices (their units at ``order[starts : starts + lengths]``), laid out
+        as (width, m) with zero padding (a zero unit adds nothing); returns the pair tests."""
+        m = len(starts)
+        column = np.arange(width)[:, None]
+        valid = column < lengths
+        sel = order[starts + np.minimum(column, lengths - 1)]  # (width, m) units, vertex by column
         rows = self.index[sel]
-        rank = np.arange(n) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-        after = (np.repeat(lengths, lengths) - rank - 1).astype(np.int16)  # units after p, same vertex
-        x, y, z = np.ascontiguousarray(self.direction[rows].T)
-        w = self.weights[rows]
-        own = np.vstack([x * w, y * w, z * w, w]) if self.sums is None else np.vstack([self.sums[rows].T, w])
+        direction = self.direction[rows]  # (width, m, 3)
+        x, y, z = (direction[..., c] * valid for c in range(3))
+        w = self.weights[rows] * valid
+        if self.sums is None:
+            own = np.stack([x * w, y * w, z * w, w])  # (4, width, m)
+        else:
+            sums = self.sums[rows]
+            own = np.stack([*(sums[..., c] * valid for c in range(3)), w])
         acc = own.copy()  # itself included
-        dot, weight = np.empty(n), np.empty((4, n))
-        for d in range(1, int(lengths.max())):
-            m = n - d
-            close = after[:-d] >= d
-            np.multiply(x[:-d], x[d:], out=dot[:m])
-            dot[:m] += y[:-d] * y[d:]
-            dot[:m] += z[:-d] * z[d:]
-            close &= dot[:m] >= cos_t - _TIE
-            mask = close.view(np.uint8)
-            np.multiply(own[:, d:], mask, out=weight[:, :m])
-            acc[:, :-d] += weight[:, :m]
-            np.multiply(own[:, :-d], mask, out=weight[:, :m])
-            acc[:, d:] += weight[:, :m]
-        normal = unitize_rows(acc[:3].T, acc[3], self.smooth[self.vertex[rows]])
-        first = _first_equal(np.rint(normal / _KEY_QUANTUM), after)
-        is_first = first == np.arange(n)
-        self.new_vertex[sel] = self.count + (np.cumsum(is_first) - 1)[first]
-        self.first_rows.append(self.units[sel[is_first]])
+        for d in range(1, width):
+            dot = x[:-d] * x[d:]
+            dot += y[:-d] * y[d:]
+            dot += z[:-d] * z[d:]
+            close = dot >= cos_t - _TIE
+            acc[:, :-d] += own[:, d:] * close
+            acc[:, d:] += own[:, :-d] * close
+        flat = acc.reshape(4, -1)
+        normal = unitize_rows(flat[:3].T, flat[3], self.smooth[self.vertex[rows.ravel()]])
+        keys = np.rint(normal / _KEY_QUANTUM).T.reshape(3, width, m)
+        first = _first_equal(keys, valid)
+        is_first = ((first == column) & valid).ravel()
+        ids = np.cumsum(is_first) - 1
+        self.new_vertex[sel[valid]] = self.count + ids[(first * m + np.arange(m))[valid]]
+        self.first_rows.append(self.units[sel.ravel()[is_first]])
         self.normals.append(normal[is_first])
         self.count += int(np.count_nonzero(is_first))
         return int(np.sum(lengths * (lengths - 1)) // 2)
 
 
-def _first_equal(keys: np.ndarray, after: np.ndarray) -> np.ndarray:
-    """Per unit, the first unit of its vertex with an equal key row (itself when none before)."""
-    n = len(keys)
-    first = np.arange(n)
-    kx, ky, kz = np.ascontiguousarray(keys.T)
-    for d in range(1, int(after.max(initial=0)) + 1):  # the largest d last: the first index wins
-        same = (after[:-d] >= d) & (kx[:-d] == kx[d:]) & (ky[:-d] == ky[d:]) & (kz[:-d] == kz[d:])
+def _first_equal(keys: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(width, m): per unit, the row of the first unit of its vertex (column) with equal keys
+    (3, width, m) (its own row when none before)."""
+    kx, ky, kz = keys
+    first = np.broadcast_to(np.arange(valid.shape[0])[:, None], valid.shape).copy()
+    for d in range(1, valid.shape[0]):  # the largest d last: the first row wins
+        same = (kx[:-d] == kx[d:]) & (ky[:-d] == ky[d:]) & (kz[:-d] == kz[d:]) & valid[d:]
         np.copyto(first[d:], first[:-d], where=same)
     return first
 
