@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.mesh.vector_rows import dot_rows, group_rows, sum_rows_by, unitize_rows
+from app.mesh.vector_rows import CANCEL_REL, dot_rows, group_rows, sum_rows_by, unitize_rows
 
 HEAVY_CORNERS = 64  # corners at one vertex above which its normals are bucketed
 MAX_BUCKETS = 256  # buckets of normals at one heavy vertex at most
@@ -177,22 +177,36 @@ class _Fan:
             close = dot >= cos_t - _TIE
             acc[:, :-d] += own[:, d:] * close
             acc[:, d:] += own[:, :-d] * close
-        flat = acc.reshape(4, -1)
-        normal = unitize_rows(flat[:3].T, flat[3], self.smooth[self.vertex[rows.ravel()]])
-        keys = np.rint(normal / _KEY_QUANTUM).T.reshape(3, width, m)
-        first = _first_equal(keys, valid)
-        is_first = ((first == column) & valid).ravel()
-        ids = np.cumsum(is_first) - 1
+        nx, ny, nz = self._unit(acc, valid, rows)
+        first = _first_equal([np.rint(c / _KEY_QUANTUM) for c in (nx, ny, nz)], valid)
+        is_first = (first == column) & valid
+        ids = np.cumsum(is_first.ravel()) - 1
         self.new_vertex[sel[valid]] = self.count + ids[(first * m + np.arange(m))[valid]]
-        self.first_rows.append(self.units[sel.ravel()[is_first]])
-        self.normals.append(normal[is_first])
+        self.first_rows.append(self.units[sel[is_first]])
+        self.normals.append(np.column_stack([nx[is_first], ny[is_first], nz[is_first]]))
         self.count += int(np.count_nonzero(is_first))
         return int(np.sum(lengths * (lengths - 1)) // 2)
 
 
-def _first_equal(keys: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    def _unit(self, acc: np.ndarray, valid: np.ndarray, rows: np.ndarray) -> list[np.ndarray]:
+        """acc (4, width, m) -> unit sums (3 x (width, m)); the smooth normal where they cancel
+        (unitize_rows's rule, column by column)."""
+        ax, ay, az, aw = acc
+        length = np.sqrt(ax * ax + ay * ay + az * az)
+        ok = np.isfinite(length) & (length > 0) & (length > CANCEL_REL * aw)
+        safe = np.where(ok, length, 1.0)
+        unit = [ax / safe, ay / safe, az / safe]
+        bad = valid & ~ok
+        if bad.any():
+            fallback = self.smooth[self.vertex[rows[bad]]]
+            for c in range(3):
+                unit[c][bad] = fallback[:, c]
+        return unit
+
+
+def _first_equal(keys: list[np.ndarray], valid: np.ndarray) -> np.ndarray:
     """(width, m): per unit, the row of the first unit of its vertex (column) with equal keys
-    (3, width, m) (its own row when none before)."""
+    (3 x (width, m)) (its own row when none before)."""
     kx, ky, kz = keys
     first = np.broadcast_to(np.arange(valid.shape[0])[:, None], valid.shape).copy()
     for d in range(1, valid.shape[0]):  # the largest d last: the first row wins
