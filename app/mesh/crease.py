@@ -52,22 +52,25 @@ def drawn_as_faces(positions: np.ndarray, faces: np.ndarray) -> bool:
     return len(faces) > 0 and len(positions) == faces.size
 
 
-def crease_edge_share(faces: np.ndarray, face_normal: np.ndarray, cos_t: float) -> float:
+def crease_edge_share(faces: np.ndarray, face_normal: np.ndarray, good: np.ndarray, cos_t: float) -> float:
     """Share of the edges between two non-degenerate faces whose dihedral angle exceeds the
     crease (``dot < cos_t - 1e-12``, signed as the fan rule compares); 0 when there are none.
-    One sort of the 3F edge keys (8 bytes each) and a scan of neighbours."""
+    face_normal and good are per corner (3 per face). One sort of the 3F edge keys (packed with
+    their index where both fit in 63 bits) and a scan of neighbours."""
     f = np.asarray(faces, dtype=np.int64)
-    a = f.ravel()
-    b = np.roll(f, -1, axis=1).ravel()
-    key = np.minimum(a, b) * (int(f.max()) + 1) + np.maximum(a, b)
-    order = np.argsort(key)
-    same = key[order[1:]] == key[order[:-1]]
-    left, right = order[:-1][same] // 3, order[1:][same] // 3
-    n_left, n_right = face_normal[3 * left], face_normal[3 * right]
-    valid = np.any(n_left != 0, axis=1) & np.any(n_right != 0, axis=1)
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b)
+    key *= int(f.max()) + 1
+    key += np.maximum(a, b)
+    order = sort_order(key)
+    sorted_key = key[order]
+    same = sorted_key[1:] == sorted_key[:-1]
+    left, right = order[:-1][same], order[1:][same]  # corners; a face's normal is at each of its corners
+    valid = good[left] & good[right]
     if not valid.any():
         return 0.0
-    return float(np.mean(dot_rows(n_left[valid], n_right[valid]) < cos_t - _TIE))
+    dot = dot_rows(face_normal[left[valid]], face_normal[right[valid]])
+    return float(np.count_nonzero(dot < cos_t - _TIE)) / float(dot.size)
 
 
 def split_creases(
@@ -78,7 +81,7 @@ def split_creases(
     cos_t = math.cos(math.radians(crease_angle))
     at_sharp = _at_sharp_vertices(corners, math.cos(math.radians(crease_angle) / 2.0), len(v))
     share = float(at_sharp.mean()) if len(cv) else 0.0
-    if share >= FACES_SHARE and crease_edge_share(cv.reshape(-1, 3), cfn, cos_t) >= FACES_SHARE:
+    if share >= FACES_SHARE and crease_edge_share(cv.reshape(-1, 3), cfn, corners.good, cos_t) >= FACES_SHARE:
         normals = np.where(corners.good[:, None], cfn, smooth[cv])
         return v[cv], normals, np.arange(len(cv), dtype=np.int64).reshape(-1, 3)
     sub = np.flatnonzero(at_sharp)

@@ -60,7 +60,7 @@ def assert_same_rule(mesh: Mesh, weighting: str, crease: float) -> None:
     corners = corner_data(mesh, weighting)
     if drawn_as_faces(new[0], new[2]) and not drawn_as_faces(old[0], old[2]):
         cos_t = math.cos(math.radians(crease))
-        assert crease_edge_share(mesh.faces, corners.face_normal, cos_t) >= FACES_SHARE
+        assert crease_edge_share(mesh.faces, corners.face_normal, corners.good, cos_t) >= FACES_SHARE
         expected = np.where(corners.good[:, None], corners.face_normal, corners.smooth[corners.vertex])
         assert_allclose(normals.reshape(-1, 3), expected, atol=0)
         return
