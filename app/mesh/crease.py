@@ -5,13 +5,16 @@ The rule (docs/crease-angle.md): a corner's normal is the weighted sum of the no
 around its vertex whose normals lie within the crease angle of its own face's normal
 (``dot >= cos(crease) - 1e-12``). Vertices whose face normals all lie within crease/2 of the smooth
 normal keep it (every pair is then within the crease). The corners of the other vertices are
-sorted by vertex; the pairs of one vertex are visited diagonal by diagonal (corner p with p+d, for
-d = 1, 2, ...), so the work is the number of pairs, k(k-1)/2 per vertex of k corners, and never
-more than 3 arrays of the corners at a time. A vertex of more than ``HEAVY_CORNERS`` corners (a
-cone's apex) has its face normals bucketed first (equal normals to 1e-9, coarser by 4x until at
-most ``MAX_BUCKETS`` buckets remain), and the scan runs over its buckets: at most
-MAX_BUCKETS²/2 pair tests per such vertex, so at most MAX_BUCKETS²/(2·HEAVY_CORNERS) = 512 per
-corner whatever the fan. Corners of one vertex with equal resulting normals share a vertex.
+sorted by vertex (one value sort, ``sort_order``); vertices with the same number of units are laid
+out as the columns of (width, m) arrays and their pairs visited diagonal by diagonal (unit p with
+p + d, d = 1 .. width - 1) on contiguous slices, at most ``_CHUNK`` units at a time, so the work is
+k(k - 1)/2 pair tests per vertex of k units (vertices of more than 16 units are padded to a power of
+two: under 4x that) and the scan's temporaries stay near 5 MB. A vertex of more than
+``HEAVY_CORNERS`` corners (a cone's apex) has its face normals bucketed first (equal normals to
+1e-9, coarser by 4x until at most ``MAX_BUCKETS`` buckets remain), and the scan runs over its
+buckets: at most MAX_BUCKETS²/2 pair tests per such vertex, so at most
+MAX_BUCKETS²/(2·HEAVY_CORNERS) = 512 per corner whatever the fan. Corners of one vertex with equal
+resulting normals (to 1e-9) share a vertex.
 
 When nearly every edge is a crease (``FACES_SHARE``: 90 % of the corners at vertices that need
 splitting and 90 % of the edges between two faces creases), the mesh is drawn as its faces: one
@@ -251,9 +254,3 @@ def sort_order(keys: np.ndarray) -> np.ndarray:
     packed = (keys.astype(np.int64) << bits) | np.arange(n, dtype=np.int64)
     packed.sort()
     return packed & ((1 << bits) - 1)
-
-
-def _ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Concatenation of arange(s, s + l) for each (s, l)."""
-    offsets = np.repeat(np.cumsum(lengths) - lengths, lengths)
-    return np.repeat(starts, lengths) + np.arange(int(lengths.sum())) - offsets
