@@ -91,7 +91,7 @@ def register(kinds: Any) -> None:
     parser.add_argument("--out", default="bench/results", help="folder for peers.json/peers.txt")
     parser.add_argument("--sizes", help="comma-separated image sides (default 256,1024)")
     parser.add_argument("--meshes", help="comma-separated generated meshes (default: the six small and 1 M "
-                        "ones; issue 21's big ones: ico1m-scan, ico1m-noisy, ico5m, ico5m-scan)")
+                        "ones; issue 21's big ones: ico1m-scan, ico1m-noisy)")
     parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
     parser.add_argument("--warm-rounds", type=int,
                         help="warm frames: rounds of every runner in turn, the median kept (default 3)")

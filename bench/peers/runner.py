@@ -70,12 +70,13 @@ class Plan:
 MESHES: dict[str, tuple[str, int]] = {  # name -> (base, subdivisions)
     "ico300": ("ico", 2), "ico1k": ("ico", 3), "ico100k": ("ico", 6), "ico1m": ("ico", 8),
     "teapot6k": ("teapot", 0), "teapot100k": ("teapot", 2), "teapot1m": ("teapot", 4),
-    "ico1m-scan": ("ico", 8), "ico1m-noisy": ("ico", 8), "ico5m": ("ico", 9), "ico5m-scan": ("ico", 9),
+    "ico1m-scan": ("ico", 8), "ico1m-noisy": ("ico", 8),
 }
 # issue 21's big real meshes: each vertex moved along its normal by Gaussian noise of this many mean
 # edge lengths (0.2: a laser/photogrammetry scan; 5: noise far above the edge, every edge a crease)
-NOISE: dict[str, float] = {"ico1m-scan": 0.2, "ico1m-noisy": 5.0, "ico5m-scan": 0.2}
-BIG_MESHES = ["ico1m", "ico1m-scan", "ico1m-noisy"]  # `--meshes` for the 1.3 M rows (ico5m*: 5.2 M)
+NOISE: dict[str, float] = {"ico1m-scan": 0.2, "ico1m-noisy": 5.0}
+BIG_MESHES = ["ico1m", "ico1m-scan", "ico1m-noisy"]  # `--meshes` for the 1.3 M rows
+# (no 5 M rows: the next icosphere, 5,242,880 triangles, is above Facet's default limit of 5 M)
 
 
 def _teapot() -> tuple[np.ndarray, np.ndarray]:
