@@ -47,10 +47,18 @@ def _code_roots() -> tuple[str, ...]:
     package = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # app/
     roots = {sys.prefix, sys.base_prefix, sys.exec_prefix, package}
     roots.update(paths[k] for k in ("stdlib", "platstdlib", "purelib", "platlib") if k in paths)
+    # package folders on sys.path beyond this environment's own (a venv layered over another)
+    roots.update(p for p in sys.path if os.path.basename(p) in ("site-packages", "dist-packages"))
     return tuple(sorted(os.path.realpath(r) + os.sep for r in roots))
 
 
 _ROOTS = _code_roots()
+
+
+def code_roots() -> tuple[str, ...]:
+    """The folders (each ending in a separator) whose files a guarded parser may read: the
+    interpreter's, the installed packages' and Facet's own (lazy imports)."""
+    return _ROOTS
 
 
 def _open_allowed(guard: Guard, path: object, mode: object, flags: object) -> bool:
