@@ -49,12 +49,14 @@ DENIED_SYSCALLS = {
     "io_uring_register": 427, "bpf": 321, "perf_event_open": 298, "userfaultfd": 323,
     "add_key": 248, "request_key": 249, "keyctl": 250, "kexec_load": 246, "init_module": 175,
     "finit_module": 313, "name_to_handle_at": 303, "open_by_handle_at": 304, "openat2": 437,
+    "setrlimit": 160,  # the inherited RLIMIT_AS stays (prlimit64 below: reading it is allowed)
     # paths: create, remove, rename, link, change (the parser writes nothing)
     "creat": 85, "truncate": 76, "rename": 82, "mkdir": 83, "rmdir": 84, "link": 86, "unlink": 87,
     "symlink": 88, "chmod": 90, "chown": 92, "lchown": 94, "mknod": 133, "mkdirat": 258,
     "mknodat": 259, "fchownat": 260, "unlinkat": 263, "renameat": 264, "linkat": 265,
     "symlinkat": 266, "fchmodat": 268, "renameat2": 316,
 }
+_PRLIMIT64 = 302  # refused when it sets a limit (its third argument, new_limit, is not NULL)
 # open(2) and openat(2) with any of these flags are refused: (number, index of the flags argument)
 _OPEN_CALLS = ((2, 1), (257, 2))
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
@@ -108,9 +110,8 @@ def restrict_filesystem(read_roots: Iterable[str], abi: int) -> None:
     no abstract unix socket and signal no process outside itself."""
     libc = _libc()
     handled_fs = _fs_rights(abi)
-    attr = struct.pack(
-        "QQQ", handled_fs, _NET_BIND_CONNECT_TCP if abi >= 4 else 0, _SCOPE_ABSTRACT_UNIX_SIGNAL if abi >= 6 else 0
-    )
+    handled_net = _NET_BIND_CONNECT_TCP if abi >= 4 else 0
+    attr = struct.pack("QQQ", handled_fs, handled_net, _SCOPE_ABSTRACT_UNIX_SIGNAL if abi >= 6 else 0)
     size = 24 if abi >= 6 else 16 if abi >= 4 else 8
     buffer = ctypes.create_string_buffer(attr[:size], size)
     ruleset = int(libc.syscall(_SYS_LANDLOCK_CREATE_RULESET, buffer, ctypes.c_size_t(size), 0))
@@ -145,7 +146,8 @@ def _bpf(code: int, k: int, jt: int = 0, jf: int = 0) -> bytes:
 
 def seccomp_program() -> bytes:
     """The BPF program: kill on a foreign architecture, EPERM for x32 calls, DENIED_SYSCALLS and an
-    open/openat whose flags write, create or truncate; allow the rest."""
+    open/openat whose flags write, create or truncate and a prlimit64 that sets a limit; allow the
+    rest."""
     errno = _RET_ERRNO | _EPERM
     program = [
         _bpf(_LD_W_ABS, 4),  # seccomp_data.arch
@@ -165,6 +167,14 @@ def seccomp_program() -> bytes:
             _bpf(_RET_K, errno),
             _bpf(_LD_W_ABS, 0),  # back to the number (reached by the flags that only read)
         ]
+    program += [
+        _bpf(_JEQ_K, _PRLIMIT64, jf=5),
+        _bpf(_LD_W_ABS, 16 + 8 * 2),  # args[2], low 32 bits
+        _bpf(_JEQ_K, 0, jf=2),
+        _bpf(_LD_W_ABS, 16 + 8 * 2 + 4),  # high 32 bits
+        _bpf(_JEQ_K, 0, jt=1),
+        _bpf(_RET_K, errno),
+    ]
     program.append(_bpf(_RET_K, _RET_ALLOW))
     return b"".join(program)
 

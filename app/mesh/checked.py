@@ -34,7 +34,7 @@ def numpy_globals() -> frozenset[tuple[str, str]]:
             seen.add((module, name))
             return super().find_class(module, name)
 
-    sample = [np.zeros((1, 3), dtype) for dtype in (np.float64, np.int64, np.int32, np.float32)]
+    sample: list[object] = [np.zeros((1, 3), dtype) for dtype in (np.float64, np.int64, np.int32, np.float32)]
     sample += [np.float64(1.0), np.int64(1), np.bool_(True), np.zeros((1, 3), np.float64)[:, :2]]
     Recorder(io.BytesIO(pickle.dumps(sample, protocol=pickle.HIGHEST_PROTOCOL))).load()
     return frozenset(seen)

@@ -23,8 +23,10 @@ from app.common.lru import ByteLRU
 from app.gpu import GLRenderer
 from app.gpu.context import internals_report as gl_internals
 from app.mesh import Mesh, load_builtin, load_mesh, sandbox
+from app.mesh.isolate import ParseFailed, load_isolated
 from app.mesh.load import internals_report as mesh_internals
 from app.pipeline import draw, pixels_of, render_png, render_sheet
+from app.pool.isolation import limit_worker
 from app.pool.messages import (
     Failed,
     Image,
@@ -60,6 +62,7 @@ class WorkerConfig:
     mesh_bytes: int
     max_triangles: int
     compress_level: int
+    rss_limit_mb: float  # the address space is bounded from it (app/pool/isolation.py)
 
     @classmethod
     def from_settings(cls, settings: Settings) -> WorkerConfig:
@@ -69,6 +72,7 @@ class WorkerConfig:
             settings.worker_mesh_cache_bytes,
             settings.max_triangles,
             settings.compress_level,
+            settings.worker_rss_limit_mb,
         )
 
 
@@ -117,22 +121,22 @@ class RenderWorker:
             return mesh, True
         if data is None:
             raise _NeedMesh
-        with sandbox.guard() as guard:  # bytes in: the parser has nothing to open, fetch or run
-            try:
-                mesh = load_mesh(
-                    data,
-                    ref.file_type,
-                    ref.name,
-                    self.config.max_triangles,
-                    content_hash=ref.hash,
-                    siblings=siblings,
-                )
-            finally:
-                self.blocked = guard.violations
-                for event, detail in guard.violations:
-                    log.warning("blocked %s while parsing an upload: %s", event, detail)
+        try:  # in a confined child: the parser has nothing to open, fetch or run (app/mesh/isolate.py)
+            mesh, parse = load_isolated(
+                data, ref.file_type, ref.name, self.config.max_triangles,
+                content_hash=ref.hash, siblings=siblings,
+            )
+        except ParseFailed as failed:
+            self._note_blocked(failed.parse.blocked if failed.parse is not None else [])
+            raise
+        self._note_blocked(parse.blocked)
         self.meshes.put(ref.hash, mesh, mesh.nbytes)
         return mesh, False
+
+    def _note_blocked(self, blocked: list[tuple[str, str]]) -> None:
+        self.blocked = blocked
+        for event, detail in blocked:
+            log.warning("blocked %s while parsing an upload: %s", event, detail)
 
     def handle(self, request: Request) -> Reply:
         self.blocked = []
@@ -198,6 +202,7 @@ def worker_main(conn: Connection, config: WorkerConfig) -> None:
     logging.basicConfig(level=logging.INFO, format="facet worker %(process)d: %(levelname)s %(message)s")
     try:
         worker = RenderWorker(config)
+        limit_worker(config.rss_limit_mb)  # measured warm: RLIMIT_AS, no_new_privs
     except Exception as exc:
         conn.send(StartFailed(f"{type(exc).__name__}: {exc}"))
         return

@@ -1,6 +1,7 @@
 """The parent's handle on one render worker process: start it and wait for its hello, exchange one
 message under a deadline while watching the process sentinel (a SIGSEGV, SIGABRT or SIGKILL is seen
-the moment it happens) and its resident memory, stop it.
+the moment it happens) and its resident memory, stop it. A worker holds no secret in its
+environment, whichever way it starts (app/pool/isolation.py).
 
 Workers start from a fork server (``FACET_WORKER_START_METHOD=forkserver``, the default) that has
 imported the renderer's modules once, so a replacement worker is up in a few hundred milliseconds
@@ -10,6 +11,7 @@ instead of re-importing numpy, trimesh and moderngl; the fork server itself hold
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import signal
 import time
@@ -17,6 +19,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from app.pool.child import WorkerConfig, worker_main
+from app.pool.isolation import worker_environment
 from app.pool.messages import Reply, Request, Started, StartFailed
 from app.settings import MiB
 from app.settings.service import Settings
@@ -56,6 +59,18 @@ def exit_text(code: int | None) -> str:
     return f"exit status {code}"
 
 
+def _start(proc: Any, settings: Settings) -> None:
+    """Start ``proc`` so that it holds no secret: the fork server (started once) or a ``spawn``
+    worker is exec'd with the allow-listed environment (app/pool/isolation.py)."""
+    if settings.worker_start_method == "forkserver":
+        with worker_environment(settings):
+            multiprocessing.forkserver.ensure_running()  # a no-op once it runs
+        proc.start()
+    else:
+        with worker_environment(settings):
+            proc.start()
+
+
 class WorkerProcess:
     """A started worker (``spawn`` raises WorkerDied when it does not come up)."""
 
@@ -76,7 +91,7 @@ class WorkerProcess:
             daemon=True,
         )
         try:
-            proc.start()
+            _start(proc, settings)
         except Exception as exc:  # EAGAIN, ENOMEM, a broken interpreter: the slot lives on
             child.close()
             parent.close()
