@@ -4,7 +4,7 @@ A worker owns one GLRenderer (GL context, compiled programs, uploaded meshes) fo
 and runs each source file through three stages on three threads, so that reading and parsing the
 next file and encoding/writing the previous one overlap with rendering:
 
-    loader thread: read bytes, sha256, parse (load_mesh)
+    loader thread: read bytes, sha256, parse (load_isolated: in a confined child process)
     GL thread:     plan and draw every view (app.pipeline.draw, on the thread that created the renderer)
     writer thread: pixels + PNG (app.pipeline.finish), store (write atomically, or keep the bytes for Ray)
 
@@ -32,7 +32,8 @@ from app.batch.plan import FileJob, Thumbnail
 from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, write_atomic
 from app.gpu import GLRenderer, GLUnavailable
-from app.mesh import content_digest, gather, load_mesh, mesh_from_arrays
+from app.mesh import content_digest, gather, mesh_from_arrays
+from app.mesh.isolate import load_isolated
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
 
@@ -128,8 +129,9 @@ class _Stages:
                     data, siblings = self.fetch(job)
                     digest = content_digest(data, siblings)  # the one hash of the file (and siblings)
                     t1 = time.perf_counter()
-                    mesh = load_mesh(data, file_type=Path(job.source).suffix, name=Path(job.source).stem,
-                                     max_triangles=self.max_triangles, content_hash=digest, siblings=siblings)
+                    mesh, _parse = load_isolated(  # in a confined child (app/mesh/isolate.py)
+                        data, Path(job.source).suffix, Path(job.source).stem, self.max_triangles,
+                        content_hash=digest, siblings=siblings)
                     timings = {"read": t1 - t0, "parse": time.perf_counter() - t1}
                     self.parsed.put(_Loaded(job, digest, mesh, timings))
                 except Exception as exc:  # one bad file must not stop the batch

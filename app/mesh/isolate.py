@@ -16,6 +16,7 @@ or runs out of memory costs the child, not the caller: a MeshError (422, 413).
 
 from __future__ import annotations
 
+import functools
 import io
 import logging
 import os
@@ -30,7 +31,7 @@ from app.common.errors import FacetError, MeshError
 from app.mesh import sandbox
 from app.mesh.checked import checked_mesh, numpy_globals
 from app.mesh.load import load_mesh
-from app.mesh.model import Mesh
+from app.mesh.model import Mesh, mesh_from_arrays
 from app.settings import MAX_TRIANGLES
 
 log = logging.getLogger("facet.sandbox")
@@ -158,6 +159,17 @@ def run_isolated(work: Callable[[], Mesh], max_triangles: int = MAX_TRIANGLES) -
         error.parse = report
         raise error
     return checked_mesh(payload, max_triangles), report
+
+
+@functools.cache
+def probe() -> Parse:
+    """What confinement this machine gives a parser (one isolated parse of a tetrahedron, once per
+    process): for /readyz and /metrics."""
+    tetra = ([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)], [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)])
+    try:
+        return run_isolated(lambda: mesh_from_arrays(*tetra, name="probe"))[1]
+    except (MeshError, OSError) as exc:
+        return Parse([], {"all": f"the isolated parse failed: {exc}"})
 
 
 def load_isolated(

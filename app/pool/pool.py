@@ -21,6 +21,7 @@ from prometheus_client.core import GaugeMetricFamily, Metric
 from prometheus_client.registry import Collector
 
 from app.common.errors import FacetError
+from app.mesh.isolate import probe as confinement_probe
 from app.pool.messages import Image, Job, MeshRef, Reply, Work, retry_later
 from app.pool.metrics import PoolMetrics
 from app.pool.policy import JobQueue, ProbeSchedule
@@ -30,7 +31,8 @@ from app.settings.service import Settings
 
 class WorkerCollector(Collector):
     """Per-worker gauges read when /metrics is scraped: resident memory, open file descriptors,
-    renders since start, and the GL objects its renderer holds (from the worker's last reply)."""
+    renders since start, and the GL objects its renderer holds (from the worker's last reply);
+    and which confinement layers this machine gives the parsers (app/mesh/isolate.py)."""
 
     def __init__(self, slots: list[Slot]):
         self.slots = slots
@@ -51,7 +53,14 @@ class WorkerCollector(Collector):
             renders.add_metric([label], slot.renders)
             for kind, count in sorted(slot.gl.items()):
                 gl.add_metric([label, kind], count)
-        yield from (rss, fds, renders, gl)
+        confined = GaugeMetricFamily(
+            "facet_parser_confinement", "1: parsers of uploads run under this layer (SECURITY.md)",
+            labels=["layer"],
+        )
+        parse = confinement_probe()
+        for layer in ("no_new_privs", "landlock", "seccomp"):
+            confined.add_metric([layer], 1.0 if layer in parse.applied else 0.0)
+        yield from (rss, fds, renders, gl, confined)
 
 
 class RenderPool:
@@ -79,6 +88,7 @@ class RenderPool:
             registry.register(WorkerCollector(self.slots))
 
     def start(self) -> None:
+        confinement_probe()  # once, before serving: a missing layer is logged now with its reason
         for slot in self.slots:
             slot.thread.start()
 
@@ -132,6 +142,7 @@ class RenderPool:
         last_ok = self.probes.last_ok
         age = None if last_ok is None else now - last_ok
         alive = sum(1 for s in self.slots if s.state in ("idle", "busy"))
+        probe = confinement_probe()
         ready = (
             alive > 0 and age is not None and age <= self.settings.readiness_max_age_s and not self.closing
         )
@@ -142,6 +153,7 @@ class RenderPool:
             "queue_depth": self.queue.qsize(),
             "queue_size": self.settings.queue_size,
             "workers": [s.info() for s in self.slots],
+            "parser_confinement": {"applied": probe.applied, "missing": probe.missing},
         }
 
     # -- shutdown -----------------------------------------------------------------------------------

@@ -90,7 +90,12 @@ def test_the_server_still_authenticates_and_renders_uploads(server):
                         data={"scene": json.dumps({"output": {"width": 32, "height": 32, "samples": 1}})})
         assert r.status_code == 200, r.text
         metrics = client.get("/metrics").text
+        confinement = client.get("/readyz").json()["parser_confinement"]
     assert "facet_sandbox_blocked_total{" not in metrics
+    for layer in ("no_new_privs", "landlock", "seccomp"):  # each layer: applied, or missing with a reason
+        applied = layer in confinement["applied"]
+        assert applied or confinement["missing"][layer]
+        assert f'facet_parser_confinement{{layer="{layer}"}} {1.0 if applied else 0.0}' in metrics
 
 
 def test_worker_environment_swaps_os_environ_for_the_block_only(monkeypatch):
