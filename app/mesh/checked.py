@@ -26,7 +26,8 @@ from app.settings import MAX_TRIANGLES
 @functools.cache
 def numpy_globals() -> frozenset[tuple[str, str]]:
     """The (module, name) pairs numpy's own pickles of plain arrays and scalars name (they differ
-    between numpy versions, so they are recorded from a sample rather than written down)."""
+    between numpy versions and pickle protocols, so they are recorded from a sample rather than
+    written down)."""
     seen: set[tuple[str, str]] = set()
 
     class Recorder(pickle.Unpickler):
@@ -36,7 +37,8 @@ def numpy_globals() -> frozenset[tuple[str, str]]:
 
     sample: list[object] = [np.zeros((1, 3), dtype) for dtype in (np.float64, np.int64, np.int32, np.float32)]
     sample += [np.float64(1.0), np.int64(1), np.bool_(True), np.zeros((1, 3), np.float64)[:, :2]]
-    Recorder(io.BytesIO(pickle.dumps(sample, protocol=pickle.HIGHEST_PROTOCOL))).load()
+    for protocol in range(3, pickle.HIGHEST_PROTOCOL + 1):  # 2 would add _codecs.encode
+        Recorder(io.BytesIO(pickle.dumps(sample, protocol=protocol))).load()
     return frozenset(seen)
 
 

@@ -75,6 +75,13 @@ def _outcome(work: Callable[[], Mesh]) -> tuple[str, Any]:
         return "error", (f"the mesh could not be parsed: {type(exc).__name__}", 422, None)
 
 
+def _encoded(reply: tuple[Any, ...]) -> bytes:
+    try:
+        return pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+    except MemoryError:  # the mesh fitted, its copy for the pipe does not
+        return pickle.dumps(("error", (OUT_OF_MEMORY, 413, None), *reply[2:]))
+
+
 def _child(write_fd: int, parent: int, work: Callable[[], Mesh]) -> None:
     """The forked child: confine, parse, send (kind, payload, applied, missing, blocked); exit
     without running the caller's cleanup."""
@@ -87,8 +94,7 @@ def _child(write_fd: int, parent: int, work: Callable[[], Mesh]) -> None:
             done = confine.confine(read_roots())
             with sandbox.guard() as guard:
                 kind, payload = _outcome(work)
-            reply = (kind, payload, done.applied, done.missing, guard.violations)
-            view = memoryview(pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL))
+            view = memoryview(_encoded((kind, payload, done.applied, done.missing, guard.violations)))
             while view:
                 view = view[os.write(write_fd, view):]
             status = 0
@@ -112,12 +118,17 @@ def _read_all(read_fd: int) -> bytes:
     return b"".join(chunks)
 
 
+def _event_name(event: object) -> str:
+    """A refused event's name from the child, one of the audit hook's (a metric label)."""
+    return event if isinstance(event, str) and event in sandbox.EVENTS else "other"
+
+
 def _decode(data: bytes) -> tuple[str, Any, Parse]:
     try:
         kind, payload, applied, missing, blocked = _AllowList(io.BytesIO(data)).load()
         report = Parse(
             [str(a) for a in applied], {str(k): str(v) for k, v in dict(missing).items()},
-            [(str(event), str(detail)[:200]) for event, detail in blocked],
+            [(_event_name(event), str(detail)[:200]) for event, detail in blocked],
         )
     except (pickle.UnpicklingError, TypeError, ValueError, AttributeError, EOFError, ImportError) as exc:
         log.error("a parser sent back something that is not a reply: %s", exc)

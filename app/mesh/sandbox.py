@@ -25,6 +25,7 @@ NETWORK_EVENTS = frozenset({
 PROCESS_EVENTS = frozenset(
     {"subprocess.Popen", "os.system", "os.exec", "os.posix_spawn", "os.spawn", "os.fork", "os.forkpty"}
 )
+EVENTS = NETWORK_EVENTS | PROCESS_EVENTS | {"open"}  # every event a Guard records
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
 
 

@@ -14,6 +14,7 @@ import errno
 import json
 import logging
 import os
+import pickle
 import resource
 import socket
 from typing import Any
@@ -25,8 +26,9 @@ import trimesh
 from app.common import confine
 from app.mesh import FileMaterial, MeshError, MeshMaterials, load_mesh, mesh_from_arrays
 from app.mesh.checked import checked_mesh
-from app.mesh.isolate import ParseFailed, load_isolated, read_roots, run_isolated
+from app.mesh.isolate import ParseFailed, _decode, load_isolated, read_roots, run_isolated
 from app.mesh.model import Mesh
+from tests.mesh.test_materials import TWO_MTL, TWO_OBJ
 
 TETRA = ([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)], [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)])
 LAYERS = confine.confine.__module__  # the module under test, named in skip reasons
@@ -200,3 +202,19 @@ def test_the_inherited_address_space_limit_cannot_be_lifted_inside_the_guard():
     found, parse = seen(lift)
     if "seccomp" in parse.applied:
         assert found["set"] == "not allowed to raise maximum limit"
+
+
+def test_a_mesh_with_materials_crosses_intact():
+    data = TWO_OBJ.encode()
+    direct = load_mesh(data, "obj", "two", siblings={"two.mtl": TWO_MTL.encode()})
+    isolated, _ = load_isolated(data, "obj", "two", siblings={"two.mtl": TWO_MTL.encode()})
+    assert direct.materials is not None and isolated.materials is not None
+    assert isolated.materials.parts == direct.materials.parts
+    assert np.array_equal(isolated.materials.face_parts, direct.materials.face_parts)
+    assert isolated.describe() == direct.describe()
+
+
+def test_what_the_child_reports_blocked_is_named_from_the_hooks_events_only():
+    reply = ("ok", mesh_from_arrays(*TETRA), [], {}, [("x" * 5000, "detail"), ("open", "'/etc/passwd'")])
+    _kind, _mesh, parse = _decode(pickle.dumps(reply))
+    assert parse.blocked == [("other", "detail"), ("open", "'/etc/passwd'")]  # a bounded set of labels
