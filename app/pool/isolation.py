@@ -7,7 +7,8 @@ Mesa, EGL, NVIDIA and thread-count knobs) plus the GL settings written out from 
 everything else (``FACET_API_TOKEN``, cloud credentials, anything unknown) never reaches it, so
 ``/proc/<worker>/environ`` holds no secret. multiprocessing execs the fork server (and each
 ``spawn`` worker) with the calling process's environment, so ``worker_environment`` swaps
-``os.environ`` for the allow-listed one during that exec only, under a lock.
+``os.environ`` for the allow-listed one around each start (microseconds: the fork server's check
+that it runs, or the spawn's exec), under a lock, and restores it.
 
 Memory: RLIMIT_AS = the RSS ceiling + ``address_space_headroom`` (twice the warm worker's virtual
 excess, VmSize - VmRSS, at least 1 GiB: llvmpipe maps ~650 MB more than it touches on 2 cores),
