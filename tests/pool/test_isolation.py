@@ -146,8 +146,10 @@ BOMB = textwrap.dedent("""
 
 def test_an_allocation_far_past_the_address_space_limit_fails_at_once():
     script = BOMB % RSS_LIMIT_MB
-    run = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120,
-                         env={**os.environ, "PYTHONPATH": str(ROOT)})
+    run = subprocess.run(
+        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     line = next((x for x in run.stdout.splitlines() if x.startswith("RESULT ")), None)
     assert line is not None, run.stderr[-3000:]
     found = json.loads(line.removeprefix("RESULT "))
