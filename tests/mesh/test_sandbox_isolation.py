@@ -17,6 +17,10 @@ import os
 import pickle
 import resource
 import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +33,7 @@ from app.mesh.checked import checked_mesh
 from app.mesh.isolate import ParseFailed, _decode, load_isolated, read_roots, run_isolated
 from app.mesh.model import Mesh
 from tests.mesh.test_materials import TWO_MTL, TWO_OBJ
+from tests.server import ROOT
 
 TETRA = ([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)], [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)])
 LAYERS = confine.confine.__module__  # the module under test, named in skip reasons
@@ -218,3 +223,39 @@ def test_what_the_child_reports_blocked_is_named_from_the_hooks_events_only():
     reply = ("ok", mesh_from_arrays(*TETRA), [], {}, [("x" * 5000, "detail"), ("open", "'/etc/passwd'")])
     _kind, _mesh, parse = _decode(pickle.dumps(reply))
     assert parse.blocked == [("other", "detail"), ("open", "'/etc/passwd'")]  # a bounded set of labels
+
+
+HANGING_PARSE = """
+import time
+from app.mesh.isolate import run_isolated
+print("ready", flush=True)
+run_isolated(lambda: time.sleep(600))
+"""
+
+
+def children_of(pid: int) -> list[int]:
+    found = []
+    for task in os.listdir(f"/proc/{pid}/task"):
+        found += [int(c) for c in Path(f"/proc/{pid}/task/{task}/children").read_text().split()]
+    return found
+
+
+def test_a_hanging_parse_dies_with_the_process_that_waits_for_it():
+    # the render worker's deadline kills the worker; its parser child must not live on
+    middle = subprocess.Popen([sys.executable, "-c", HANGING_PARSE], cwd=ROOT, stdout=subprocess.PIPE,
+                              env={**os.environ, "PYTHONPATH": str(ROOT)})
+    try:
+        assert middle.stdout is not None and middle.stdout.readline() == b"ready\n"
+        end = time.monotonic() + 30
+        while not (parsers := children_of(middle.pid)) and time.monotonic() < end:
+            time.sleep(0.01)
+        assert len(parsers) == 1
+        middle.kill()
+        middle.wait(10)
+        end = time.monotonic() + 5
+        while Path(f"/proc/{parsers[0]}").exists() and time.monotonic() < end:
+            time.sleep(0.01)
+        assert not Path(f"/proc/{parsers[0]}").exists()  # killed by PR_SET_PDEATHSIG, reaped by init
+    finally:
+        middle.kill()
+        middle.wait(10)
