@@ -5,10 +5,13 @@ methods: the worker's (and the fork server's) ``/proc/<pid>/environ`` holds neit
 allow-listed variables; the worker has no_new_privs and a finite RLIMIT_AS derived from the RSS
 ceiling; the server still authenticates with its token and renders uploads (parsed in the confined
 child, app/mesh/isolate.py). In a warm worker process under its own limits, an allocation far past
-RLIMIT_AS fails with MemoryError at once (not at the RSS poll) and the worker renders on."""
+RLIMIT_AS fails with MemoryError at once (not at the RSS poll), a parse bomb is a 413, the guard
+refuses a ctypes open of /etc/hostname, listing /etc and a loopback connection, and the worker
+renders on."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import subprocess
@@ -113,7 +116,7 @@ def test_worker_environment_swaps_os_environ_for_the_block_only(monkeypatch):
 
 
 BOMB = textwrap.dedent("""
-    import json, resource, time
+    import json, os, resource, socket, time
     from app.mesh import load_builtin
     from app.mesh.isolate import ParseFailed, run_isolated
     from app.pipeline import render_png
@@ -121,6 +124,7 @@ BOMB = textwrap.dedent("""
     from app.pool.isolation import limit_worker
     from app.scene import Scene
     from app.settings.service import Settings
+    from tests.mesh.test_sandbox_isolation import _attempt, _libc_open, reporting
 
     config = WorkerConfig.from_settings(Settings(worker_rss_limit_mb=%d))
     worker = RenderWorker(config)
@@ -139,12 +143,17 @@ BOMB = textwrap.dedent("""
         run_isolated(parse_bomb)
     except ParseFailed as exc:
         found["parse"] = [exc.status, exc.message]
+    mesh, parse = run_isolated(reporting(lambda: {
+        "hostname": _libc_open(b"/etc/hostname"), "listdir": _attempt(lambda: os.listdir("/etc")),
+        "connect": _attempt(lambda: socket.create_connection(("127.0.0.1", 9), timeout=1)),
+    }))
+    found["guarded"], found["applied"] = json.loads(mesh.name), parse.applied
     found["renders_after"] = len(render_png(worker.renderer, Scene(), load_builtin("cube"), 1).png) > 0
     print("RESULT " + json.dumps(found))
 """)
 
 
-def test_an_allocation_far_past_the_address_space_limit_fails_at_once():
+def test_in_a_warm_worker_a_bomb_fails_at_once_and_the_guard_holds():
     script = BOMB % RSS_LIMIT_MB
     run = subprocess.run(
         [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120,
@@ -158,3 +167,7 @@ def test_an_allocation_far_past_the_address_space_limit_fails_at_once():
     assert found["worker_memory_error_cpu_s"] < 0.02
     assert found["parse"] == [413, "the mesh needs more memory than a worker may use"]
     assert found["renders_after"] is True
+    guarded = found["guarded"]  # inside a warm worker (GL context up, limits set), under the guard:
+    assert guarded["listdir"].startswith("refused") and guarded["connect"].startswith("refused")
+    if "landlock" in found["applied"]:
+        assert guarded["hostname"] == {"fd": -1, "errno": errno.EACCES}
