@@ -1,12 +1,14 @@
 """Kernel confinement of the calling process (Linux), through ``prctl`` and raw syscalls by ctypes:
-``no_new_privs``, a Landlock ruleset (filesystem: read-only beneath given roots; TCP: nothing;
-abstract unix sockets and signals: scoped to the process) and a seccomp filter (no socket, no exec,
-no namespace, mount, ptrace, io_uring, bpf; no open for writing, no path changes).
+``no_new_privs``, no capabilities, a Landlock ruleset (filesystem: read-only beneath given roots;
+TCP: nothing; abstract unix sockets and signals: scoped to the process) and a seccomp filter (no
+socket, no exec, no namespace, mount, ptrace, io_uring, bpf, reboot & co; no open for writing, no
+path changes, no raised limits).
 
 Each layer is applied where the kernel allows it and skipped with its reason where it does not
 (``Confinement.missing``); nothing here can be undone, so callers apply it to a short-lived process
 (app/mesh/isolate.py). Syscall numbers are those of x86_64; on another architecture the seccomp
-layer is skipped with that reason (Landlock's numbers are the same on every architecture).
+layer is skipped with that reason (Landlock's numbers are the same on every
+architecture).
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 PR_SET_PDEATHSIG = 1
+PR_CAPBSET_DROP, PR_CAP_AMBIENT, PR_CAP_AMBIENT_CLEAR_ALL = 24, 47, 4
+_LINUX_CAPABILITY_VERSION_3 = 0x20080522
 PR_SET_NO_NEW_PRIVS = 38
 PR_SET_SECCOMP = 22
 SECCOMP_MODE_FILTER = 2
@@ -50,6 +54,10 @@ DENIED_SYSCALLS = {
     "add_key": 248, "request_key": 249, "keyctl": 250, "kexec_load": 246, "init_module": 175,
     "finit_module": 313, "name_to_handle_at": 303, "open_by_handle_at": 304, "openat2": 437,
     "setrlimit": 160,  # the inherited RLIMIT_AS stays (prlimit64 below: reading it is allowed)
+    # the machine's own state (capabilities are dropped too; this holds where they cannot be)
+    "reboot": 169, "swapon": 167, "swapoff": 168, "sethostname": 170, "setdomainname": 171,
+    "settimeofday": 164, "clock_settime": 227, "adjtimex": 159, "delete_module": 176, "acct": 163,
+    "quotactl": 179, "syslog": 103, "iopl": 172, "ioperm": 173, "pidfd_getfd": 438,
     # paths: create, remove, rename, link, change (the parser writes nothing)
     "creat": 85, "truncate": 76, "rename": 82, "mkdir": 83, "rmdir": 84, "link": 86, "unlink": 87,
     "symlink": 88, "chmod": 90, "chown": 92, "lchown": 94, "mknod": 133, "mkdirat": 258,
@@ -60,6 +68,9 @@ _PRLIMIT64 = 302  # refused when it sets a limit (its third argument, new_limit,
 # open(2) and openat(2) with any of these flags are refused: (number, index of the flags argument)
 _OPEN_CALLS = ((2, 1), (257, 2))
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
+
+
+LAYERS = ("no_new_privs", "capabilities", "landlock", "seccomp")  # in the order they are applied
 
 
 @dataclass
@@ -86,6 +97,28 @@ def die_with_parent() -> None:
     """prctl(PR_SET_PDEATHSIG, SIGKILL): this process is killed when the thread that forked it ends."""
     if _libc().prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
         raise _fail("PR_SET_PDEATHSIG")
+
+
+def drop_capabilities() -> None:
+    """Empty this process's capability sets (effective, permitted, inheritable, ambient) and, where
+    it may (CAP_SETPCAP), its bounding set: a parser running as root keeps root's uid, not its
+    powers."""
+    libc = _libc()
+    for capability in range(_last_capability() + 1):
+        libc.prctl(PR_CAPBSET_DROP, capability, 0, 0, 0)  # EPERM without CAP_SETPCAP: no exec follows
+    libc.prctl(PR_CAP_AMBIENT, PR_CAP_AMBIENT_CLEAR_ALL, 0, 0, 0)
+    header = ctypes.create_string_buffer(struct.pack("=Ii", _LINUX_CAPABILITY_VERSION_3, 0), 8)
+    data = ctypes.create_string_buffer(bytes(24), 24)  # two empty {effective, permitted, inheritable}
+    if libc.capset(header, data) != 0:  # glibc's wrapper: the same on every architecture
+        raise _fail("capset")
+
+
+def _last_capability() -> int:
+    try:
+        with open("/proc/sys/kernel/cap_last_cap") as handle:
+            return int(handle.read())
+    except (OSError, ValueError):
+        return 40
 
 
 def set_no_new_privs() -> None:
@@ -197,7 +230,7 @@ def confine(read_roots: Iterable[str]) -> Confinement:
     if not platform.system() == "Linux":
         done.missing["all"] = f"not Linux ({platform.system()})"
         return done
-    layers = [("no_new_privs", set_no_new_privs)]
+    layers = [("no_new_privs", set_no_new_privs), ("capabilities", drop_capabilities)]
     abi = landlock_abi()
     if abi:
         layers.append(("landlock", lambda: restrict_filesystem(read_roots, abi)))

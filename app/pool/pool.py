@@ -20,6 +20,7 @@ from prometheus_client import CollectorRegistry
 from prometheus_client.core import GaugeMetricFamily, Metric
 from prometheus_client.registry import Collector
 
+from app.common.confine import LAYERS as CONFINEMENT_LAYERS
 from app.common.errors import FacetError
 from app.mesh.isolate import probe as confinement_probe
 from app.pool.messages import Image, Job, MeshRef, Reply, Work, retry_later
@@ -58,7 +59,7 @@ class WorkerCollector(Collector):
             labels=["layer"],
         )
         parse = confinement_probe()
-        for layer in ("no_new_privs", "landlock", "seccomp"):
+        for layer in CONFINEMENT_LAYERS:
             confined.add_metric([layer], 1.0 if layer in parse.applied else 0.0)
         yield from (rss, fds, renders, gl, confined)
 

@@ -17,6 +17,7 @@ import os
 import pickle
 import resource
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -71,7 +72,23 @@ def test_every_layer_is_applied_on_this_kernel():
     _, parse = seen(lambda: {})
     if parse.missing:  # then each missing layer is named with the kernel's reason, once, in the log
         pytest.skip(f"{LAYERS}: layers missing here: {parse.missing}")
-    assert parse.applied == ["no_new_privs", "landlock", "seccomp"]
+    assert parse.applied == list(confine.LAYERS)
+
+
+def _capabilities() -> list[int]:
+    """capget(2) of this process: [effective, permitted, inheritable] of both 32-bit words."""
+    header = ctypes.create_string_buffer(struct.pack("=Ii", 0x20080522, 0), 8)
+    data = ctypes.create_string_buffer(24)
+    assert ctypes.CDLL(None, use_errno=True).capget(header, data) == 0
+    return list(struct.unpack("=6I", data.raw))
+
+
+def test_the_parser_holds_no_capability_even_as_root():
+    found, parse = seen(lambda: {"caps": _capabilities()})
+    assert "capabilities" in parse.applied, parse.missing
+    assert found["caps"] == [0] * 6
+    if os.geteuid() == 0:
+        assert any(_capabilities())  # root here has them: their absence above is the guard's
 
 
 def test_a_ctypes_open_of_etc_hostname_fails_inside_the_guard():

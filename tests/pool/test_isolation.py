@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 import trimesh
 
+from app.common.confine import LAYERS
 from app.pool.isolation import MIN_HEADROOM, allowed_name, worker_env, worker_environment
 from app.settings import MiB
 from app.settings.service import Settings
@@ -95,7 +96,7 @@ def test_the_server_still_authenticates_and_renders_uploads(server):
         metrics = client.get("/metrics").text
         confinement = client.get("/readyz").json()["parser_confinement"]
     assert "facet_sandbox_blocked_total{" not in metrics
-    for layer in ("no_new_privs", "landlock", "seccomp"):  # each layer: applied, or missing with a reason
+    for layer in LAYERS:  # each layer: applied, or missing with a reason
         applied = layer in confinement["applied"]
         assert applied or confinement["missing"][layer]
         assert f'facet_parser_confinement{{layer="{layer}"}} {1.0 if applied else 0.0}' in metrics
