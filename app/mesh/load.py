@@ -123,7 +123,8 @@ def _mesh(parsed: ParsedMesh, name: str, max_triangles: int, digest: str) -> Mes
         v, f = v[first], inverse[f]
         n = None if n is None else n[first]
     _unique_names(parsed)
-    materials = validate_materials(parsed.parts, parsed.face_parts, parsed.corner_colors, len(f))
+    materials = validate_materials(parsed.parts, parsed.face_parts, parsed.corner_colors, len(f),
+                                   parsed.corner_uvs, parsed.textures)  # corners: per face, kept
     notes = tuple(dict.fromkeys(parsed.notes))
     return build_mesh(name, v, f, n, digest, materials, notes)
 

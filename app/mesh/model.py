@@ -17,8 +17,10 @@ import numpy as np
 
 from app.common.errors import MeshError
 from app.common.lru import ByteLRU
+from app.mesh.materials import MeshMaterials, validate_materials
 from app.mesh.normals import face_normals, vertex_normals
 from app.mesh.parsed import FileMaterial
+from app.mesh.texture import Texture
 from app.scene import Normals
 from app.settings import MAX_TRIANGLES, MiB
 
@@ -44,43 +46,6 @@ _vertex_normals: ByteLRU[VertexNormals] = ByteLRU(NORMALS_CACHE_BYTES)
 
 
 @dataclass(frozen=True, eq=False)
-class MeshMaterials:
-    """The materials a file gives its triangles (DESIGN.md §3, "Materials from the file")."""
-
-    parts: tuple[FileMaterial, ...]  # one per part, at least one
-    face_parts: np.ndarray  # (F,) int32: the part of each triangle
-    corner_colors: np.ndarray | None = None  # (F, 3, 3) float32 in [0, 1]: linear multipliers of Od
-
-    @property
-    def names(self) -> list[str]:
-        return [part.name for part in self.parts]
-
-    def nbytes(self) -> int:
-        return int(self.face_parts.nbytes + (0 if self.corner_colors is None else self.corner_colors.nbytes))
-
-
-def validate_materials(
-    parts: tuple[FileMaterial, ...],
-    face_parts: np.ndarray | None,
-    corner_colors: np.ndarray | None,
-    faces: int,
-) -> MeshMaterials | None:
-    """The file's materials checked against the triangle count; None where the file has none."""
-    if not parts:
-        return None
-    index = np.zeros(faces, np.int32) if face_parts is None else np.asarray(face_parts, dtype=np.int32)
-    if index.shape != (faces,) or (faces and (index.min() < 0 or index.max() >= len(parts))):
-        raise MeshError("the mesh's materials do not match its triangles")
-    colors = None
-    if corner_colors is not None:
-        colors = np.asarray(corner_colors, dtype=np.float32)
-        if colors.shape != (faces, 3, 3) or not np.isfinite(colors).all():
-            raise MeshError("the mesh's colours do not match its triangles")
-        colors = np.clip(colors, 0.0, 1.0)
-    return MeshMaterials(tuple(parts), index, colors)
-
-
-@dataclass(frozen=True, eq=False)
 class Mesh:
     """A validated triangle mesh in normalised space (bounding sphere: centre 0, radius 1).
 
@@ -100,7 +65,7 @@ class Mesh:
     def __post_init__(self) -> None:
         arrays = [self.vertices, self.faces, self.normals, self.center]
         if self.materials is not None:
-            arrays += [self.materials.face_parts, self.materials.corner_colors]
+            arrays += self.materials.arrays()
         for arr in arrays:
             if arr is not None:
                 arr.flags.writeable = False
@@ -144,8 +109,11 @@ class Mesh:
         if self.materials is not None:
             counts = np.bincount(self.materials.face_parts, minlength=len(self.materials.parts))
             colored = self.materials.corner_colors is not None
-            for part, count in zip(self.materials.parts, counts, strict=True):
+            for index, (part, count) in enumerate(zip(self.materials.parts, counts, strict=True)):
                 fields = {k: v for k, v in asdict(part).items() if k != "name"}
+                texture = self.materials.texture_of(index)
+                if texture is not None:
+                    fields["texture"] = f"{texture.name} ({texture.width}×{texture.height})"
                 parts.append({"name": part.name, "triangles": int(count), "corner_colors": colored, **fields})
         return {
             "name": self.name, "hash": self.content_hash, "triangles": self.triangle_count,
@@ -245,10 +213,13 @@ def mesh_from_arrays(
     parts: tuple[FileMaterial, ...] = (),
     face_parts: Any = None,
     corner_colors: Any = None,
+    corner_uvs: Any = None,
+    textures: tuple[Texture | None, ...] = (),
 ) -> Mesh:
     """A Mesh from arrays (validated and normalised like a file; vertices are not merged), with
-    optional per-part materials (``parts``, ``face_parts`` (F,), ``corner_colors`` (F, 3, 3) linear).
-    content_hash is the sha256 of the float64 vertex, int64 face (and normal, material) bytes."""
+    optional per-part materials (``parts``, ``face_parts`` (F,), ``corner_colors`` (F, 3, 3) linear,
+    ``corner_uvs`` (F, 3, 2) with ``textures`` per part: app/mesh/texture.py). content_hash is the
+    sha256 of the float64 vertex, int64 face (and normal, material, texture) bytes."""
     try:
         v = np.ascontiguousarray(vertices, dtype=np.float64)
         f = np.asarray(faces)
@@ -264,14 +235,16 @@ def mesh_from_arrays(
         n = unit_normals(np.asarray(normals, dtype=np.float64), len(v))
         if n is None:
             raise MeshError("normals must be finite, non-zero and one per vertex")
-    materials = validate_materials(tuple(parts), face_parts, corner_colors, len(f))
+    materials = validate_materials(tuple(parts), face_parts, corner_colors, len(f), corner_uvs, textures)
     h = hashlib.sha256(b"facet-arrays-v1")
     arrays = [v, f] if n is None else [v, f, n]
     if materials is not None:
         h.update(repr(materials.parts).encode())
-        arrays.append(materials.face_parts)
-        if materials.corner_colors is not None:
-            arrays.append(materials.corner_colors)
+        arrays += materials.arrays()
+        if materials.textured:  # domain-separated: a marker, then each digest (fixed length)
+            h.update(b"facet-textures")
+            h.update("".join(t.digest if t else "-" * 64 for t in materials.textures).encode())
+            h.update(repr([t.sampler if t else None for t in materials.textures]).encode())
     for arr in arrays:
         h.update(repr(arr.shape).encode())
         h.update(arr.tobytes())

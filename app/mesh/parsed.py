@@ -7,14 +7,20 @@ a 3MF or PLY only a colour); the plan fills what a part leaves out from the scen
 Colours are linear RGB in [0, 1]: readers convert 8-bit sRGB colours (PLY, OFF, 3MF, STL) to
 linear, and take float factors (glTF baseColorFactor and COLOR_0, MTL Ka/Kd/Ks) as they are.
 ``corner_colors`` multiply the part's diffuse colour Od per triangle corner (glTF COLOR_0 times
-baseColorFactor; per-vertex and per-face colours alike).
+baseColorFactor; per-vertex and per-face colours alike). ``corner_uvs`` are texture coordinates per
+triangle corner in glTF's convention ((0, 0) the image's top-left); ``textures`` one base-colour
+texture (app/mesh/texture.py) or None per part: the texel multiplies the part's Od too.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from app.mesh.texture import Texture
 
 Color = tuple[float, float, float]
 
@@ -30,6 +36,7 @@ class FileMaterial:
     kd: float | None = None
     ks: float | None = None
     m: float | None = None
+    texture: str | None = None  # the name of the part's base-colour texture (the texels: ParsedMesh)
 
 
 @dataclass
@@ -42,4 +49,6 @@ class ParsedMesh:
     parts: tuple[FileMaterial, ...] = ()  # empty: the file has no materials
     face_parts: np.ndarray | None = None  # (F,) int32 index into parts (None: all part 0)
     corner_colors: np.ndarray | None = None  # (F, 3, 3) float32 linear multipliers of Od
+    corner_uvs: np.ndarray | None = None  # (F, 3, 2) float32 texture coordinates (glTF convention)
+    textures: tuple[Texture | None, ...] = ()  # per part (empty: none textured)
     notes: list[str] = field(default_factory=list)  # e.g. "textures are not sampled"

@@ -1,0 +1,146 @@
+"""Base-colour textures: Od(p) = base colour factor × texel(uv(p)) × vertex colour
+(../shared/DESIGN.md §2). Decoding is here, and only here.
+
+- Only PNG, JPEG and WebP are opened (Pillow ``formats=``), whatever the name says; a header
+  claiming more than ``MAX_TEXTURE_PIXELS`` pixels is refused before any pixel is decoded.
+- ``open_texture`` checks an image when the mesh is loaded (the header, then one decode: JPEG at
+  its smallest draft scale, the others whole) and keeps its encoded bytes; a texture that cannot be
+  read is a note naming the file and the reason, and its part keeps the factor colour.
+- ``decoded_texels`` decodes for one render no larger than the output can show: the largest
+  power-of-two reduction of the image whose longer side is still at least ``side`` texels (the
+  plan's rule, app/plan/surfaces.py), JPEG by draft decoding (the IDCT scaled), then a box filter
+  in linear light. Results are cached by (content hash, size). Texels stay sRGB-encoded bytes
+  (RGBA, top row first): the GPU decodes them to linear before filtering (an SRGB8_ALPHA8
+  texture), the oracle with ``colors.srgb_to_linear``.
+- UVs follow glTF's convention everywhere: (0, 0) is the image's top-left corner; OBJ ``vt``
+  (origin bottom-left) is flipped by its reader.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import warnings
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from PIL import Image
+
+from app.common.lru import ByteLRU
+from app.mesh.colors import srgb_to_linear
+from app.settings import MiB
+
+TEXTURE_FORMATS = ("PNG", "JPEG", "WEBP")
+MAX_TEXTURE_PIXELS = 8192 * 8192  # a header claiming more is refused before decoding
+TEXEL_CACHE_BYTES = 256 * MiB
+Wrap = Literal["repeat", "clamp", "mirror"]
+NEAREST, LINEAR = 9728, 9729  # GL / glTF filter enums
+LINEAR_MIPMAP_LINEAR = 9987
+MIN_FILTERS = (NEAREST, LINEAR, 9984, 9985, 9986, LINEAR_MIPMAP_LINEAR)  # the *_MIPMAP_* between
+
+
+@dataclass(frozen=True)
+class Sampler:
+    """How a texture is sampled (glTF sampler; OBJ: repeat unless ``-clamp on``)."""
+
+    wrap_s: Wrap = "repeat"  # along u
+    wrap_t: Wrap = "repeat"  # along v
+    mag_filter: int = LINEAR  # NEAREST or LINEAR
+    min_filter: int = LINEAR_MIPMAP_LINEAR  # one of MIN_FILTERS
+
+
+@dataclass(frozen=True, eq=False)
+class Texture:
+    """An image checked at load time, kept encoded (decoded per render by ``decoded_texels``)."""
+
+    name: str  # the file or glTF image it came from (for notes)
+    data: bytes  # PNG, JPEG or WebP bytes
+    width: int
+    height: int
+    digest: str  # sha256 of ``data``
+    sampler: Sampler = Sampler()
+
+    def with_sampler(self, sampler: Sampler) -> Texture:
+        return Texture(self.name, self.data, self.width, self.height, self.digest, sampler)
+
+
+def texture_note(name: str, reason: str) -> str:
+    return f"the texture {name[:80]!r} is not used ({reason}); its part keeps the factor colour"
+
+
+def _open(data: bytes) -> Image.Image:
+    """The image's header, opened as PNG, JPEG or WebP only (raises OSError, ValueError or
+    Image.DecompressionBombError/Warning)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", Image.DecompressionBombWarning)
+        image = Image.open(io.BytesIO(data), formats=list(TEXTURE_FORMATS))
+    width, height = image.size
+    if width * height > MAX_TEXTURE_PIXELS or width < 1 or height < 1:
+        raise ValueError(f"it has {width}×{height} pixels, more than the limit of {MAX_TEXTURE_PIXELS}")
+    return image
+
+
+def open_texture(data: bytes, name: str, sampler: Sampler = Sampler()) -> Texture | str:
+    """The texture in ``data``, checked (one decode), or a note saying why it cannot be used."""
+    try:
+        image = _open(data)
+        width, height = image.size
+        if image.format == "JPEG":
+            image.draft("RGB", (max(1, width // 8), max(1, height // 8)))
+        image.load()
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        return texture_note(name, f"its header claims too many pixels: {exc}"[:200])
+    except (OSError, ValueError, SyntaxError, EOFError) as exc:  # Pillow's errors for bad images
+        detail = " ".join(str(exc).split())[:160] or type(exc).__name__
+        return texture_note(name, detail)
+    return Texture(name, data, width, height, hashlib.sha256(data).hexdigest(), sampler)
+
+
+def reduction(texture: Texture, side: int) -> int:
+    """The power-of-two reduction (1, 2, 4 ...) that keeps the longer side at least ``side``."""
+    longest, factor = max(texture.width, texture.height), 1
+    while longest // (2 * factor) >= max(side, 1):
+        factor *= 2
+    return factor
+
+
+_texels: ByteLRU[np.ndarray] = ByteLRU(TEXEL_CACHE_BYTES)
+
+
+def _linear_to_srgb8(linear: np.ndarray) -> np.ndarray:
+    c = np.clip(linear, 0.0, 1.0)
+    encoded = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
+    return np.rint(encoded * 255.0).astype(np.uint8)
+
+
+def _decode(texture: Texture, factor: int) -> np.ndarray:
+    image = Image.open(io.BytesIO(texture.data), formats=list(TEXTURE_FORMATS))
+    size = (max(1, -(-texture.width // factor)), max(1, -(-texture.height // factor)))
+    if factor > 1 and image.format == "JPEG":
+        image.draft("RGB", size)  # a scale of the IDCT at least ``size``
+    rgba = image.convert("RGBA")
+    if rgba.size == size:
+        return np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8))
+    linear = srgb_to_linear(np.asarray(rgba, dtype=np.float64)[:, :, :3] / 255.0).astype(np.float32)
+    box = Image.Resampling.BOX
+    channels = [Image.fromarray(linear[:, :, c], mode="F").resize(size, box) for c in range(3)]
+    alpha = rgba.getchannel("A").resize(size, box)
+    out = np.empty((size[1], size[0], 4), np.uint8)
+    out[:, :, :3] = _linear_to_srgb8(np.stack([np.asarray(c) for c in channels], axis=2))
+    out[:, :, 3] = np.asarray(alpha)
+    return out
+
+
+def decoded_texels(texture: Texture, side: int) -> np.ndarray:
+    """(h, w, 4) uint8 sRGB-encoded RGBA texels, top row first, reduced by ``reduction(texture,
+    side)`` (read-only, cached by content hash and size). Raises OSError/ValueError only where the
+    image changed its mind since ``open_texture`` (it cannot: the bytes are the same)."""
+    factor = reduction(texture, side)
+
+    def make() -> np.ndarray:
+        texels = _decode(texture, factor)
+        texels.flags.writeable = False
+        return texels
+
+    return _texels.get_or_make((texture.digest, factor), make, lambda a: a.nbytes)
