@@ -8,6 +8,8 @@
 //   NAIVE_SPECULAR                  pow(cos, m): kept only to prove the stable form is needed
 //   VIEWER_LOCAL                    V per point (else constant u_view_dir)
 //   MATERIALS                       per-part materials: rows of a table, picked per vertex
+//   TEXTURED                        Od times a texel: the sums are kept apart (Lit) so that the
+//                                   texel multiplies the ambient and diffuse terms only
 //   UBER                            evaluate every term for every light slot at runtime (benchmark)
 
 struct Light {
@@ -118,19 +120,42 @@ float specular_factor(vec3 N, vec3 L, vec3 V, float n_dot_l, bool blinn, float m
     return cos_power(R, V, m);
 }
 
-// Diffuse + specular of one light with unit direction L and intensity Ip (attenuation applied).
-vec3 light_contribution(vec3 N, vec3 L, vec3 V, vec3 Ip, Surface S) {
+// One light's terms before Ip: Kd Od max(N.L, 0) and Ks Os spec (both 0 where N.L <= 0).
+struct Terms {
+    vec3 diffuse;
+    vec3 specular;
+};
+
+Terms light_terms(vec3 N, vec3 L, vec3 V, Surface S) {
+    Terms t = Terms(vec3(0.0), vec3(0.0));
     float n_dot_l = dot(N, L);
-    if (n_dot_l <= 0.0) return vec3(0.0);
-    vec3 c = S.diffuse * n_dot_l;
+    if (n_dot_l <= 0.0) return t;
+    t.diffuse = S.diffuse * n_dot_l;
 #ifdef UBER
-    if ((u_uber_flags & 1) != 0) c += S.specular * specular_factor(N, L, V, n_dot_l, (u_uber_flags & 2) != 0, S.m);
+    if ((u_uber_flags & 1) != 0) t.specular = S.specular * specular_factor(N, L, V, n_dot_l, (u_uber_flags & 2) != 0, S.m);
 #elif defined(SPECULAR_PHONG)
-    c += S.specular * specular_factor(N, L, V, n_dot_l, false, S.m);
+    t.specular = S.specular * specular_factor(N, L, V, n_dot_l, false, S.m);
 #elif defined(SPECULAR_BLINN)
-    c += S.specular * specular_factor(N, L, V, n_dot_l, true, S.m);
+    t.specular = S.specular * specular_factor(N, L, V, n_dot_l, true, S.m);
 #endif
-    return Ip * c;
+    return t;
+}
+
+// The model's sums at a point: ``coefficient`` = Ia Ka Od + sum f_att Ip Kd Od max(N.L, 0), what a
+// texel of Od multiplies, and ``specular`` = sum f_att Ip Ks Os spec, never textured (DESIGN.md
+// section 3). Without TEXTURED each light adds its diffuse + specular to ``coefficient`` (I itself).
+struct Lit {
+    vec3 coefficient;
+    vec3 specular;
+};
+
+void add_light(inout Lit lit, float f, vec3 Ip, Terms t) {
+#ifdef TEXTURED
+    lit.coefficient += f * (Ip * t.diffuse);
+    lit.specular += f * (Ip * t.specular);
+#else
+    lit.coefficient += f * (Ip * (t.diffuse + t.specular));
+#endif
 }
 
 // f_att = min(1, 1 / (c1 + c2 d + c3 d^2)), without dividing by zero.
@@ -139,9 +164,10 @@ float attenuation(vec3 c, float d) {
     return denom <= 1.0 ? 1.0 : 1.0 / denom;
 }
 
-// I = Ia Ka Od + sum_i f_att,i Ip,i [Kd Od max(N.L, 0) + Ks Os spec_i]; P, N in normalised space, N unit.
-vec3 illuminate(vec3 P, vec3 N, Surface S) {
-    vec3 I = S.ambient;
+// I = Ia Ka Od + sum_i f_att,i Ip,i [Kd Od max(N.L, 0) + Ks Os spec_i], as its two sums (Lit);
+// P, N in normalised space, N unit.
+Lit illuminate_lit(vec3 P, vec3 N, Surface S) {
+    Lit lit = Lit(S.ambient, vec3(0.0));
     vec3 V = u_view_dir;
 #if defined(UBER)
     if ((u_uber_flags & 4) != 0) V = safe_normalize(u_eye - P, N);
@@ -155,12 +181,12 @@ vec3 illuminate(vec3 P, vec3 N, Surface S) {
         float d = length(to_light);
         vec3 L = safe_normalize(to_light, N);
         float f = light.position.w > 0.5 ? attenuation(light.attenuation.xyz, d * u_distance_scale) : 1.0;
-        I += f * light_contribution(N, L, V, light.color.rgb, S);
+        add_light(lit, f, light.color.rgb, light_terms(N, L, V, S));
     }
 #else
 #ifdef HAS_DIRECTIONAL
     for (int i = 0; i < DIR_COUNT; ++i) {
-        I += light_contribution(N, u_lights[i].position.xyz, V, u_lights[i].color.rgb, S);
+        add_light(lit, 1.0, u_lights[i].color.rgb, light_terms(N, u_lights[i].position.xyz, V, S));
     }
 #endif
 #ifdef HAS_POINT
@@ -169,9 +195,15 @@ vec3 illuminate(vec3 P, vec3 N, Surface S) {
         float d = length(to_light);
         vec3 L = safe_normalize(to_light, N);  // a light on the surface shines along N
         float f = attenuation(u_lights[i].attenuation.xyz, d * u_distance_scale);
-        I += f * light_contribution(N, L, V, u_lights[i].color.rgb, S);
+        add_light(lit, f, u_lights[i].color.rgb, light_terms(N, L, V, S));
     }
 #endif
 #endif
-    return I;
+    return lit;
+}
+
+// The intensity I (no texture): the two sums added.
+vec3 illuminate(vec3 P, vec3 N, Surface S) {
+    Lit lit = illuminate_lit(P, N, S);
+    return lit.coefficient + lit.specular;
 }

@@ -1,4 +1,12 @@
 // Fragment stage: per-pixel lighting (Phong shading) or the interpolated colour; depth cue; float out.
+// TEXTURED: I = texel(uv) * coefficient + specular, the coefficient and the specular colour per
+// face (flat), interpolated (Gouraud) or per pixel (Phong); the texel per pixel in every mode.
+
+#if defined(SHADING_GOURAUD)
+#define LIGHT_VARYING centroid noperspective in
+#else
+#define LIGHT_VARYING flat in
+#endif
 
 #if defined(SHADING_PHONG)
 in vec3 v_position;
@@ -7,16 +15,31 @@ in vec3 v_normal;
 flat in float v_material;
 in vec3 v_tint;
 #endif
-#elif defined(SHADING_GOURAUD)
-centroid noperspective in vec3 v_color;
-#ifdef TWO_SIDED
-centroid noperspective in vec3 v_color_back;
-#endif
 #else
-flat in vec3 v_color;
+LIGHT_VARYING vec3 v_color;         // I, or TEXTURED the coefficient of the texel
 #ifdef TWO_SIDED
-flat in vec3 v_color_back;
+LIGHT_VARYING vec3 v_color_back;
 #endif
+#ifdef TEXTURED
+LIGHT_VARYING vec3 v_specular;      // the specular colour, never textured
+#ifdef TWO_SIDED
+LIGHT_VARYING vec3 v_specular_back;
+#endif
+#endif
+#endif
+
+#ifdef TEXTURED
+centroid in vec2 v_uv;              // perspective-correct
+uniform sampler2D u_texture;        // the part's base-colour texture: SRGB8_ALPHA8, so texels are linear
+uniform vec2 u_mirror;              // 1 along an axis that mirrors (folded here; its sampler clamps)
+
+// Od's texel at ``uv`` (glTF convention: v = 0 is the image's top row, uploaded first).
+// MIRRORED_REPEAT folds the coordinate (equal to mirroring the texel index, also when filtered);
+// the gradients are the unfolded coordinate's, so the mip level is continuous across a fold.
+vec3 texel(vec2 uv) {
+    vec2 folded = mix(uv, 1.0 - abs(mod(uv, 2.0) - 1.0), u_mirror);
+    return textureGrad(u_texture, folded, dFdx(uv), dFdy(uv)).rgb;
+}
 #endif
 
 #ifdef DEPTH_CUE
@@ -29,6 +52,9 @@ uniform vec2 u_cue_s;          // s_front, s_back
 layout(location = 0) out vec4 frag_color;
 
 void main() {
+#ifdef TEXTURED
+    vec3 od_texel = texel(v_uv);   // outside any branch: its derivatives need the whole quad
+#endif
 #if defined(SHADING_PHONG)
     vec3 geometric = cross(dFdx(v_position), dFdy(v_position));   // faces the viewer
 #ifdef MATERIALS
@@ -36,11 +62,25 @@ void main() {
 #else
     Surface S = scene_surface();
 #endif
-    vec3 I = illuminate(v_position, shading_normal(v_normal, geometric, gl_FrontFacing), S);
-#elif defined(TWO_SIDED)
+    Lit lit = illuminate_lit(v_position, shading_normal(v_normal, geometric, gl_FrontFacing), S);
+#ifdef TEXTURED
+    vec3 I = od_texel * lit.coefficient + lit.specular;
+#else
+    vec3 I = lit.coefficient + lit.specular;
+#endif
+#else
+#ifdef TWO_SIDED
     vec3 I = gl_FrontFacing ? v_color : v_color_back;
 #else
     vec3 I = v_color;
+#endif
+#ifdef TEXTURED
+#ifdef TWO_SIDED
+    I = od_texel * I + (gl_FrontFacing ? v_specular : v_specular_back);
+#else
+    I = od_texel * I + v_specular;
+#endif
+#endif
 #endif
 #ifdef DEPTH_CUE
     float t = clamp((u_cue_depth.y - v_depth) / (u_cue_depth.y - u_cue_depth.x), 0.0, 1.0);

@@ -1,6 +1,8 @@
-// Vertex stage. SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG; TWO_SIDED; DEPTH_CUE; MATERIALS.
+// Vertex stage. SHADING_FLAT | SHADING_GOURAUD | SHADING_PHONG; TWO_SIDED; DEPTH_CUE; MATERIALS; TEXTURED.
 // Flat: in_normal is the face normal and in_centroid the triangle's centroid (one intensity per face).
 // MATERIALS: in_material is the vertex's row of the material table, in_tint its multiplier of Od.
+// TEXTURED: in_uv the texture coordinates; flat and Gouraud pass the coefficient of the texel and
+// the specular colour apart (fixed-function OpenGL's separate specular colour).
 
 uniform mat4 u_mvp;
 uniform mat4 u_view;
@@ -14,6 +16,18 @@ in vec3 in_centroid;
 in float in_material;
 in vec3 in_tint;
 #endif
+#ifdef TEXTURED
+in vec2 in_uv;
+centroid out vec2 v_uv;
+#endif
+
+#if defined(SHADING_GOURAUD)
+// the lecture's scanline interpolation is linear in screen space; centroid: with MSAA, a pixel on an
+// edge is shaded inside its triangle, never extrapolated past the vertex colours
+#define LIGHT_VARYING centroid noperspective out
+#else
+#define LIGHT_VARYING flat out
+#endif
 
 #if defined(SHADING_PHONG)
 out vec3 v_position;
@@ -22,17 +36,16 @@ out vec3 v_normal;
 flat out float v_material;           // one part per triangle: vertices are split where parts meet
 out vec3 v_tint;
 #endif
-#elif defined(SHADING_GOURAUD)
-// the lecture's scanline interpolation is linear in screen space; centroid: with MSAA, a pixel on an
-// edge is shaded inside its triangle, never extrapolated past the vertex colours
-centroid noperspective out vec3 v_color;
-#ifdef TWO_SIDED
-centroid noperspective out vec3 v_color_back;
-#endif
 #else
-flat out vec3 v_color;
+LIGHT_VARYING vec3 v_color;
 #ifdef TWO_SIDED
-flat out vec3 v_color_back;
+LIGHT_VARYING vec3 v_color_back;
+#endif
+#ifdef TEXTURED
+LIGHT_VARYING vec3 v_specular;
+#ifdef TWO_SIDED
+LIGHT_VARYING vec3 v_specular_back;
+#endif
 #endif
 #endif
 #ifdef DEPTH_CUE
@@ -43,6 +56,9 @@ void main() {
     gl_Position = u_mvp * vec4(in_position, 1.0);
 #ifdef DEPTH_CUE
     v_depth = -(u_view * vec4(in_position, 1.0)).z;
+#endif
+#ifdef TEXTURED
+    v_uv = in_uv;
 #endif
 #if defined(SHADING_PHONG)
     v_position = in_position;
@@ -62,9 +78,20 @@ void main() {
 #else
     Surface S = scene_surface();
 #endif
+#ifdef TEXTURED
+    Lit front = illuminate_lit(P, in_normal, S);
+    v_color = front.coefficient;
+    v_specular = front.specular;
+#ifdef TWO_SIDED
+    Lit back = illuminate_lit(P, -in_normal, S);
+    v_color_back = back.coefficient;
+    v_specular_back = back.specular;
+#endif
+#else
     v_color = illuminate(P, in_normal, S);
 #ifdef TWO_SIDED
     v_color_back = illuminate(P, -in_normal, S);
+#endif
 #endif
 #endif
 }

@@ -21,6 +21,7 @@ class GpuMesh:
     vertex_count: int
     nbytes: int
     layout: tuple[tuple[str, int], ...]  # (attribute, floats) in row order
+    part_ranges: tuple[tuple[int, int], ...] = ()  # textured: (first, count) per part
     vaos: dict[VariantKey, Any] = field(default_factory=dict)
 
     def release(self) -> None:
@@ -62,7 +63,7 @@ class GpuMeshes:
             count = geometry.indices.size
         else:
             count = geometry.attributes.shape[0]
-        return GpuMesh(vbo, ibo, count, geometry.nbytes, geometry.layout)
+        return GpuMesh(vbo, ibo, count, geometry.nbytes, geometry.layout, geometry.part_ranges)
 
     def vertex_array(self, gpu: GpuMesh, key: VariantKey, program: Any) -> Any:
         vao = gpu.vaos.get(key)

@@ -22,9 +22,11 @@ from app.gpu.meshes import GpuMeshes
 from app.gpu.programs import ProgramCache
 from app.gpu.readback8 import Clamp8Readback
 from app.gpu.targets import RenderTargets
+from app.gpu.textures import GpuTextures
+from app.gpu.uniforms import uniform_values
 from app.image.tone import clamp_to_8bit, unpremultiply
 from app.mesh import Mesh
-from app.plan import FramePlan, Lighting, Shading, VariantKey, build_plan
+from app.plan import FramePlan, Shading, VariantKey, build_plan
 from app.scene import Scene
 from app.settings import MiB
 
@@ -52,29 +54,6 @@ class _Drawn:
         return self.draw.color_attachments[0]
 
 
-def uniform_values(lighting: Lighting, mvp: np.ndarray, view: np.ndarray) -> dict[str, Any]:
-    """The uniforms of every variant (a program ignores those its variant does not use)."""
-    return {
-        "u_mvp": tuple(mvp.T.astype(np.float32).ravel()),
-        "u_view": tuple(view.T.astype(np.float32).ravel()),
-        "u_num_directional": len(lighting.directions),
-        "u_num_point": len(lighting.positions),
-        "u_ambient_term": tuple(lighting.ambient_term),
-        "u_diffuse_color": tuple(lighting.diffuse_color),
-        "u_specular_color": tuple(lighting.specular_color),
-        "u_m": lighting.m,
-        "u_eye": tuple(lighting.eye),
-        "u_view_dir": tuple(lighting.view_dir),
-        "u_distance_scale": lighting.distance_scale,
-        "u_cue_color": tuple(lighting.cue_color) if lighting.cue_color is not None else (0.0, 0.0, 0.0),
-        "u_cue_depth": lighting.cue_depth,
-        "u_cue_s": lighting.cue_s,
-        "u_uber_flags": int(
-            lighting.specular | (lighting.specular_model == "blinn") << 1 | lighting.viewer_local << 2
-        ),
-    }
-
-
 class GLRenderer:
     def __init__(
         self,
@@ -87,6 +66,7 @@ class GLRenderer:
         self.ctx = self.gl.ctx
         self.programs = ProgramCache(self.ctx, self.gl.make_current)
         self.meshes = GpuMeshes(self.ctx, mesh_cache_bytes)
+        self.textures = GpuTextures(self.ctx)
         self._light_buffer = self.ctx.buffer(reserve=48)
         self._material_buffer = self.ctx.buffer(reserve=48)
         self._readback = bytearray()
@@ -187,7 +167,10 @@ class GLRenderer:
             draw.clear(*out.background, 0.0, depth=1.0)
         else:
             draw.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        vao.render(moderngl.TRIANGLES, vertices=gpu.vertex_count)
+        if plan.variant.textured and plan.lighting.surfaces is not None:  # one draw per part
+            self.textures.draw(vao, program, gpu.part_ranges, plan.lighting.surfaces)
+        else:
+            vao.render(moderngl.TRIANGLES, vertices=gpu.vertex_count)
         timings.update(setup=t1 - t0, upload=t2 - t1, draw=time.perf_counter() - t2)
         return _Drawn(draw, resolve, plan, samples, timings)
 
@@ -292,6 +275,7 @@ class GLRenderer:
     def release(self) -> None:
         self._check_thread()
         self.meshes.release()
+        self.textures.release()
         self.targets.release()
         self.ctx.release()
 

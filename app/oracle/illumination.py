@@ -58,11 +58,13 @@ def _specular(N, L, V, n_dot_l, model: str, m: float | np.ndarray) -> np.ndarray
     return cos_power(R, V, m)
 
 
-def illuminate(
+def illuminate_split(
     lighting: Lighting, P: np.ndarray, N: np.ndarray, surfaces: Surfaces | None = None
-) -> np.ndarray:
-    """Intensity (n, 3) at points P (n, 3) with unit normals N (n, 3), normalised space; the
-    material of ``lighting``, or per point from ``surfaces``."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """The model's two sums (n, 3) at points P (n, 3) with unit normals N (n, 3), normalised space:
+    the coefficient that a texel of Od multiplies, Ia·Ka·Od + Σ f_att·Ip·Kd·Od·max(N·L, 0), and the
+    specular colour Σ f_att·Ip·Ks·Os·spec (DESIGN.md §3); the material of ``lighting``, or per
+    point from ``surfaces``."""
     if lighting.viewer_local:
         V = _normalize(lighting.eye[None, :] - P, N)
     else:
@@ -73,17 +75,17 @@ def illuminate(
         specular, m = lighting.specular_color[None, :], lighting.m
     else:
         ambient, diffuse, specular, m = surfaces.ambient, surfaces.diffuse, surfaces.specular, surfaces.m
-    I = np.array(np.broadcast_to(ambient, P.shape), dtype=np.float64)
+    coefficient = np.array(np.broadcast_to(ambient, P.shape), dtype=np.float64)
+    highlight = np.zeros(P.shape)
 
     def add(L: np.ndarray, color: np.ndarray, f_att: np.ndarray | float) -> None:
         n_dot_l = np.einsum("ij,ij->i", N, L)
-        lit = n_dot_l > 0.0
-        term = diffuse * n_dot_l[:, None]
+        lit = (n_dot_l > 0.0)[:, None]
+        scale = color[None, :] * (f_att[:, None] if isinstance(f_att, np.ndarray) else f_att)
+        coefficient[...] += np.where(lit, diffuse * n_dot_l[:, None], 0.0) * scale
         if lighting.specular:
             spec = _specular(N, L, V, n_dot_l, lighting.specular_model, m)
-            term = term + specular * spec[:, None]
-        contribution = np.where(lit[:, None], term, 0.0) * color[None, :]
-        I[...] += contribution * (f_att[:, None] if isinstance(f_att, np.ndarray) else f_att)
+            highlight[...] += np.where(lit, specular * spec[:, None], 0.0) * scale
 
     for direction, color in zip(lighting.directions, lighting.directional_colors, strict=True):
         add(np.broadcast_to(direction, P.shape), color, 1.0)
@@ -96,7 +98,15 @@ def illuminate(
         with np.errstate(divide="ignore", over="ignore"):
             f_att = np.where(denom <= 1.0, 1.0, 1.0 / np.maximum(denom, 1.0))
         add(_normalize(to_light, N), color, f_att)
-    return I
+    return coefficient, highlight
+
+
+def illuminate(
+    lighting: Lighting, P: np.ndarray, N: np.ndarray, surfaces: Surfaces | None = None
+) -> np.ndarray:
+    """Intensity (n, 3) at points P (n, 3) with unit normals N (n, 3): the two sums added."""
+    coefficient, highlight = illuminate_split(lighting, P, N, surfaces)
+    return coefficient + highlight
 
 
 def depth_cue(lighting: Lighting, I: np.ndarray, eye_depth: np.ndarray) -> np.ndarray:

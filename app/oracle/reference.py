@@ -6,6 +6,11 @@ Flat shading fills each span with the face's intensity (evaluated at its centroi
 interpolates vertex intensities; Phong interpolates [1/w, P/w, N/w] the same way and divides,
 which is perspective-correct interpolation, then lights every pixel. Images are returned top row
 first, like the renderer's; there is no anti-aliasing (the plan's samples are ignored).
+
+Textured (DESIGN.md §3): flat and Gouraud carry the coefficient of the texel and the specular
+colour apart (per face, or per corner and interpolated by the lecture's scanline form), texture
+coordinates are interpolated perspective-correctly ([uv/w, 1/w]) in every mode, and a pixel is
+texel(uv) · coefficient + specular (app/oracle/texturing.py samples the texel).
 """
 
 from __future__ import annotations
@@ -15,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.mesh import Mesh
-from app.oracle.illumination import TINY2, Surfaces, _normalize, depth_cue, illuminate
+from app.oracle.illumination import TINY2, Surfaces, _normalize, depth_cue, illuminate_split
 from app.oracle.raster import rasterize_chunks, to_window
+from app.oracle.texturing import texel_colors
 from app.plan import FramePlan, Shading, build_plan
 from app.plan.vertex_data import corner_tints
 from app.scene import Scene
@@ -66,14 +72,16 @@ def _vertex_attributes(plan: FramePlan, mesh: Mesh, front: np.ndarray, sign: np.
     eye_depth_v = (
         w_v if not view.orthographic else -(np.c_[positions, np.ones(len(positions))] @ view.view.T)[:, 2]
     )
+    textured = _textured(plan)
+    lit = lambda P, N, s: _lit_colors(plan, P, N, s, textured)  # noqa: E731
     if mode == "flat":
         surfaces = None if corners is None else _face_surfaces(corners, len(faces))
-        colors = illuminate(lighting, positions[faces].mean(axis=1), fn * sign, surfaces)
+        colors = lit(positions[faces].mean(axis=1), fn * sign, surfaces)
         attrs = np.repeat(colors[:, None, :], 3, axis=1)
     elif mode == "gouraud":  # corner by corner: a vertex may belong to several parts
         P, Nc = positions[faces].reshape(-1, 3), normals[faces].reshape(-1, 3)
-        front_colors = illuminate(lighting, P, Nc, corners).reshape(-1, 3, 3)
-        back_colors = illuminate(lighting, P, -Nc, corners).reshape(-1, 3, 3)
+        front_colors = lit(P, Nc, corners).reshape(len(faces), 3, -1)
+        back_colors = lit(P, -Nc, corners).reshape(len(faces), 3, -1)
         attrs = np.where(front[:, None, None], front_colors, back_colors)
     else:
         inv_w = 1.0 / w_v
@@ -82,10 +90,26 @@ def _vertex_attributes(plan: FramePlan, mesh: Mesh, front: np.ndarray, sign: np.
         if corners is not None:  # the tint, interpolated perspective-correctly as the shader's
             tint = corner_tints(mesh, plan.vertex_data.tinted)
             attrs = np.concatenate([attrs, tint * inv_w[faces][:, :, None]], axis=2)
+    if textured:  # [uv/w (, 1/w)]: perspective-correct in every mode
+        assert plan.lighting.surfaces is not None and plan.lighting.surfaces.corner_uvs is not None
+        inv_w = (1.0 / w_v)[faces][:, :, None]
+        uv = plan.lighting.surfaces.corner_uvs.astype(np.float64) * inv_w
+        attrs = np.concatenate([attrs, uv] if mode == "phong" else [attrs, uv, inv_w], axis=2)
     if lighting.cue_color is not None and mode != "phong":
         inv_w = 1.0 / w_v
         attrs = np.concatenate([attrs, np.c_[inv_w, eye_depth_v * inv_w][faces]], axis=2)
     return attrs
+
+
+def _textured(plan: FramePlan) -> bool:
+    return plan.lighting.surfaces is not None and plan.lighting.surfaces.textured
+
+
+def _lit_colors(plan: FramePlan, P: np.ndarray, N: np.ndarray, surfaces: Surfaces | None,
+                textured: bool) -> np.ndarray:
+    """(n, 3) I, or textured (n, 6) the coefficient of the texel and the specular colour."""
+    coefficient, highlight = illuminate_split(plan.lighting, P, N, surfaces)
+    return np.c_[coefficient, highlight] if textured else coefficient + highlight
 
 
 def _pixel_surfaces(plan: FramePlan, frag: np.ndarray, winner: np.ndarray) -> Surfaces | None:
@@ -107,7 +131,7 @@ def _shade_fragments(
     plan: FramePlan, mesh: Mesh, frag: np.ndarray, winner: np.ndarray, sign: np.ndarray
 ) -> np.ndarray:
     """Intensities of the covered pixels from their interpolated attributes."""
-    lighting = plan.lighting
+    lighting, textured = plan.lighting, _textured(plan)
     if plan.shading == "phong":
         fn, _ = mesh.face_normals
         inv_w = frag[:, 0:1]
@@ -118,11 +142,19 @@ def _shade_fragments(
         N = _normalize(n_raw, np.zeros(3))
         degenerate = np.einsum("ij,ij->i", n_raw, n_raw) <= TINY2
         N = np.where(degenerate[:, None], toward_viewer, N * flip)
-        I = illuminate(lighting, P, N, _pixel_surfaces(plan, frag, winner))
+        coefficient, highlight = illuminate_split(lighting, P, N, _pixel_surfaces(plan, frag, winner))
+        uv = frag[:, 11:13] / inv_w if textured else None
         eye_depth = frag[:, 7] / frag[:, 0]
     else:
-        I = frag[:, :3]
-        eye_depth = frag[:, 4] / frag[:, 3] if lighting.cue_color is not None else None
+        base = 9 if textured else 3  # [I] or [coefficient, specular, uv/w, 1/w]
+        coefficient = frag[:, :3]
+        highlight = frag[:, 3:6] if textured else np.zeros_like(coefficient)
+        uv = frag[:, 6:8] / frag[:, 8:9] if textured else None
+        eye_depth = frag[:, base + 1] / frag[:, base] if lighting.cue_color is not None else None
+    if uv is not None:
+        assert lighting.surfaces is not None
+        coefficient = texel_colors(lighting.surfaces, winner, uv) * coefficient
+    I = coefficient + highlight
     if lighting.cue_color is not None:
         I = depth_cue(lighting, I, eye_depth)
     return I

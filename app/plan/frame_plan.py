@@ -106,7 +106,8 @@ def build_plan(
     else:
         mode, reason = choose_shading(scene, mesh, view, lighting)
     if uber:
-        variant = VariantKey(shading=mode, uber=True, materials=surfaces is not None)
+        variant = VariantKey(shading=mode, uber=True, materials=surfaces is not None,
+                             textured=surfaces is not None and surfaces.textured)
     else:
         variant = variant_for(lighting, mode, mesh.closed, naive_specular)
     precision, target_readback = choose_target(out, readback)

@@ -6,7 +6,14 @@ A part's material is, field by field: the scene's per-part override (``scene.par
 the file's value (with ``material.source: "file"``), else the scene's ``Material``. Per-corner
 colours of the file (glTF COLOR_0, PLY/OFF/STL/3MF colours) multiply Od (so the ambient and
 diffuse terms) corner by corner. A mesh whose parts all resolve to one material, without corner
-colours, needs no table: it renders with the scene's uniforms and pays nothing.
+colours and without textures, needs no table: it renders with the scene's uniforms and pays nothing.
+
+Textures (``PartTexture``): a part's base-colour texture multiplies its Od (so Ca and Cd, never Cs),
+decoded for this render no larger than the output can show. The rule (``texture_side``): the part
+could fill the output, so it needs at most (the output's longer side) / (the UV extent of the part,
+in texture widths, at least 1/16) texels along the texture's longer side; the image is decoded at
+the largest power-of-two reduction that still has that many (app/mesh/texture.py), and the GPU
+mipmaps it from there.
 """
 
 from __future__ import annotations
@@ -16,9 +23,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.mesh import FileMaterial, Mesh
-from app.scene import Material, PartMaterial, Scene
+from app.mesh.texture import Sampler, decoded_texels, reduction
+from app.scene import Material, Output, PartMaterial, Scene
 
 FIELDS = ("ka", "kd", "ks", "m", "diffuse_color", "specular_color")
+MIN_UV_EXTENT = 1.0 / 16.0  # a part using less of its texture is decoded as if it used this much
+
+
+@dataclass(frozen=True, eq=False)
+class PartTexture:
+    """One part's texture as this render samples it."""
+
+    texels: np.ndarray  # (h, w, 4) uint8 sRGB-encoded RGBA, top row first (v = 0)
+    key: tuple[str, int]  # (content hash, reduction): equal keys are equal texels
+    sampler: Sampler
 
 
 @dataclass(frozen=True)
@@ -32,6 +50,12 @@ class SurfaceTable:
     m: np.ndarray  # (P,)
     face_parts: np.ndarray  # (F,) int32: the row of each triangle
     corner_colors: np.ndarray | None  # (F, 3, 3) float32 multipliers of Od, None: all 1
+    textures: tuple[PartTexture | None, ...] = ()  # per row (empty: no part is textured)
+    corner_uvs: np.ndarray | None = None  # (F, 3, 2) texture coordinates, with ``textures``
+
+    @property
+    def textured(self) -> bool:
+        return bool(self.textures)
 
     @property
     def uses_specular(self) -> bool:
@@ -83,7 +107,8 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable | None:
         return None
     materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
     tinted = from_file and files.corner_colors is not None
-    if not tinted and all(m == materials[0] for m in materials):
+    textured = from_file and files.textured
+    if not tinted and not textured and all(m == materials[0] for m in materials):
         return None
     ia = np.asarray(scene.ambient, dtype=np.float64)
     od = np.array([m.diffuse_color for m in materials], dtype=np.float64)
@@ -97,7 +122,32 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable | None:
         m=column("m"),
         face_parts=files.face_parts,
         corner_colors=files.corner_colors if tinted else None,
+        textures=part_textures(scene.output, mesh) if textured else (),
+        corner_uvs=files.corner_uvs if textured else None,
     )
+
+
+def texture_side(out: Output, uvs: np.ndarray) -> int:
+    """The texels a part's texture needs along its longer side (the rule in the module docstring);
+    ``uvs`` (n, 2): the part's texture coordinates."""
+    extent = float(np.ptp(uvs, axis=0).max()) if len(uvs) else 1.0
+    return int(np.ceil(max(out.width, out.height) / max(extent, MIN_UV_EXTENT)))
+
+
+def part_textures(out: Output, mesh: Mesh) -> tuple[PartTexture | None, ...]:
+    """Each part's texture decoded for ``out`` (None: the part has none)."""
+    files = mesh.materials
+    assert files is not None and files.corner_uvs is not None
+    textures: list[PartTexture | None] = []
+    for index in range(len(files.parts)):
+        texture = files.texture_of(index)
+        if texture is None:
+            textures.append(None)
+            continue
+        side = texture_side(out, files.corner_uvs[files.face_parts == index].reshape(-1, 2))
+        key = (texture.digest, reduction(texture, side))
+        textures.append(PartTexture(decoded_texels(texture, side), key, texture.sampler))
+    return tuple(textures)
 
 
 def material_of(scene: Scene, mesh: Mesh) -> Material:

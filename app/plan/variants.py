@@ -37,10 +37,14 @@ class VariantKey:
     naive_specular: bool = False
     uber: bool = False
     materials: bool = False  # per-part materials from a table, per vertex (MATERIALS)
+    textured: bool = False  # Od times a texel per pixel (TEXTURED), with materials
+
+    def _mesh_defines(self) -> list[str]:
+        return ["MATERIALS"] * self.materials + ["TEXTURED"] * self.textured
 
     def defines(self) -> list[str]:
         """The ``#define`` names of this variant, in a fixed order."""
-        names = [f"SHADING_{self.shading.upper()}"] + ["MATERIALS"] * self.materials
+        names = [f"SHADING_{self.shading.upper()}", *self._mesh_defines()]
         if self.uber:
             every = ["UBER", "HAS_DIRECTIONAL", "HAS_POINT", "LIGHTS_STORAGE", "VIEWER_LOCAL", "DEPTH_CUE"]
             return [*names, *every, "TWO_SIDED"]
@@ -70,7 +74,7 @@ class VariantKey:
     def label(self) -> str:
         """Short human-readable name, e.g. ``phong+blinn+dir1+local`` (``dir*``: counted at run time)."""
         if self.uber:
-            return f"{self.shading}+uber" + "+parts" * self.materials
+            return f"{self.shading}+uber" + "+parts" * self.materials + "+tex" * self.textured
         parts: list[str] = [self.shading]
         parts += [self.specular] if self.specular else ["nospec"]
         parts += [f"{kind}{'*' if count == RUNTIME else count}"
@@ -78,7 +82,7 @@ class VariantKey:
         parts += ["local" if self.viewer_local else "infinite"] if self.specular else []
         parts += ["cue"] * self.depth_cue + ["2side"] * self.two_sided
         parts += ["naive"] * (self.naive_specular and bool(self.specular))
-        parts += ["parts"] * self.materials
+        parts += ["parts"] * self.materials + ["tex"] * self.textured
         return "+".join(parts)
 
 
@@ -100,6 +104,7 @@ def variant_for(
         two_sided=not mesh_closed and shading != "phong",  # Phong flips N per pixel anyway
         naive_specular=naive_specular and specular,
         materials=lighting.surfaces is not None,
+        textured=lighting.surfaces is not None and lighting.surfaces.textured,
     )
 
 

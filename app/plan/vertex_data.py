@@ -8,6 +8,9 @@ shading share indexed vertices with vertex normals (``Mesh.vertex_normals``, cac
 With per-part materials every vertex also carries its part's row of the material table
 (``in_material``) and its colour multiplier of Od (``in_tint``): vertices are split where parts or
 corner colours meet, so that flat uses the face's part, Gouraud and Phong interpolate within one.
+With textures, every vertex carries its texture coordinates too (``in_uv``, split where corners
+differ: a UV seam), and the triangles are sorted by part (stable), so that each part is one range
+of the draw (``Geometry.part_ranges``): one draw per part, each with its own texture and sampler.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ class Geometry:
     attributes: np.ndarray  # (n, k) float64 rows: position, normal[, centroid][, material, tint]
     indices: np.ndarray | None  # (F, 3) int64, None for a non-indexed (flat) draw
     layout: tuple[tuple[str, int], ...]  # (attribute name, floats) in row order
+    part_ranges: tuple[tuple[int, int], ...] = ()  # textured: per part (first vertex, count) drawn
 
     @property
     def nbytes(self) -> int:
@@ -44,13 +48,15 @@ class VertexData:
     normals: Normals | None = None  # the options of smooth vertex normals
     parts: bool = False  # in_material and in_tint
     tinted: bool = False  # in_tint from the file's corner colours (else 1)
+    textured: bool = False  # in_uv, and the triangles in ranges by part
 
     @classmethod
     def for_shading(cls, shading: str, normals: Normals, surfaces: SurfaceTable | None = None) -> VertexData:
         parts, tinted = surfaces is not None, surfaces is not None and surfaces.corner_colors is not None
+        textured = surfaces is not None and surfaces.textured
         if shading == "flat":
-            return cls("flat", None, parts, tinted)
-        return cls("smooth", normals, parts, tinted)
+            return cls("flat", None, parts, tinted, textured)
+        return cls("smooth", normals, parts, tinted, textured)
 
     def build(self, mesh: Mesh) -> Geometry:
         geometry = flat_geometry(mesh) if self.kind == "flat" else smooth_geometry(mesh, self._normals())
@@ -85,18 +91,38 @@ def corner_tints(mesh: Mesh, tinted: bool) -> np.ndarray:
 
 
 def with_materials(geometry: Geometry, mesh: Mesh, data: VertexData) -> Geometry:
-    """``geometry`` with each vertex's material row and tint; indexed vertices are split where the
-    corners that share one differ in either."""
-    assert mesh.materials is not None
-    parts = mesh.materials.face_parts.astype(np.float64)
+    """``geometry`` with each vertex's material row and tint (and texture coordinates); indexed
+    vertices are split where the corners that share one differ in any of them."""
+    materials = mesh.materials
+    assert materials is not None
+    parts = materials.face_parts.astype(np.float64)
     tints = corner_tints(mesh, data.tinted)
     layout = (*geometry.layout, ("in_material", 1), ("in_tint", 3))
+    uvs = np.zeros((len(parts) * 3, 0))
+    if data.textured:
+        assert materials.corner_uvs is not None
+        layout, uvs = (*layout, ("in_uv", 2)), materials.corner_uvs.reshape(-1, 2).astype(np.float64)
     if geometry.indices is None:  # flat: one vertex per corner; the face's tint at its centroid
-        extra = np.c_[parts, tints.mean(axis=1)]
-        rows = np.c_[geometry.attributes, np.repeat(extra, 3, axis=0)]
-        return Geometry(rows, None, layout)
+        extra = np.repeat(np.c_[parts, tints.mean(axis=1)], 3, axis=0)
+        rows = np.c_[geometry.attributes, extra, uvs]
+        return _by_part(Geometry(rows, None, layout), materials.face_parts, data.textured)
     corner_vertex = geometry.indices.reshape(-1)
-    keys = np.c_[corner_vertex, np.repeat(parts, 3), tints.reshape(-1, 3)]
+    keys = np.c_[corner_vertex, np.repeat(parts, 3), tints.reshape(-1, 3), uvs]
     first, inverse = group_rows(keys)
     rows = np.c_[geometry.attributes[corner_vertex[first]], keys[first, 1:]]
-    return Geometry(rows, inverse.reshape(-1, 3), layout)
+    return _by_part(Geometry(rows, inverse.reshape(-1, 3), layout), materials.face_parts, data.textured)
+
+
+def _by_part(geometry: Geometry, face_parts: np.ndarray, textured: bool) -> Geometry:
+    """Textured: the triangles sorted by part (stable) with each part's range of corners."""
+    if not textured:
+        return geometry
+    order = np.argsort(face_parts, kind="stable")
+    counts = 3 * np.bincount(face_parts, minlength=int(face_parts.max()) + 1)
+    ranges = tuple((int(start), int(count)) for start, count in zip(np.cumsum(counts) - counts, counts,
+                                                                      strict=True))
+    if geometry.indices is None:
+        width = geometry.attributes.shape[1]
+        rows = geometry.attributes.reshape(-1, 3, width)[order].reshape(-1, width)
+        return Geometry(rows, None, geometry.layout, ranges)
+    return Geometry(geometry.attributes, geometry.indices[order], geometry.layout, ranges)
