@@ -5,7 +5,8 @@ as trimesh reads it, base64 data URIs, files beside the mesh from ``siblings``. 
 document with every buffer renamed to a key of a resolver over those bytes (so it reads nothing by
 name) and every mesh renamed ``facet-mesh-<index>``, so that each geometry it returns names the
 primitive it came from (``primitive_names`` repeats trimesh's naming); it never reads materials or
-textures. Materials and COLOR_0 are read from the document (app/mesh/gltf_materials.py).
+textures. Materials and COLOR_0 are read from the document (app/mesh/gltf_materials.py), the
+base-colour textures and their coordinates too (app/mesh/gltf_textures.py).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import base64
 import json
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -21,8 +23,10 @@ from app.common.errors import MeshError
 from app.mesh import references
 from app.mesh.gltf_check import GltfParts
 from app.mesh.gltf_materials import primitive_part, read_colors, texture_notes
+from app.mesh.gltf_textures import TextureReader
 from app.mesh.parsed import FileMaterial, ParsedMesh
 from app.mesh.scenes import GivenFiles, Placed, join, load_scene, placed_geometry
+from app.mesh.texture import Texture
 
 _KEPT_MODES = (0, 1, 4, 5)  # points, lines, triangles, strips: the modes trimesh makes a geometry of
 MISMATCH_NOTE = "the glTF materials could not be matched to the primitives read; they are not used"
@@ -83,7 +87,7 @@ def read_gltf(checked: GltfParts, binary: bool, siblings: Mapping[str, bytes] | 
     placed = placed_geometry(scene, max_triangles)
     mesh = join(placed)
     mesh.notes = texture_notes(document)
-    _attach(mesh, placed, document, buffers)
+    _attach(mesh, placed, document, buffers, TextureReader(document, buffers, siblings, mesh.notes))
     return mesh
 
 
@@ -99,39 +103,78 @@ def _primitive(
     return primitive if len(piece.geometry.vertices) == count else None
 
 
-def _attach(mesh: ParsedMesh, placed: list[Placed], document: dict[str, Any], buffers: list[bytes]) -> None:
+def _colors(document: dict[str, Any], buffers: list[bytes], primitive: dict[str, Any], piece: Placed,
+            cache: dict[int, np.ndarray | None], notes: list[str]) -> np.ndarray | None:
+    """The primitive's COLOR_0 per vertex of ``piece``, or None."""
+    source = primitive["attributes"].get("COLOR_0")
+    colors = None
+    known = isinstance(source, int) and not isinstance(source, bool)
+    if known and 0 <= source < len(document["accessors"]):
+        if source not in cache:
+            cache[source] = read_colors(document, buffers, source)
+        colors = cache[source]
+        if colors is None or len(colors) != len(piece.geometry.vertices):
+            colors = None
+    if colors is None and source is not None:
+        notes.append("a glTF COLOR_0 that is not a readable colour per vertex is not used")
+    return colors
+
+
+def _textured(reader: TextureReader, primitive: dict[str, Any], key: object, count: int
+              ) -> tuple[Texture | None, np.ndarray | None]:
+    """The part's texture and the primitive's (V, 2) coordinates for it, or (None, None)."""
+    if not isinstance(key, int):
+        return None, None
+    texture, texcoord, matrix = reader.base_color(reader.document["materials"][key])
+    if texture is None:
+        return None, None
+    uvs = reader.uvs(primitive, texcoord, matrix)
+    if uvs is None or len(uvs) != count:
+        reader.notes.append(f"a glTF primitive has no readable TEXCOORD_{str(texcoord)[:10]} for its "
+                            "texture; it takes the factor colour")
+        return None, None
+    return texture, uvs
+
+
+def _attach(mesh: ParsedMesh, placed: list[Placed], document: dict[str, Any], buffers: list[bytes],
+            reader: TextureReader) -> None:
     names = primitive_names(document)
     keys: dict[object, int] = {}
     table: list[FileMaterial] = []
+    textures: list[Texture | None] = []
     face_parts: list[np.ndarray] = []
     corners: list[np.ndarray | None] = []
+    uvs: list[np.ndarray | None] = []
     colors_cache: dict[int, np.ndarray | None] = {}
     for piece in placed:
         primitive = _primitive(document, names, piece)
         if primitive is None:
             mesh.notes.append(MISMATCH_NOTE)
             return
-        source = primitive["attributes"].get("COLOR_0")
-        colors = None
-        known = isinstance(source, int) and not isinstance(source, bool)
-        if known and 0 <= source < len(document["accessors"]):
-            if source not in colors_cache:
-                colors_cache[source] = read_colors(document, buffers, source)
-            colors = colors_cache[source]
-            if colors is None or len(colors) != len(piece.geometry.vertices):
-                colors = None
-        if colors is None and source is not None:
-            mesh.notes.append("a glTF COLOR_0 that is not a readable colour per vertex is not used")
+        colors = _colors(document, buffers, primitive, piece, colors_cache, mesh.notes)
         key, material = primitive_part(document, primitive, colors is not None, mesh.notes)
-        if key not in keys:
-            keys[key] = len(table)
-            table.append(material)
-        face_parts.append(np.full(len(piece.faces), keys[key], np.int32))
+        texture, piece_uvs = _textured(reader, primitive, key, len(piece.geometry.vertices))
+        if (key, texture is not None) not in keys:
+            keys[(key, texture is not None)] = len(table)
+            table.append(material if texture is None else replace(material, texture=texture.name))
+            textures.append(texture)
+        face_parts.append(np.full(len(piece.faces), keys[(key, texture is not None)], np.int32))
         corners.append(None if colors is None else colors[piece.faces])
+        uvs.append(None if piece_uvs is None else piece_uvs[piece.faces])
     if table == [FileMaterial("scene")]:
         return  # no primitive has a material or colours: the file has none
     mesh.parts, mesh.face_parts = tuple(table), np.concatenate(face_parts)
-    if any(c is not None for c in corners):
-        pairs = zip(face_parts, corners, strict=True)
-        filled = [np.ones((len(f), 3, 3)) if c is None else c for f, c in pairs]
-        mesh.corner_colors = np.concatenate(filled).astype(np.float32)
+    mesh.corner_colors = _filled(face_parts, corners, 3, 1.0)
+    if any(t is not None for t in textures):
+        mesh.textures, mesh.corner_uvs = tuple(textures), _filled(face_parts, uvs, 2, 0.0)
+
+
+def _filled(face_parts: list[np.ndarray], corners: list[np.ndarray | None], width: int,
+            fill: float) -> np.ndarray | None:
+    """Per-corner arrays of the pieces joined (F, 3, width) float32, ``fill`` for pieces without;
+    None where no piece has any."""
+    if all(c is None for c in corners):
+        return None
+    pairs = zip(face_parts, corners, strict=True)
+    return np.concatenate([np.full((len(f), 3, width), fill) if c is None else c for f, c in pairs]
+                          ).astype(np.float32)

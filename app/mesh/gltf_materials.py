@@ -16,8 +16,9 @@ factor is absent: base colour 1, metallic 1, roughness 1); factors are linear, c
 - Exponent: the Blinn–Phong exponent of the roughness, m = 2/α² − 2, clipped to [0, 1e9]
   (roughness 0 gives 1e9, roughness 1 gives 0). It is a Blinn (N·H) exponent; under
   ``specular_model: "phong"`` (R·V) the same m draws a narrower highlight.
-- Not read: textures (never sampled, noted "textures are not sampled"), emission, alpha and
-  ``alphaMode`` (no transparency), ``doubleSided``, material extensions (noted).
+- Od's texture: ``baseColorTexture`` multiplies Od per pixel (app/mesh/gltf_textures.py).
+- Not read: the other textures (noted), emission, alpha and ``alphaMode`` (no transparency),
+  ``doubleSided``, material extensions (noted).
 
 A primitive without a material takes the scene's (a part "scene"), or, with COLOR_0, white times its
 colours (a part "colors"). A file without materials and colours has none (None).
@@ -31,7 +32,6 @@ from typing import Any
 import numpy as np
 
 from app.mesh.colors import COLORS_PART, SCENE_PART, split_color
-from app.mesh.mtl import TEXTURE_NOTE
 from app.mesh.parsed import FileMaterial
 from app.settings import MAX_EXPONENT
 
@@ -69,16 +69,18 @@ def pbr_material(name: str, material: Any, notes: list[str]) -> FileMaterial:
 
 
 def texture_notes(document: dict[str, Any]) -> list[str]:
-    """Notes for what the file has that is not drawn: textures, material extensions."""
+    """Notes for what the file has that is not drawn: textures other than the base colour's,
+    material extensions."""
     notes = []
     materials = [m for m in _list(document, "materials") if isinstance(m, dict)]
-    textured = bool(document.get("textures") or document.get("images"))
+    unread: set[str] = set()
     for material in materials:
         pbr = material.get("pbrMetallicRoughness")
         keys = list(material) + (list(pbr) if isinstance(pbr, dict) else [])
-        textured = textured or any(str(k).endswith("Texture") for k in keys)
-    if textured:
-        notes.append(TEXTURE_NOTE)
+        unread |= {str(k) for k in keys if str(k).endswith("Texture") and k != "baseColorTexture"}
+    if unread:
+        shown = ", ".join(sorted(unread))[:120]
+        notes.append(f"glTF {shown} textures are not sampled (only baseColorTexture)")
     extensions = sorted({str(k) for m in materials if isinstance(m.get("extensions"), dict)
                          for k in m["extensions"]})
     if extensions:
@@ -86,29 +88,39 @@ def texture_notes(document: dict[str, Any]) -> list[str]:
     return notes
 
 
-def read_colors(document: dict[str, Any], buffers: list[bytes], index: int) -> np.ndarray | None:
-    """A COLOR_0 accessor as (count, 3) linear RGB in [0, 1] (alpha dropped), or None if it is not
-    a colour accessor this reads (not VEC3/VEC4 of float, unsigned byte or short; sparse; not
-    within its buffer: app/mesh/gltf_check.py checked the rest)."""
+def read_vectors(document: dict[str, Any], buffers: list[bytes], index: int, kinds: tuple[str, ...],
+                 width: int) -> np.ndarray | None:
+    """An accessor of one of ``kinds`` as (count, width) float64 (its first ``width`` components;
+    unsigned byte/short normalised, non-finite values 0), or None if it is not one this reads
+    (another type or component, sparse, not within its buffer: app/mesh/gltf_check.py checked
+    the rest)."""
     accessor = document["accessors"][index]
     component, kind = accessor.get("componentType"), accessor.get("type")
-    if component not in _DTYPES or kind not in ("VEC3", "VEC4") or "sparse" in accessor:
+    if component not in _DTYPES or kind not in kinds or "sparse" in accessor:
         return None
-    width, (code, scale), count = (3 if kind == "VEC3" else 4), _DTYPES[component], int(accessor["count"])
+    stored, (code, scale), count = int(str(kind)[-1]), _DTYPES[component], int(accessor["count"])
     if "bufferView" not in accessor:
-        return np.zeros((count, 3))
+        return np.zeros((count, width))
     dtype = np.dtype(code)
     view = document["bufferViews"][accessor["bufferView"]]
     start = int(view.get("byteOffset", 0)) + int(accessor.get("byteOffset", 0))
-    item = dtype.itemsize * width
+    item = dtype.itemsize * stored
     stride = int(view.get("byteStride") or item)
     raw = np.frombuffer(buffers[view["buffer"]], np.uint8)
     if count == 0 or start + (count - 1) * stride + item > len(raw):
         return None  # never read past the buffer (a data URI shorter than its estimate)
     rows = np.lib.stride_tricks.as_strided(raw[start:], shape=(count, item), strides=(stride, 1))
-    values = np.ascontiguousarray(rows).view(dtype).reshape(count, width)[:, :3].astype(np.float64) / scale
+    values = np.ascontiguousarray(rows).view(dtype).reshape(count, stored)[:, :width].astype(np.float64)
+    values /= scale
     values[~np.isfinite(values)] = 0.0
-    return np.clip(values, 0.0, 1.0)
+    return values
+
+
+def read_colors(document: dict[str, Any], buffers: list[bytes], index: int) -> np.ndarray | None:
+    """A COLOR_0 accessor as (count, 3) linear RGB in [0, 1] (alpha dropped), or None if it is not
+    a colour accessor this reads (VEC3/VEC4 of float, unsigned byte or short)."""
+    values = read_vectors(document, buffers, index, ("VEC3", "VEC4"), 3)
+    return None if values is None else np.clip(values, 0.0, 1.0)
 
 
 def primitive_part(document: dict[str, Any], primitive: dict[str, Any], has_colors: bool,

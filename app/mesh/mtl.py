@@ -14,9 +14,13 @@ The rule (``file_material``), per material; colours are linear floats taken as w
 - m = Ns (clipped to [0, 1e9]).
 - ``illum 0`` and ``illum 1`` have no specular term: ks = 0 (illum 0, "colour without lighting",
   is drawn lit like 1). Other illum values are drawn as 2 (Phong highlights).
+- ``map_Kd`` is Od's texture (``TextureMap``: its file name, spaces kept, after the options;
+  ``-o`` and ``-s`` move and scale the coordinates, ``-clamp on`` clamps them, every other option
+  is skipped with its arguments, never taken as part of the name).
 - Not read: ``d``/``Tr`` (dissolve: there is no transparency; documented, not noted), ``Ke``
-  (emission), ``Ni``, ``Tf``, ``sharpness``; texture maps (``map_*``, ``bump``, ``disp``, ``decal``,
-  ``refl``) are not sampled: noted "textures are not sampled" and never read.
+  (emission), ``Ni``, ``Tf``, ``sharpness``; the other texture maps (``map_Ka``, ``map_Ks``,
+  ``bump``, ``disp``, ``decal``, ``refl`` ...) are not sampled: noted "textures are not sampled"
+  and never read.
 
 What is not given stays None: the scene's ``Material`` fills it (app/mesh/parsed.py).
 """
@@ -24,6 +28,7 @@ What is not given stays None: the scene's ``Material`` fills it (app/mesh/parsed
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +40,60 @@ from app.settings import MAX_EXPONENT
 TEXTURE_NOTE = "textures are not sampled"
 _COLOR_KEYS = ("ka", "kd", "ks")
 _MAPS = ("map_", "bump", "disp", "decal", "refl")
+# map options: (fewest, most) arguments; between the two, only numbers are taken
+_MAP_OPTIONS = {"-blendu": (1, 1), "-blendv": (1, 1), "-bm": (1, 1), "-boost": (1, 1), "-cc": (1, 1),
+                "-clamp": (1, 1), "-imfchan": (1, 1), "-texres": (1, 1), "-type": (1, 1), "-mm": (2, 2),
+                "-o": (1, 3), "-s": (1, 3), "-t": (1, 3)}
+_TOKEN = re.compile(r"\s*(\S+)")
+
+
+@dataclass(frozen=True)
+class TextureMap:
+    """A ``map_Kd`` statement: the file it names and what its options do to the coordinates."""
+
+    name: str
+    offset: tuple[float, float] = (0.0, 0.0)  # -o u v (OBJ coordinates, origin bottom-left)
+    scale: tuple[float, float] = (1.0, 1.0)  # -s u v
+    clamp: bool = False  # -clamp on
+
+
+def _is_number(word: str) -> bool:
+    try:
+        return math.isfinite(float(word))
+    except ValueError:
+        return False
+
+
+def _token(text: str) -> tuple[str, str]:
+    """The first word of ``text`` and what follows it."""
+    match = _TOKEN.match(text)
+    return (match.group(1), text[match.end():]) if match else ("", "")
+
+
+def parse_map(rest: str) -> TextureMap | None:
+    """The options and the file name of a map statement (``rest``: the line after its keyword;
+    the name is what follows the options, its inner spaces kept)."""
+    options: dict[str, list[str]] = {}
+    text = rest.strip()
+    while text.startswith("-"):
+        option, text = _token(text)
+        fewest, most = _MAP_OPTIONS.get(option.lower(), (0, 0))
+        args: list[str] = []
+        while len(args) < most:
+            word, after = _token(text)
+            if not word or (len(args) >= fewest and not _is_number(word)):
+                break
+            args.append(word)
+            text = after
+        options[option.lower()] = args
+        text = text.lstrip()
+    name = text.strip()
+    if not name:
+        return None
+    number = lambda key, i, default: (float(options[key][i]) if len(options.get(key, [])) > i  # noqa: E731
+                                      and _is_number(options[key][i]) else default)
+    return TextureMap(name, (number("-o", 0, 0.0), number("-o", 1, 0.0)),
+                      (number("-s", 0, 1.0), number("-s", 1, 1.0)), options.get("-clamp") == ["on"])
 
 
 @dataclass
@@ -45,7 +104,8 @@ class _Entry:
     colors: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     ns: float | None = None
     illum: int | None = None
-    maps: bool = False
+    maps: bool = False  # other texture maps than map_Kd (not sampled)
+    diffuse_map: TextureMap | None = None  # map_Kd
 
 
 def _color(words: list[str]) -> tuple[float, float, float] | None:
@@ -69,7 +129,7 @@ def _number(words: list[str]) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _line(entry: _Entry, key: str, words: list[str], notes: list[str]) -> None:
+def _line(entry: _Entry, key: str, words: list[str], notes: list[str], raw: str = "") -> None:
     if key in _COLOR_KEYS:
         color = _color(words) if words[:1] not in (["spectral"], ["xyz"]) else None
         if color is None:
@@ -82,6 +142,10 @@ def _line(entry: _Entry, key: str, words: list[str], notes: list[str]) -> None:
     elif key == "illum":
         value = _number(words)
         entry.illum = int(value) if value is not None else None
+    elif key == "map_kd":
+        entry.diffuse_map = parse_map(raw.strip()[len(key):])
+        if entry.diffuse_map is None:
+            notes.append(f"the map_Kd of material {entry.name[:60]!r} names no file")
     elif key.startswith(_MAPS):
         entry.maps = True
 
@@ -100,7 +164,7 @@ def parse_mtl(text: str) -> tuple[dict[str, _Entry], list[str]]:
             name = " ".join(words[1:])  # as trimesh names it
             entry = None if name in entries else entries.setdefault(name, _Entry(name))
         elif entry is not None:
-            _line(entry, key, words[1:], notes)
+            _line(entry, key, words[1:], notes, raw.split("#", 1)[0])
     return entries, notes
 
 

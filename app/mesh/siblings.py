@@ -4,9 +4,10 @@ folder, and the content hash of a mesh with them.
 ``gather(path)`` reads the mesh file and the files it names, from the mesh file's own folder only,
 before any parser runs: a name must be a plain relative one (app/mesh/references.py), and its real
 path (symbolic links resolved) must stay inside the folder; only regular files are read (a FIFO or
-a device is not), up to a size limit. Nothing else is opened: texture images are never read. A bad
-or unreadable MTL is left out with a warning (the mesh loads without it); a bad or missing buffer
-is a ``MeshError`` naming the reason. ``content_digest`` hashes the mesh with what was gathered.
+a device is not), up to a size limit. Nothing else is opened: of the images, only the base-colour
+textures the mesh uses (an MTL's ``map_Kd``, a glTF's images). A bad or unreadable MTL or texture
+is left out with a warning (the mesh loads without it); a bad or missing buffer is a ``MeshError``
+naming the reason. ``content_digest`` hashes the mesh with what was gathered.
 
 Bytes sources (HTTP uploads, the batch's workers) get the same files as ``siblings``, a mapping
 from the name the mesh uses to the bytes (app/mesh/load.py); the parsers only ever see bytes.
@@ -23,9 +24,13 @@ from pathlib import Path
 from app.common.errors import MeshError
 from app.mesh import references
 from app.mesh.gltf_check import glb_json, gltf_document
+from app.mesh.gltf_textures import image_uris
+from app.mesh.mtl import parse_mtl
+from app.mesh.texture import texture_note
 
 MAX_MTL_BYTES = 16 * 1024 * 1024  # one material file
 MAX_BUFFER_BYTES = 4 * 1024 * 1024 * 1024  # one glTF buffer file (local files are trusted more)
+MAX_TEXTURE_BYTES = 256 * 1024 * 1024  # one texture image file
 
 
 class Unreadable(Exception):
@@ -109,13 +114,31 @@ def _gather_mtl(folder: Path, data: bytes) -> tuple[dict[str, bytes], dict[str, 
             found[name] = read_beside(folder, name, MAX_MTL_BYTES)
         except Unreadable as exc:
             skipped[name] = mtl_note(name, str(exc))
+    maps = [entry.diffuse_map.name for blob in found.values()
+            for entry in parse_mtl(references.decode_text(blob))[0].values() if entry.diffuse_map is not None]
+    _gather_textures(folder, maps, found, skipped)
     return found, skipped
 
 
-def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]:
-    text = glb_json(data) if binary else data
+def _gather_textures(folder: Path, names: list[str], found: dict[str, bytes],
+                     skipped: dict[str, str]) -> None:
+    """The texture images ``names`` beside the mesh into ``found`` (those not read: ``skipped``)."""
+    for name in dict.fromkeys(names):
+        reason = references.problem(name)
+        try:
+            if reason is not None:
+                raise Unreadable(reason)
+            found[name] = read_beside(folder, name, MAX_TEXTURE_BYTES)
+        except Unreadable as exc:
+            skipped[name] = texture_note(name, str(exc))
+
+
+def _gather_gltf(folder: Path, data: bytes, binary: bool) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The buffers (each one a MeshError if it cannot be read) and the image files."""
+    document = gltf_document(glb_json(data) if binary else data, binary)
     found: dict[str, bytes] = {}
-    for i, uri in references.buffer_uris(gltf_document(text, binary)):
+    skipped: dict[str, str] = {}
+    for i, uri in references.buffer_uris(document):
         shown = repr(uri[:80])
         reason = references.uri_problem(uri)
         try:
@@ -125,7 +148,8 @@ def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]
         except Unreadable as exc:
             raise MeshError(f"glTF buffer {i} refers to an external file ({shown}) that is not read: "
                             f"{exc}") from None
-    return found
+    _gather_textures(folder, [references.uri_name(uri) for uri in image_uris(document)], found, skipped)
+    return found, skipped
 
 
 def gather_explained(
@@ -141,7 +165,7 @@ def gather_explained(
         found, skipped = _gather_mtl(path.parent, data)
         return data, found, skipped
     if ftype in ("gltf", "glb") and data:
-        return data, _gather_buffers(path.parent, data, ftype == "glb"), {}
+        return (data, *_gather_gltf(path.parent, data, ftype == "glb"))
     return data, {}, {}
 
 
