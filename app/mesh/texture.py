@@ -25,12 +25,13 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from PIL import Image
+from PIL import Image, WebPImagePlugin  # noqa: F401  (registers WEBP now, not lazily)
 
 from app.common.lru import ByteLRU
 from app.mesh.colors import srgb_to_linear
 from app.settings import MiB
 
+Image.preinit()  # the PNG and JPEG readers imported now, not inside a parser guard (mesh/sandbox.py)
 TEXTURE_FORMATS = ("PNG", "JPEG", "WEBP")
 MAX_TEXTURE_PIXELS = 8192 * 8192  # a header claiming more is refused before decoding
 TEXEL_CACHE_BYTES = 256 * MiB

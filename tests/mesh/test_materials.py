@@ -85,7 +85,7 @@ def test_obj_without_usemtl_faces_unknown_materials_and_ambient_hue(tmp_path):
     assert parts["scene"] == FileMaterial("scene") and parts["ghost"] == FileMaterial("ghost")
     assert parts["green"] == FileMaterial("green", (0.0, 1.0, 0.0), None, ka=1.0, kd=0.5, ks=None, m=1e9)
     assert side_parts(mesh)["left"] == {"scene"}
-    assert "textures are not sampled" in mesh.notes
+    assert any("'green.png' is not used (it was not given beside the mesh)" in note for note in mesh.notes)
     assert any("ghost" in note for note in mesh.notes)
     assert any("Ka" in note and "hue" in note for note in mesh.notes)
 
@@ -216,7 +216,7 @@ def test_gltf_textures_are_noted_and_never_read(tmp_path):
     document["textures"] = [{"source": 0}]
     document["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = {"index": 0}
     mesh = load_mesh(glb(document, binary), "glb")
-    assert "textures are not sampled" in mesh.notes
+    assert any("'/etc/passwd' is not used (it is an absolute path)" in note for note in mesh.notes)
     assert_red_and_blue(mesh)
 
 

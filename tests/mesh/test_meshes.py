@@ -237,13 +237,13 @@ def test_path_input_reads_the_siblings_it_names_and_nothing_else(tmp_path):
     with pytest.raises(MeshError) as info:  # the same document as bytes alone: self-contained only
         load_mesh(files["model.gltf"], "gltf")
     assert info.value.status == 422 and "external file" in str(info.value)
-    # an OBJ's mtllib next to it is read; its texture map is not (never opened)
+    # an OBJ's mtllib next to it is read; a texture map outside the folder is not (never opened)
     (tmp_path / "m.mtl").write_text("newmtl x\nKd 1 0 0\nmap_Kd /etc/passwd\n")
     (tmp_path / "m.obj").write_text("mtllib m.mtl\nusemtl x\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     with sandbox.guard(enforce=False) as seen:
         m = load_mesh(tmp_path / "m.obj")
     assert m.triangle_count == 1 and m.materials is not None and m.materials.names == ["x"]
-    assert "textures are not sampled" in m.notes
+    assert any("'/etc/passwd' is not used (it is an absolute path)" in note for note in m.notes)
     assert not [d for _, d in seen.violations if "passwd" in d]
 
 

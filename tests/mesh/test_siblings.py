@@ -118,10 +118,11 @@ def test_the_parsers_open_nothing_but_what_the_loader_read(tmp_path):
     (tmp_path / "two.obj").write_text(TWO_OBJ)
     (tmp_path / "two.mtl").write_text(TWO_MTL + "map_Kd texture.png\n")
     (tmp_path / "texture.png").write_bytes(b"\x89PNG")
-    with sandbox.guard(allow=(tmp_path / "two.obj", tmp_path / "two.mtl")) as seen:  # enforced
+    allowed = (tmp_path / "two.obj", tmp_path / "two.mtl", tmp_path / "texture.png")  # map_Kd: read too
+    with sandbox.guard(allow=allowed) as seen:  # enforced
         mesh = load_mesh(tmp_path / "two.obj")
     assert seen.violations == [] and sorted(mesh.materials.names) == ["blue", "red"]
-    assert "textures are not sampled" in mesh.notes
+    assert any("'texture.png' is not used" in note for note in mesh.notes)  # 4 bytes: not a PNG
 
 
 def test_gather_and_content_digest(tmp_path):
