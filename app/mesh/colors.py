@@ -15,16 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.common.srgb import srgb_to_linear
 from app.mesh.parsed import Color, FileMaterial, ParsedMesh
+
+__all__ = ["COLORS_PART", "SCENE_PART", "color_parts", "split_color", "srgb_to_linear", "unit_colors"]
 
 COLORS_PART = FileMaterial("colors", (1.0, 1.0, 1.0))
 SCENE_PART = FileMaterial("scene")  # a part the file gives no material: the scene's
-
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] (clipped) to linear, float64."""
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
 def unit_colors(raw: np.ndarray) -> np.ndarray:

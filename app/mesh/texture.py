@@ -25,10 +25,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from PIL import Image, WebPImagePlugin  # noqa: F401  (registers WEBP now, not lazily)
+from PIL import Image, UnidentifiedImageError, WebPImagePlugin  # noqa: F401  (registers WEBP now, not lazily)
 
 from app.common.lru import ByteLRU
-from app.mesh.colors import srgb_to_linear
+from app.common.srgb import linear_to_srgb8, srgb_to_linear
 from app.settings import MiB
 
 Image.preinit()  # the PNG and JPEG readers imported now, not inside a parser guard (mesh/sandbox.py)
@@ -77,8 +77,9 @@ def _open(data: bytes) -> Image.Image:
         warnings.simplefilter("error", Image.DecompressionBombWarning)
         image = Image.open(io.BytesIO(data), formats=list(TEXTURE_FORMATS))
     width, height = image.size
-    if width * height > MAX_TEXTURE_PIXELS or width < 1 or height < 1:
-        raise ValueError(f"it has {width}×{height} pixels, more than the limit of {MAX_TEXTURE_PIXELS}")
+    if width * height > MAX_TEXTURE_PIXELS:
+        raise ValueError(f"its header claims {width}×{height} pixels, more than the limit of "
+                         f"{MAX_TEXTURE_PIXELS}")
     return image
 
 
@@ -90,8 +91,10 @@ def open_texture(data: bytes, name: str, sampler: Sampler = Sampler()) -> Textur
         if image.format == "JPEG":
             image.draft("RGB", (max(1, width // 8), max(1, height // 8)))
         image.load()
-    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
-        return texture_note(name, f"its header claims too many pixels: {exc}"[:200])
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        return texture_note(name, f"its header claims more pixels than the limit of {MAX_TEXTURE_PIXELS}")
+    except UnidentifiedImageError:
+        return texture_note(name, "it is not a PNG, JPEG or WebP image")
     except (OSError, ValueError, SyntaxError, EOFError) as exc:  # Pillow's errors for bad images
         detail = " ".join(str(exc).split())[:160] or type(exc).__name__
         return texture_note(name, detail)
@@ -109,12 +112,6 @@ def reduction(texture: Texture, side: int) -> int:
 _texels: ByteLRU[np.ndarray] = ByteLRU(TEXEL_CACHE_BYTES)
 
 
-def _linear_to_srgb8(linear: np.ndarray) -> np.ndarray:
-    c = np.clip(linear, 0.0, 1.0)
-    encoded = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
-    return np.rint(encoded * 255.0).astype(np.uint8)
-
-
 def _decode(texture: Texture, factor: int) -> np.ndarray:
     image = Image.open(io.BytesIO(texture.data), formats=list(TEXTURE_FORMATS))
     size = (max(1, -(-texture.width // factor)), max(1, -(-texture.height // factor)))
@@ -128,7 +125,7 @@ def _decode(texture: Texture, factor: int) -> np.ndarray:
     channels = [Image.fromarray(linear[:, :, c], mode="F").resize(size, box) for c in range(3)]
     alpha = rgba.getchannel("A").resize(size, box)
     out = np.empty((size[1], size[0], 4), np.uint8)
-    out[:, :, :3] = _linear_to_srgb8(np.stack([np.asarray(c) for c in channels], axis=2))
+    out[:, :, :3] = linear_to_srgb8(np.stack([np.asarray(c) for c in channels], axis=2))
     out[:, :, 3] = np.asarray(alpha)
     return out
 
