@@ -112,21 +112,49 @@ def reduction(texture: Texture, side: int) -> int:
 _texels: ByteLRU[np.ndarray] = ByteLRU(TEXEL_CACHE_BYTES)
 
 
+_TO_LINEAR = srgb_to_linear(np.arange(256) / 255.0).astype(np.float32)  # sRGB byte -> linear
+
+
+def _box_reduce(values: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(h, w, c) float32 averaged over boxes down to ``size`` (w, h): halved 2×2 at a time while
+    the sides are even, the rest by Pillow's BOX filter per channel."""
+    while _halves(size, values.shape):
+        values = (values[0::2, 0::2] + values[1::2, 0::2] + values[0::2, 1::2] + values[1::2, 1::2]) * 0.25
+    if values.shape[1::-1] == size:
+        return values
+    box = Image.Resampling.BOX
+    channels = [np.asarray(Image.fromarray(np.ascontiguousarray(values[:, :, c]), mode="F").resize(size, box))
+                for c in range(values.shape[2])]
+    return np.stack(channels, axis=2)
+
+
+def _halves(size: tuple[int, int], shape: tuple[int, ...]) -> bool:
+    """Whether an (h, w) array halves 2×2 on the way to ``size`` (w, h)."""
+    return shape[1] >= 2 * size[0] and shape[0] >= 2 * size[1] and not (shape[0] % 2 or shape[1] % 2)
+
+
+def _linear_reduced(rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """sRGB bytes (h, w, 3) as linear float32 averaged down to ``size``; the first 2×2 halving is
+    made from the four quarters' bytes, so no full-size float array is made (half the time)."""
+    if not _halves(size, rgb.shape):
+        return _box_reduce(_TO_LINEAR[rgb], size)
+    q = [_TO_LINEAR[rgb[i::2, j::2]] for i in (0, 1) for j in (0, 1)]
+    return _box_reduce((q[0] + q[1] + q[2] + q[3]) * 0.25, size)
+
+
 def _decode(texture: Texture, factor: int) -> np.ndarray:
     image = Image.open(io.BytesIO(texture.data), formats=list(TEXTURE_FORMATS))
     size = (max(1, -(-texture.width // factor)), max(1, -(-texture.height // factor)))
     if factor > 1 and image.format == "JPEG":
         image.draft("RGB", size)  # a scale of the IDCT at least ``size``
-    rgba = image.convert("RGBA")
-    if rgba.size == size:
-        return np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8))
-    linear = srgb_to_linear(np.asarray(rgba, dtype=np.float64)[:, :, :3] / 255.0).astype(np.float32)
-    box = Image.Resampling.BOX
-    channels = [Image.fromarray(linear[:, :, c], mode="F").resize(size, box) for c in range(3)]
-    alpha = rgba.getchannel("A").resize(size, box)
+    rgba = np.asarray(image.convert("RGBA"), dtype=np.uint8)
+    if rgba.shape[1::-1] == size:
+        return np.ascontiguousarray(rgba)
+    linear = _linear_reduced(rgba[:, :, :3], size)  # averaged in linear light
+    alpha = _box_reduce(rgba[:, :, 3:].astype(np.float32), size)
     out = np.empty((size[1], size[0], 4), np.uint8)
-    out[:, :, :3] = linear_to_srgb8(np.stack([np.asarray(c) for c in channels], axis=2))
-    out[:, :, 3] = np.asarray(alpha)
+    out[:, :, :3] = linear_to_srgb8(linear)
+    out[:, :, 3] = np.rint(alpha[:, :, 0]).astype(np.uint8)
     return out
 
 
