@@ -190,14 +190,9 @@ def _turns(lighting: Lighting, centroids: np.ndarray, radius: np.ndarray) -> tup
 
 
 def _amplitudes(lighting: Lighting) -> tuple[float, float, float]:
-    """(max Kd·Od, max Ks·Os, m) of the material, or of the parts (m of the shiniest part)."""
-    surfaces = lighting.surfaces
-    if surfaces is None:
-        ks = float(lighting.specular_color.max()) if lighting.specular else 0.0
-        return float(lighting.diffuse_color.max()), ks, lighting.m
-    shiniest = int(np.argmax(surfaces.specular.max(axis=1)))
-    ks = float(surfaces.specular.max()) if lighting.specular else 0.0
-    return float(surfaces.diffuse.max()), ks, float(surfaces.m[shiniest])
+    """(max Kd·Od, max Ks·Os, m) over the parts (m of the shiniest part)."""
+    ks = float(lighting.specular_color.max()) if lighting.specular else 0.0
+    return float(lighting.diffuse_color.max()), ks, lighting.m
 
 
 def predict(scene: Scene, mesh: Mesh, view: View, lighting: Lighting) -> Prediction:

@@ -19,7 +19,7 @@ from app.image.tone import plain_8bit
 from app.mesh import Mesh
 from app.plan.auto import choose_shading
 from app.plan.lighting import Lighting, fit_to_one, resolve_lighting
-from app.plan.surfaces import material_of, resolve_surfaces
+from app.plan.surfaces import resolve_surfaces
 from app.plan.variants import Shading, VariantKey, variant_for
 from app.plan.vertex_data import VertexData
 from app.plan.view import View, make_view
@@ -95,9 +95,7 @@ def build_plan(
     variants; ``readback`` forces a float read back (default: what ``choose_target`` picks)."""
     out = scene.output
     view = make_view(scene.camera, out.width, out.height, mesh.to_normalized)
-    surfaces = resolve_surfaces(scene, mesh)
-    material = material_of(scene, mesh) if surfaces is None else None
-    lighting = resolve_lighting(scene, view, mesh.center, mesh.radius, material, surfaces)
+    lighting = resolve_lighting(scene, view, mesh.center, mesh.radius, resolve_surfaces(scene, mesh))
     if out.tone == "fit":
         lighting = fit_to_one(lighting)
     if shading is not None or scene.shading != "auto":
@@ -106,6 +104,7 @@ def build_plan(
     else:
         mode, reason = choose_shading(scene, mesh, view, lighting)
     if uber:
+        surfaces = lighting.surfaces
         variant = VariantKey(shading=mode, uber=True, materials=surfaces is not None,
                              textured=surfaces is not None and surfaces.textured)
     else:
@@ -117,7 +116,7 @@ def build_plan(
         reason=reason,
         view=view,
         lighting=lighting,
-        vertex_data=VertexData.for_shading(mode, scene.normals, surfaces),
+        vertex_data=VertexData.for_shading(mode, scene.normals, lighting.surfaces),
         variant=variant,
         precision=precision,
         readback=target_readback,

@@ -3,6 +3,8 @@
 Pure float64 data shared by the GL renderer (uploaded as uniforms and a light buffer) and by the
 numpy reference, so both evaluate exactly the same equations on exactly the same inputs.
 Directional lights come first, then point lights (the shader loops over each kind separately).
+The materials are one ``SurfaceTable`` (app/plan/surfaces.py) for every mesh, one row where one
+material covers it.
 """
 
 from __future__ import annotations
@@ -12,22 +14,16 @@ from typing import Literal
 
 import numpy as np
 
-from app.plan.surfaces import SurfaceTable
+from app.plan.surfaces import SurfaceTable, one_row
 from app.plan.view import View
-from app.scene import Material, Scene
+from app.scene import Scene
 
 
-def uses_specular(
-    scene: Scene, material: Material | None = None, surfaces: SurfaceTable | None = None
-) -> bool:
-    """Whether the specular term can be non-zero: some light, and Ks > 0 with Os not black (in
-    ``material``, default the scene's, or in any part of ``surfaces``)."""
-    if not scene.lights:
-        return False
-    if surfaces is not None:
-        return surfaces.uses_specular
-    mat = material or scene.material
-    return mat.ks > 0.0 and max(mat.specular_color) > 0.0
+def uses_specular(scene: Scene, table: SurfaceTable | None = None) -> bool:
+    """Whether the specular term can be non-zero: some light, and Ks > 0 with Os not black in some
+    row of ``table`` (default: the scene's material)."""
+    table = table if table is not None else one_row("scene", scene.material, scene.ambient, 0)
+    return bool(scene.lights) and table.uses_specular
 
 
 @dataclass(frozen=True)
@@ -35,10 +31,7 @@ class Lighting:
     specular: bool  # the specular term is used (uses_specular); False: diffuse and ambient only
     specular_model: Literal["phong", "blinn"]  # R.V or N.H
     viewer_local: bool  # V per point (True) or the constant view_dir (an infinite viewer)
-    ambient_term: np.ndarray  # (3,) Ia * Ka * Od
-    diffuse_color: np.ndarray  # (3,) Kd * Od
-    specular_color: np.ndarray  # (3,) Ks * Os
-    m: float
+    table: SurfaceTable  # the materials, per part (one row where one material covers the mesh)
     directions: np.ndarray  # (nd, 3) unit vectors towards directional lights
     directional_colors: np.ndarray  # (nd, 3)
     positions: np.ndarray  # (np, 3) point light positions, normalised space
@@ -50,8 +43,33 @@ class Lighting:
     cue_color: np.ndarray | None  # (3,) I_dc, None when depth cueing is off
     cue_depth: tuple[float, float]  # eye-space depths of s_front and s_back
     cue_s: tuple[float, float]  # s_front, s_back
-    surfaces: SurfaceTable | None = None  # per-part materials (then the colours above are unused)
     fit_factor: np.ndarray | None = None  # (3,) tone "fit": the colours were scaled by this
+
+    @property
+    def surfaces(self) -> SurfaceTable | None:
+        """The table where it has more than one material (drawn per vertex), else None (uniforms)."""
+        return None if self.table.uniform else self.table
+
+    # the one material of a uniform table (with several rows: the largest of each, for bounds)
+    @property
+    def ambient_term(self) -> np.ndarray:
+        """(3,) Ia * Ka * Od"""
+        return np.asarray(self.table.ambient.max(axis=0))
+
+    @property
+    def diffuse_color(self) -> np.ndarray:
+        """(3,) Kd * Od"""
+        return np.asarray(self.table.diffuse.max(axis=0))
+
+    @property
+    def specular_color(self) -> np.ndarray:
+        """(3,) Ks * Os"""
+        return np.asarray(self.table.specular.max(axis=0))
+
+    @property
+    def m(self) -> float:
+        """The exponent of the shiniest row."""
+        return float(self.table.m[int(np.argmax(self.table.specular.max(axis=1)))])
 
     def light_buffer(self) -> np.ndarray:
         """(n, 12) float32 rows: position/direction (w = 1 for points), colour, attenuation."""
@@ -71,17 +89,11 @@ def _rows(values: list[tuple[float, float, float]]) -> np.ndarray:
 
 
 def resolve_lighting(
-    scene: Scene,
-    view: View,
-    center: np.ndarray,
-    radius: float,
-    material: Material | None = None,
-    surfaces: SurfaceTable | None = None,
+    scene: Scene, view: View, center: np.ndarray, radius: float, table: SurfaceTable | None = None
 ) -> Lighting:
     """``center``/``radius``: the mesh's bounding sphere in file units (for coordinates="mesh");
-    ``material``: the one material of the mesh (default the scene's), or ``surfaces`` per part."""
-    mat = material or scene.material
-    od, os_ = np.asarray(mat.diffuse_color), np.asarray(mat.specular_color)
+    ``table``: the mesh's materials (app/plan/surfaces.py; default the scene's one material)."""
+    table = table if table is not None else one_row("scene", scene.material, scene.ambient, 0)
     in_mesh_units = scene.coordinates == "mesh"
     directional = [light for light in scene.lights if light.type == "directional"]
     points = [light for light in scene.lights if light.type == "point"]
@@ -100,13 +112,10 @@ def resolve_lighting(
     else:
         cue_depth, cue_s = (near, far), (1.0, 1.0)
     return Lighting(
-        specular=uses_specular(scene, mat, surfaces),
+        specular=uses_specular(scene, table),
         specular_model=scene.specular_model,
         viewer_local=scene.viewer == "local",
-        ambient_term=np.asarray(scene.ambient) * mat.ka * od,
-        diffuse_color=mat.kd * od,
-        specular_color=mat.ks * os_,
-        m=float(mat.m),
+        table=table,
         directions=directions,
         directional_colors=_rows([light.color for light in directional]),
         positions=positions,
@@ -118,22 +127,17 @@ def resolve_lighting(
         cue_color=np.asarray(cue.color, dtype=np.float64) if cue is not None else None,
         cue_depth=cue_depth,
         cue_s=cue_s,
-        surfaces=surfaces,
     )
 
 
 def intensity_bound(lighting: Lighting) -> np.ndarray:
     """(3,) per channel, the largest intensity the scene can produce anywhere on the mesh's
     bounding sphere: Ia·Ka·Od + Σ max f_att·Ip·(Kd·Od + Ks·Os), the largest over the parts (with
-    each part's brightest corner colour multiplying its Od). Point lights attenuate least at the
-    sphere's nearest point to them."""
-    table = lighting.surfaces
-    if table is not None:
-        tint = table.brightest_tints()  # (P, 3): corner colours darken Od, by at least this much
-        ambient, diffuse, specular = table.ambient * tint, table.diffuse * tint, table.specular
-    else:
-        ambient = lighting.ambient_term[None, :]
-        diffuse, specular = lighting.diffuse_color[None, :], lighting.specular_color[None, :]
+    each part's brightest corner colour multiplying its Od; a texel is at most 1). Point lights
+    attenuate least at the sphere's nearest point to them."""
+    table = lighting.table
+    tint = table.brightest_tints()  # (P, 3): corner colours darken Od, by at least this much
+    ambient, diffuse, specular = table.ambient * tint, table.diffuse * tint, table.specular
     reflect = diffuse + (specular if lighting.specular else 0.0)  # (P, 3)
     nearest = np.maximum(np.linalg.norm(lighting.positions, axis=1) - 1.0, 0.0) * lighting.distance_scale
     c = lighting.attenuations
@@ -149,15 +153,7 @@ def fit_to_one(lighting: Lighting) -> Lighting:
     as they are; none where the bound is 0)."""
     peak = float(intensity_bound(lighting).max())
     factor = np.full(3, 1.0 / peak if peak > 0.0 else 1.0)
-    surfaces = lighting.surfaces
-    if surfaces is not None:
-        surfaces = replace(surfaces, ambient=surfaces.ambient * factor, diffuse=surfaces.diffuse * factor,
-                           specular=surfaces.specular * factor)
-    return replace(
-        lighting,
-        ambient_term=lighting.ambient_term * factor,
-        diffuse_color=lighting.diffuse_color * factor,
-        specular_color=lighting.specular_color * factor,
-        surfaces=surfaces,
-        fit_factor=factor,
-    )
+    table = lighting.table
+    table = replace(table, ambient=table.ambient * factor, diffuse=table.diffuse * factor,
+                    specular=table.specular * factor)
+    return replace(lighting, table=table, fit_factor=factor)

@@ -5,8 +5,9 @@ ambient term Ia·Ka·Od, diffuse Cd = Kd·Od, specular Cs = Ks·Os and the expon
 A part's material is, field by field: the scene's per-part override (``scene.parts[name]``), else
 the file's value (with ``material.source: "file"``), else the scene's ``Material``. Per-corner
 colours of the file (glTF COLOR_0, PLY/OFF/STL/3MF colours) multiply Od (so the ambient and
-diffuse terms) corner by corner. A mesh whose parts all resolve to one material, without corner
-colours and without textures, needs no table: it renders with the scene's uniforms and pays nothing.
+diffuse terms) corner by corner. Every mesh has a table (one shape for every consumer): a mesh
+without materials, or whose parts all resolve to one material without corner colours or textures,
+has a one-row table (``SurfaceTable.uniform``), which the GPU draws with uniforms and pays nothing.
 
 Textures (``PartTexture``): a part's base-colour texture multiplies its Od (so Ca and Cd, never Cs),
 decoded for this render no larger than the output can show. The rule (``texture_side``): the part
@@ -58,6 +59,11 @@ class SurfaceTable:
         return bool(self.textures)
 
     @property
+    def uniform(self) -> bool:
+        """One material over the whole mesh (one row, no corner colours, no textures)."""
+        return len(self.names) == 1 and self.corner_colors is None and not self.textured
+
+    @property
     def uses_specular(self) -> bool:
         return bool((self.specular.max(axis=1) > 0.0).any())
 
@@ -99,28 +105,45 @@ def part_material(scene: Scene, part: FileMaterial | None, override: PartMateria
     return base.model_copy(update=values)
 
 
-def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable | None:
-    """The per-part table of ``mesh`` under ``scene``, or None where one material covers the mesh."""
-    files = mesh.materials
-    from_file = files is not None and scene.material.source == "file"
-    if files is None or (not from_file and not scene.parts):
-        return None
-    materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
-    tinted = from_file and files.corner_colors is not None
-    textured = from_file and files.textured
-    if not tinted and not textured and all(m == materials[0] for m in materials):
-        return None
-    ia = np.asarray(scene.ambient, dtype=np.float64)
+def one_row(name: str, material: Material, ambient: object, faces: int) -> SurfaceTable:
+    """The table of a mesh under one material (``ambient``: Ia)."""
+    return _table((name,), [material], np.asarray(ambient, dtype=np.float64),
+                  np.broadcast_to(np.int32(0), (faces,)))
+
+
+def _table(names: tuple[str, ...], materials: list[Material], ia: np.ndarray, face_parts: np.ndarray,
+           corner_colors: np.ndarray | None = None, textures: tuple[PartTexture | None, ...] = (),
+           corner_uvs: np.ndarray | None = None) -> SurfaceTable:
     od = np.array([m.diffuse_color for m in materials], dtype=np.float64)
     os_ = np.array([m.specular_color for m in materials], dtype=np.float64)
     column = lambda name: np.array([getattr(m, name) for m in materials], dtype=np.float64)  # noqa: E731
     return SurfaceTable(
-        names=tuple(part.name for part in files.parts),
+        names=names,
         ambient=ia * column("ka")[:, None] * od,
         diffuse=column("kd")[:, None] * od,
         specular=column("ks")[:, None] * os_,
         m=column("m"),
-        face_parts=files.face_parts,
+        face_parts=face_parts,
+        corner_colors=corner_colors,
+        textures=textures,
+        corner_uvs=corner_uvs,
+    )
+
+
+def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
+    """The per-part table of ``mesh`` under ``scene``: one row where one material covers the mesh."""
+    files = mesh.materials
+    from_file = files is not None and scene.material.source == "file"
+    if files is None or (not from_file and not scene.parts):
+        return one_row("scene", scene.material, scene.ambient, mesh.triangle_count)
+    materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
+    tinted = from_file and files.corner_colors is not None
+    textured = from_file and files.textured
+    if not tinted and not textured and all(m == materials[0] for m in materials):
+        return one_row(files.parts[0].name, materials[0], scene.ambient, mesh.triangle_count)
+    return _table(
+        tuple(part.name for part in files.parts), materials, np.asarray(scene.ambient, dtype=np.float64),
+        files.face_parts,
         corner_colors=files.corner_colors if tinted else None,
         textures=part_textures(scene.output, mesh) if textured else (),
         corner_uvs=files.corner_uvs if textured else None,
@@ -148,12 +171,3 @@ def part_textures(out: Output, mesh: Mesh) -> tuple[PartTexture | None, ...]:
         key = (texture.digest, reduction(texture, side))
         textures.append(PartTexture(decoded_texels(texture, side), key, texture.sampler))
     return tuple(textures)
-
-
-def material_of(scene: Scene, mesh: Mesh) -> Material:
-    """The one material of a mesh that needs no table (its single part's, or the scene's)."""
-    files = mesh.materials
-    if files is None:
-        return scene.material
-    part = files.parts[0]
-    return part_material(scene, part, scene.parts.get(part.name))
