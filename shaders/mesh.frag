@@ -33,13 +33,17 @@ centroid in vec2 v_uv;              // perspective-correct
 uniform sampler2D u_texture;        // the part's base-colour texture: SRGB8_ALPHA8, so texels are linear
 uniform vec2 u_mirror;              // 1 along an axis that mirrors (folded here; its sampler clamps)
 
-// Od's texel at ``uv`` (glTF convention: v = 0 is the image's top row, uploaded first).
+// Od's texel at ``uv`` (glTF convention: v = 0 is the image's top row, uploaded first), alpha in w.
 // MIRRORED_REPEAT folds the coordinate (equal to mirroring the texel index, also when filtered);
 // the gradients are the unfolded coordinate's, so the mip level is continuous across a fold.
-vec3 texel(vec2 uv) {
+vec4 texel(vec2 uv) {
     vec2 folded = mix(uv, 1.0 - abs(mod(uv, 2.0) - 1.0), u_mirror);
-    return textureGrad(u_texture, folded, dFdx(uv), dFdy(uv)).rgb;
+    return textureGrad(u_texture, folded, dFdx(uv), dFdy(uv));
 }
+#ifdef ALPHA_MASK
+uniform float u_alpha_cutoff;       // glTF alphaMode MASK: not drawn below it (-1: the part is opaque)
+uniform float u_opacity;            // baseColorFactor's alpha
+#endif
 #endif
 
 #ifdef DEPTH_CUE
@@ -53,7 +57,11 @@ layout(location = 0) out vec4 frag_color;
 
 void main() {
 #ifdef TEXTURED
-    vec3 od_texel = texel(v_uv);   // outside any branch: its derivatives need the whole quad
+    vec4 sampled = texel(v_uv);    // outside any branch: its derivatives need the whole quad
+    vec3 od_texel = sampled.rgb;
+#ifdef ALPHA_MASK
+    if (sampled.a * u_opacity < u_alpha_cutoff) discard;
+#endif
 #endif
 #if defined(SHADING_PHONG)
     vec3 geometric = cross(dFdx(v_position), dFdy(v_position));   // faces the viewer

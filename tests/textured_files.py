@@ -34,7 +34,8 @@ def image_bytes(rgb: np.ndarray, fmt: str = "PNG") -> bytes:
 
 
 def quad_document(uv_sets: list[np.ndarray], image: dict[str, Any], sampler: dict[str, Any] | None,
-                  texture_info: dict[str, Any]) -> tuple[dict[str, Any], bytes]:
+                  texture_info: dict[str, Any], material: dict[str, Any] | None = None
+                  ) -> tuple[dict[str, Any], bytes]:
     """A glTF document of the quad with ``uv_sets`` as TEXCOORD_0, 1 ... and its binary buffer."""
     blobs = [QUAD.tobytes(), QUAD_FACES.tobytes() + b"\0\0"]
     blobs += [np.asarray(u, np.float32).tobytes() for u in uv_sets]
@@ -61,7 +62,7 @@ def quad_document(uv_sets: list[np.ndarray], image: dict[str, Any], sampler: dic
         "asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
         "meshes": [{"primitives": [{"attributes": attributes, "indices": 1, "material": 0}]}],
         "materials": [{"name": "quad", "pbrMetallicRoughness": {"baseColorTexture": texture_info,
-                                                                "metallicFactor": 0.0}}],
+                                                                "metallicFactor": 0.0}, **(material or {})}],
         "textures": [texture], "images": [image], "samplers": [sampler] if sampler is not None else [],
         "buffers": [{"byteLength": len(binary)}], "bufferViews": views, "accessors": accessors,
     }
@@ -78,10 +79,11 @@ def glb(document: dict[str, Any], binary: bytes) -> bytes:
 
 
 def quad_glb(texture: bytes, *, uv: np.ndarray = QUAD_UV, sampler: dict[str, Any] | None = None,
-             texture_info: dict[str, Any] | None = None, extra_uv: list[np.ndarray] = ()) -> bytes:
-    """The quad as a GLB whose image is in a buffer view."""
+             texture_info: dict[str, Any] | None = None, extra_uv: list[np.ndarray] = (),
+             material: dict[str, Any] | None = None) -> bytes:
+    """The quad as a GLB whose image is in a buffer view (``material``: more fields of its material)."""
     document, binary = quad_document([uv, *extra_uv], {"data": texture, "mimeType": "image/png"}, sampler,
-                                     texture_info or {"index": 0})
+                                     texture_info or {"index": 0}, material)
     return glb(document, binary)
 
 

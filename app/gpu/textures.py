@@ -71,6 +71,10 @@ class GpuTextures:
             if "u_mirror" in program:
                 mirror = (float(sampler.wrap_s == "mirror"), float(sampler.wrap_t == "mirror"))
                 program["u_mirror"].value = mirror
+            if "u_alpha_cutoff" in program:  # -1: the part is drawn whole
+                cutoff = part.alpha_cutoff if part is not None and part.alpha_cutoff is not None else -1.0
+                program["u_alpha_cutoff"].value = cutoff
+                program["u_opacity"].value = part.opacity if part is not None else 1.0
             vao.render(moderngl.TRIANGLES, vertices=count, first=first)
 
     def counts(self) -> int:

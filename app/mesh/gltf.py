@@ -125,8 +125,11 @@ def _textured(reader: TextureReader, primitive: dict[str, Any], key: object, cou
     """The part's texture and the primitive's (V, 2) coordinates for it, or (None, None)."""
     if not isinstance(key, int):
         return None, None
-    texture, texcoord, matrix = reader.base_color(reader.document["materials"][key])
+    material = reader.document["materials"][key]
+    texture, texcoord, matrix = reader.base_color(material)
     if texture is None:
+        if isinstance(material, dict) and material.get("alphaMode") == "MASK":
+            reader.notes.append(f"glTF material {key} has alphaMode MASK without a texture: drawn opaque")
         return None, None
     uvs = reader.uvs(primitive, texcoord, matrix)
     if uvs is None or len(uvs) != count:

@@ -17,8 +17,11 @@ factor is absent: base colour 1, metallic 1, roughness 1); factors are linear, c
   (roughness 0 gives 1e9, roughness 1 gives 0). It is a Blinn (N·H) exponent; under
   ``specular_model: "phong"`` (R·V) the same m draws a narrower highlight.
 - Od's texture: ``baseColorTexture`` multiplies Od per pixel (app/mesh/gltf_textures.py).
-- Not read: the other textures (noted), emission, alpha and ``alphaMode`` (no transparency),
-  ``doubleSided``, material extensions (noted).
+- ``alphaMode`` MASK: a textured part is not drawn where baseColorFactor's alpha × the texel's
+  alpha is below ``alphaCutoff`` (default 0.5); an untextured MASK part and BLEND are drawn opaque
+  (noted).
+- Not read: the other textures (noted), emission, COLOR_0's alpha, ``doubleSided``, material
+  extensions (noted).
 
 A primitive without a material takes the scene's (a part "scene"), or, with COLOR_0, white times its
 colours (a part "colors"). A file without materials and colours has none (None).
@@ -65,7 +68,12 @@ def pbr_material(name: str, material: Any, notes: list[str]) -> FileMaterial:
     tiny = alpha * alpha * MAX_EXPONENT <= 2.0  # 2/α² − 2 at or past the limit (α = 0 included)
     m = MAX_EXPONENT if tiny else min(2.0 / (alpha * alpha) - 2.0, MAX_EXPONENT)
     od = (float(base[0]), float(base[1]), float(base[2]))
-    return FileMaterial(name, diffuse_color=od, specular_color=os_, ks=ks, m=max(m, 0.0))
+    mode = material.get("alphaMode", "OPAQUE") if isinstance(material, dict) else "OPAQUE"
+    cutoff = _unit(material.get("alphaCutoff"), 0.5) if mode == "MASK" else None
+    if mode == "BLEND":
+        notes.append(f"glTF material {name[:60]!r} has alphaMode BLEND, drawn opaque (no transparency)")
+    return FileMaterial(name, diffuse_color=od, specular_color=os_, ks=ks, m=max(m, 0.0), alpha_cutoff=cutoff,
+                        opacity=None if cutoff is None else _unit(factor[3], 1.0))
 
 
 def texture_notes(document: dict[str, Any]) -> list[str]:

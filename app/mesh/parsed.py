@@ -37,6 +37,8 @@ class FileMaterial:
     ks: float | None = None
     m: float | None = None
     texture: str | None = None  # the name of the part's base-colour texture (the texels: ParsedMesh)
+    alpha_cutoff: float | None = None  # glTF alphaMode MASK: not drawn where opacity × texel alpha < it
+    opacity: float | None = None  # glTF baseColorFactor's alpha (with alpha_cutoff)
 
 
 @dataclass

@@ -9,6 +9,8 @@ triangle when its centre lies on [y_min, y_max) and [x_left, x_right) of the spa
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from app.plan import View
@@ -90,8 +92,10 @@ def _resolve_depth(tri, pixel, z, values, width, height, k):
     return image, depth, winner
 
 
-def rasterize_chunks(win: np.ndarray, attrs: np.ndarray, width: int, height: int):
-    """Rasterise and depth-resolve in chunks of triangles; earlier triangles win depth ties."""
+def rasterize_chunks(win: np.ndarray, attrs: np.ndarray, width: int, height: int,
+                     keep: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None):
+    """Rasterise and depth-resolve in chunks of triangles; earlier triangles win depth ties.
+    ``keep(triangle, attributes)``: which fragments are drawn (a discard before the depth test)."""
     k = attrs.shape[2] + 1
     image, depth, winner = (
         np.zeros((height * width, k - 1)),
@@ -101,6 +105,9 @@ def rasterize_chunks(win: np.ndarray, attrs: np.ndarray, width: int, height: int
     for start in range(0, len(win), TRIANGLE_CHUNK):
         stop = start + TRIANGLE_CHUNK
         tri, pixel, z, values = rasterize(win[start:stop], attrs[start:stop], width, height)
+        if keep is not None:
+            kept = keep(tri + start, values)
+            tri, pixel, z, values = tri[kept], pixel[kept], z[kept], values[kept]
         part, part_depth, part_winner = _resolve_depth(tri, pixel, z, values, width, height, k - 1)
         closer = part_depth < depth
         image[closer], depth[closer], winner[closer] = (

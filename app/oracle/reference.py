@@ -22,7 +22,7 @@ import numpy as np
 from app.mesh import Mesh
 from app.oracle.illumination import TINY2, Surfaces, _normalize, depth_cue, illuminate_split
 from app.oracle.raster import rasterize_chunks, to_window
-from app.oracle.texturing import texel_colors
+from app.oracle.texturing import drawn, texel_colors
 from app.plan import FramePlan, Shading, build_plan
 from app.plan.vertex_data import corner_tints
 from app.scene import Scene
@@ -105,6 +105,13 @@ def _textured(plan: FramePlan) -> bool:
     return plan.lighting.surfaces is not None and plan.lighting.surfaces.textured
 
 
+def _uv(plan: FramePlan, frag: np.ndarray) -> np.ndarray:
+    """Textured: the texture coordinates of fragments from their interpolated [uv/w, 1/w]."""
+    if plan.shading == "phong":  # [1/w, P/w, N/w, depth/w, tint/w, uv/w]
+        return frag[:, 11:13] / frag[:, 0:1]
+    return frag[:, 6:8] / frag[:, 8:9]  # [coefficient, specular, uv/w, 1/w]
+
+
 def _lit_colors(plan: FramePlan, P: np.ndarray, N: np.ndarray, surfaces: Surfaces | None,
                 textured: bool) -> np.ndarray:
     """(n, 3) I, or textured (n, 6) the coefficient of the texel and the specular colour."""
@@ -143,17 +150,15 @@ def _shade_fragments(
         degenerate = np.einsum("ij,ij->i", n_raw, n_raw) <= TINY2
         N = np.where(degenerate[:, None], toward_viewer, N * flip)
         coefficient, highlight = illuminate_split(lighting, P, N, _pixel_surfaces(plan, frag, winner))
-        uv = frag[:, 11:13] / inv_w if textured else None
         eye_depth = frag[:, 7] / frag[:, 0]
     else:
         base = 9 if textured else 3  # [I] or [coefficient, specular, uv/w, 1/w]
         coefficient = frag[:, :3]
         highlight = frag[:, 3:6] if textured else np.zeros_like(coefficient)
-        uv = frag[:, 6:8] / frag[:, 8:9] if textured else None
         eye_depth = frag[:, base + 1] / frag[:, base] if lighting.cue_color is not None else None
-    if uv is not None:
+    if textured:
         assert lighting.surfaces is not None
-        coefficient = texel_colors(lighting.surfaces, winner, uv) * coefficient
+        coefficient = texel_colors(lighting.surfaces, winner, _uv(plan, frag)) * coefficient
     I = coefficient + highlight
     if lighting.cue_color is not None:
         I = depth_cue(lighting, I, eye_depth)
@@ -169,7 +174,11 @@ def reference_image(plan: FramePlan, mesh: Mesh) -> ReferenceImage:
     front = (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]) > 0  # counter-clockwise on screen
     sign = np.where(front, 1.0, -1.0)[:, None]
     attrs = _vertex_attributes(plan, mesh, front, sign)
-    image, depth, winner = rasterize_chunks(win, attrs, width, height)
+    table = plan.lighting.surfaces
+    keep = None
+    if table is not None and table.alpha_mask:  # alphaMode MASK: a discard before the depth test
+        keep = lambda tri, values: drawn(table, tri, _uv(plan, values))  # noqa: E731
+    image, depth, winner = rasterize_chunks(win, attrs, width, height, keep)
     covered = winner >= 0
     I = _shade_fragments(plan, mesh, image[covered], winner[covered], sign)
     rgb = np.zeros((height * width, 3))

@@ -23,8 +23,10 @@ def wrap_index(i: np.ndarray, size: int, mode: str) -> np.ndarray:
 
 
 def sample(part: PartTexture, uv: np.ndarray) -> np.ndarray:
-    """(n, 3) linear RGB of ``part`` at texture coordinates ``uv`` (n, 2), (0, 0) the top-left."""
-    texels = srgb_to_linear(part.texels[:, :, :3] / 255.0)
+    """(n, 4) linear RGB and alpha of ``part`` at texture coordinates ``uv`` (n, 2), (0, 0) the
+    top-left (alpha is stored linear, as SRGB8_ALPHA8 keeps it)."""
+    texels = np.concatenate([srgb_to_linear(part.texels[:, :, :3] / 255.0), part.texels[:, :, 3:] / 255.0],
+                            axis=2)
     height, width = texels.shape[:2]
     sampler = part.sampler
     u, v = uv[:, 0] * width, uv[:, 1] * height
@@ -49,5 +51,17 @@ def texel_colors(table: SurfaceTable, winner: np.ndarray, uv: np.ndarray) -> np.
     for index, part in enumerate(table.textures):
         here = parts == index
         if part is not None and here.any():
-            out[here] = sample(part, uv[here])
+            out[here] = sample(part, uv[here])[:, :3]
     return out
+
+
+def drawn(table: SurfaceTable, tri: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(n,) whether each fragment of triangle ``tri`` at ``uv`` passes its part's alpha cutoff
+    (alphaMode MASK: opacity × texel alpha ≥ cutoff; parts without one: always)."""
+    keep = np.ones(len(tri), bool)
+    parts = table.face_parts[tri]
+    for index, part in enumerate(table.textures):
+        here = parts == index
+        if part is not None and part.alpha_cutoff is not None and here.any():
+            keep[here] = sample(part, uv[here])[:, 3] * part.opacity >= part.alpha_cutoff
+    return keep

@@ -106,7 +106,8 @@ def build_plan(
     if uber:
         surfaces = lighting.surfaces
         variant = VariantKey(shading=mode, uber=True, materials=surfaces is not None,
-                             textured=surfaces is not None and surfaces.textured)
+                             textured=surfaces is not None and surfaces.textured,
+                             alpha_mask=surfaces is not None and surfaces.alpha_mask)
     else:
         variant = variant_for(lighting, mode, mesh.closed, naive_specular)
     precision, target_readback = choose_target(out, readback)

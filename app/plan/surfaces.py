@@ -38,6 +38,8 @@ class PartTexture:
     texels: np.ndarray  # (h, w, 4) uint8 sRGB-encoded RGBA, top row first (v = 0)
     key: tuple[str, int]  # (content hash, reduction): equal keys are equal texels
     sampler: Sampler
+    alpha_cutoff: float | None = None  # alphaMode MASK: not drawn where opacity × texel alpha < this
+    opacity: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,10 @@ class SurfaceTable:
     @property
     def textured(self) -> bool:
         return bool(self.textures)
+
+    @property
+    def alpha_mask(self) -> bool:
+        return any(t is not None and t.alpha_cutoff is not None for t in self.textures)
 
     @property
     def uniform(self) -> bool:
@@ -169,5 +175,7 @@ def part_textures(out: Output, mesh: Mesh) -> tuple[PartTexture | None, ...]:
             continue
         side = texture_side(out, files.corner_uvs[files.face_parts == index].reshape(-1, 2))
         key = (texture.digest, reduction(texture, side))
-        textures.append(PartTexture(decoded_texels(texture, side), key, texture.sampler))
+        part = files.parts[index]
+        textures.append(PartTexture(decoded_texels(texture, side), key, texture.sampler, part.alpha_cutoff,
+                                    1.0 if part.opacity is None else part.opacity))
     return tuple(textures)

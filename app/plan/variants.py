@@ -38,9 +38,14 @@ class VariantKey:
     uber: bool = False
     materials: bool = False  # per-part materials from a table, per vertex (MATERIALS)
     textured: bool = False  # Od times a texel per pixel (TEXTURED), with materials
+    alpha_mask: bool = False  # texels below a part's alpha cutoff are not drawn (ALPHA_MASK)
+
+    def _mesh_labels(self) -> list[str]:
+        return ["parts"] * self.materials + ["tex"] * self.textured + ["mask"] * self.alpha_mask
 
     def _mesh_defines(self) -> list[str]:
-        return ["MATERIALS"] * self.materials + ["TEXTURED"] * self.textured
+        return [name for name, on in (("MATERIALS", self.materials), ("TEXTURED", self.textured),
+                                      ("ALPHA_MASK", self.alpha_mask)) if on]
 
     def defines(self) -> list[str]:
         """The ``#define`` names of this variant, in a fixed order."""
@@ -74,7 +79,7 @@ class VariantKey:
     def label(self) -> str:
         """Short human-readable name, e.g. ``phong+blinn+dir1+local`` (``dir*``: counted at run time)."""
         if self.uber:
-            return f"{self.shading}+uber" + "+parts" * self.materials + "+tex" * self.textured
+            return "+".join([f"{self.shading}+uber", *self._mesh_labels()])
         parts: list[str] = [self.shading]
         parts += [self.specular] if self.specular else ["nospec"]
         parts += [f"{kind}{'*' if count == RUNTIME else count}"
@@ -82,7 +87,7 @@ class VariantKey:
         parts += ["local" if self.viewer_local else "infinite"] if self.specular else []
         parts += ["cue"] * self.depth_cue + ["2side"] * self.two_sided
         parts += ["naive"] * (self.naive_specular and bool(self.specular))
-        parts += ["parts"] * self.materials + ["tex"] * self.textured
+        parts += self._mesh_labels()
         return "+".join(parts)
 
 
@@ -105,6 +110,7 @@ def variant_for(
         naive_specular=naive_specular and specular,
         materials=lighting.surfaces is not None,
         textured=lighting.surfaces is not None and lighting.surfaces.textured,
+        alpha_mask=lighting.surfaces is not None and lighting.surfaces.alpha_mask,
     )
 
 

@@ -7,6 +7,7 @@ files are built here (tests/textured_files.py). Run on EGL and on OSMesa (FACET_
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -45,7 +46,7 @@ def both(renderer, scene: Scene, mesh: Mesh, mode: str):
 
 def check(renderer, name: str, scene: Scene, mesh: Mesh, mode: str):
     plan, frame, ref = both(renderer, scene, mesh, mode)
-    assert plan.variant.textured and plan.label.split("+")[-2] == "tex"
+    assert plan.variant.textured and "+tex+" in plan.label
     compare_float(name, frame.rgb, frame.alpha, ref.rgb, ref.alpha)
     return frame
 
@@ -215,3 +216,54 @@ def test_untextured_variants_have_no_texture_code(renderer) -> None:
     assert "#define TEXTURED" in assemble(textured.variant)[1] and "+tex+" in textured.label
     program = renderer.programs.get(textured.variant)
     assert "u_texture" in program and "in_uv" in program
+
+
+ALPHA_COLUMNS = np.array([0, 100, 160, 255], np.uint8)  # opacity 0, 0.39, 0.63, 1 by column
+
+
+def alpha_texture() -> bytes:
+    rgba = np.zeros((4, 4, 4), np.uint8)
+    rgba[:, :, 1], rgba[:, :, 3] = 255, ALPHA_COLUMNS[None, :]
+    return image_bytes(rgba)
+
+
+@pytest.mark.parametrize(("cutoff", "opacity", "columns"), [(0.5, 1.0, 2), (0.6, 1.0, 2), (0.7, 1.0, 1),
+                                                              (0.5, 0.7, 1), (0.3, 1.0, 3)])
+def test_alpha_mask_cutoffs_are_exact(renderer, cutoff: float, opacity: float, columns: int) -> None:
+    """alphaMode MASK: the pixels drawn are the texel columns whose opacity × alpha reaches the
+    cutoff — as many as the oracle draws, and that share of the quad's pixels."""
+    material = {"alphaMode": "MASK", "alphaCutoff": cutoff}
+    info = {"index": 0}
+    glb = quad_glb(alpha_texture(), sampler=sampler_dict("nearest"), texture_info=info, material=material)
+    mesh = load_mesh(glb, "glb")
+    part = mesh.materials.parts[0]
+    assert part.alpha_cutoff == cutoff and part.opacity == 1.0
+    mesh = mesh_from_arrays(mesh.vertices, mesh.faces, parts=(replace(part, opacity=opacity),),
+                            face_parts=mesh.materials.face_parts, corner_uvs=mesh.materials.corner_uvs,
+                            textures=mesh.materials.textures)
+    opaque = load_mesh(quad_glb(alpha_texture(), sampler=sampler_dict("nearest")), "glb")
+    plan, frame, ref = both(renderer, ambient_scene(), mesh, "phong")
+    assert "+mask+" in plan.label
+    _, whole, _ = both(renderer, ambient_scene(), opaque, "phong")
+    assert int((frame.alpha > 0).sum()) == int((ref.alpha > 0).sum())
+    share = (frame.alpha > 0).sum() / (whole.alpha > 0).sum()
+    assert abs(share - columns / 4) < 0.03  # pixel rows on texel edges
+    compare_float(f"tex-mask-{cutoff}-{opacity}", frame.rgb, frame.alpha, ref.rgb, ref.alpha)
+
+
+def test_a_masked_part_shows_what_is_behind_it(renderer) -> None:
+    """The discard comes before the depth test: through the masked columns the quad behind shows."""
+    front = load_mesh(quad_glb(alpha_texture(), sampler=sampler_dict("nearest"),
+                               material={"alphaMode": "MASK"}), "glb")
+    back_vertices = front.vertices * [1.2, 1.2, 1.0] + [0.0, 0.0, -0.5]
+    vertices = np.r_[front.vertices, back_vertices]
+    faces = np.r_[front.faces, front.faces + len(front.vertices)]
+    parts = (front.materials.parts[0], FileMaterial("behind", diffuse_color=(1.0, 0.1, 0.1)))
+    uvs = np.r_[front.materials.corner_uvs, front.materials.corner_uvs]
+    mesh = mesh_from_arrays(vertices, faces, parts=parts, face_parts=[0, 0, 1, 1], corner_uvs=uvs,
+                            textures=(front.materials.textures[0], None))
+    for mode in MODES:
+        scene = ambient_scene(camera={**HEAD_ON, "zoom": 1.0})
+        frame = check(renderer, f"tex-mask-behind-{mode}", scene, mesh, mode)
+        red = (frame.rgb[:, :, 0] > 0.9) & (frame.rgb[:, :, 1] < 0.2)
+        assert red.sum() > 0.4 * (frame.alpha > 0).sum()  # the two masked columns and the rim

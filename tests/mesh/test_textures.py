@@ -207,3 +207,16 @@ def test_pillow_decodes_jpeg_by_draft() -> None:
     image = Image.open(io.BytesIO(jpeg))
     image.draft("RGB", (100, 100))
     assert image.size == (100, 100)
+
+
+def test_gltf_alpha_modes() -> None:
+    png = image_bytes(CORNERS)
+    masked = load_mesh(quad_glb(png, material={"alphaMode": "MASK", "alphaCutoff": 0.25}), "glb")
+    part = masked.materials.parts[0]
+    assert (part.alpha_cutoff, part.opacity) == (0.25, 1.0) and masked.notes == ()
+    default = load_mesh(quad_glb(png, material={"alphaMode": "MASK"}), "glb").materials.parts[0]
+    assert default.alpha_cutoff == 0.5  # the spec's default cutoff
+    opaque = load_mesh(quad_glb(png), "glb").materials.parts[0]
+    assert opaque.alpha_cutoff is None and opaque.opacity is None
+    blend = load_mesh(quad_glb(png, material={"alphaMode": "BLEND"}), "glb")
+    assert blend.materials.parts[0].alpha_cutoff is None and any("BLEND" in n for n in blend.notes)
