@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import os
 import stat
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from app.common.errors import MeshError
@@ -102,35 +102,30 @@ def mtl_note(name: str, reason: str) -> str:
     return f"the material file {name[:80]!r} is not read: {reason}"
 
 
-def _gather_mtl(folder: Path, data: bytes) -> tuple[dict[str, bytes], dict[str, str]]:
-    found: dict[str, bytes] = {}
-    skipped: dict[str, str] = {}
-    exists = lambda name: references.problem(name) is None and (folder / name).is_file()  # noqa: E731
-    for name in references.mtllib_names(data, exists):
-        reason = references.problem(name)
-        try:
-            if reason is not None:
-                raise Unreadable(reason)
-            found[name] = read_beside(folder, name, MAX_MTL_BYTES)
-        except Unreadable as exc:
-            skipped[name] = mtl_note(name, str(exc))
-    maps = [entry.diffuse_map.name for blob in found.values()
-            for entry in parse_mtl(references.decode_text(blob))[0].values() if entry.diffuse_map is not None]
-    _gather_textures(folder, maps, found, skipped)
-    return found, skipped
-
-
-def _gather_textures(folder: Path, names: list[str], found: dict[str, bytes],
-                     skipped: dict[str, str]) -> None:
-    """The texture images ``names`` beside the mesh into ``found`` (those not read: ``skipped``)."""
+def _gather_files(folder: Path, names: list[str], limit: int, note: Callable[[str, str], str],
+                  found: dict[str, bytes], skipped: dict[str, str]) -> None:
+    """The files ``names`` beside the mesh into ``found``; those not read into ``skipped`` as
+    ``note(name, reason)``."""
     for name in dict.fromkeys(names):
         reason = references.problem(name)
         try:
             if reason is not None:
                 raise Unreadable(reason)
-            found[name] = read_beside(folder, name, MAX_TEXTURE_BYTES)
+            found[name] = read_beside(folder, name, limit)
         except Unreadable as exc:
-            skipped[name] = texture_note(name, str(exc))
+            skipped[name] = note(name, str(exc))
+
+
+def _gather_mtl(folder: Path, data: bytes) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The MTL files and the ``map_Kd`` images they name."""
+    found: dict[str, bytes] = {}
+    skipped: dict[str, str] = {}
+    exists = lambda name: references.problem(name) is None and (folder / name).is_file()  # noqa: E731
+    _gather_files(folder, references.mtllib_names(data, exists), MAX_MTL_BYTES, mtl_note, found, skipped)
+    maps = [entry.diffuse_map.name for blob in list(found.values())
+            for entry in parse_mtl(references.decode_text(blob))[0].values() if entry.diffuse_map is not None]
+    _gather_files(folder, maps, MAX_TEXTURE_BYTES, texture_note, found, skipped)
+    return found, skipped
 
 
 def _gather_gltf(folder: Path, data: bytes, binary: bool) -> tuple[dict[str, bytes], dict[str, str]]:
@@ -148,7 +143,8 @@ def _gather_gltf(folder: Path, data: bytes, binary: bool) -> tuple[dict[str, byt
         except Unreadable as exc:
             raise MeshError(f"glTF buffer {i} refers to an external file ({shown}) that is not read: "
                             f"{exc}") from None
-    _gather_textures(folder, [references.uri_name(uri) for uri in image_uris(document)], found, skipped)
+    images = [references.uri_name(uri) for uri in image_uris(document)]
+    _gather_files(folder, images, MAX_TEXTURE_BYTES, texture_note, found, skipped)
     return found, skipped
 
 
