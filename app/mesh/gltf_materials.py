@@ -20,8 +20,9 @@ factor is absent: base colour 1, metallic 1, roughness 1); factors are linear, c
 - ``alphaMode`` MASK: a textured part is not drawn where baseColorFactor's alpha × the texel's
   alpha is below ``alphaCutoff`` (default 0.5); an untextured MASK part and BLEND are drawn opaque
   (noted).
-- Not read: the other textures (noted), emission, COLOR_0's alpha, ``doubleSided``, material
-  extensions (noted).
+- ``KHR_materials_unlit``: the part is Od alone (factor × texel × COLOR_0), unlit.
+- Not read: the other textures (noted), emission, COLOR_0's alpha, ``doubleSided``, the other
+  material extensions (noted).
 
 A primitive without a material takes the scene's (a part "scene"), or, with COLOR_0, white times its
 colours (a part "colors"). A file without materials and colours has none (None).
@@ -40,6 +41,7 @@ from app.settings import MAX_EXPONENT
 
 _DTYPES = {5121: ("<u1", 255.0), 5123: ("<u2", 65535.0), 5126: ("<f4", 1.0)}
 DIELECTRIC_F0 = 0.04
+UNLIT = "KHR_materials_unlit"
 
 
 def _list(document: dict[str, Any], key: str) -> list[Any]:
@@ -72,8 +74,10 @@ def pbr_material(name: str, material: Any, notes: list[str]) -> FileMaterial:
     cutoff = _unit(material.get("alphaCutoff"), 0.5) if mode == "MASK" else None
     if mode == "BLEND":
         notes.append(f"glTF material {name[:60]!r} has alphaMode BLEND, drawn opaque (no transparency)")
+    extensions = material.get("extensions") if isinstance(material, dict) else None
+    unlit = isinstance(extensions, dict) and UNLIT in extensions
     return FileMaterial(name, diffuse_color=od, specular_color=os_, ks=ks, m=max(m, 0.0), alpha_cutoff=cutoff,
-                        opacity=None if cutoff is None else _unit(factor[3], 1.0))
+                        opacity=None if cutoff is None else _unit(factor[3], 1.0), unlit=unlit)
 
 
 def texture_notes(document: dict[str, Any]) -> list[str]:
@@ -90,7 +94,7 @@ def texture_notes(document: dict[str, Any]) -> list[str]:
         shown = ", ".join(sorted(unread))[:120]
         notes.append(f"glTF {shown} textures are not sampled (only baseColorTexture)")
     extensions = sorted({str(k) for m in materials if isinstance(m.get("extensions"), dict)
-                         for k in m["extensions"]})
+                         for k in m["extensions"]} - {UNLIT})
     if extensions:
         notes.append(f"glTF material extensions are not read ({', '.join(extensions)[:120]})")
     return notes

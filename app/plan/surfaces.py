@@ -119,15 +119,18 @@ def one_row(name: str, material: Material, ambient: object, faces: int) -> Surfa
 
 def _table(names: tuple[str, ...], materials: list[Material], ia: np.ndarray, face_parts: np.ndarray,
            corner_colors: np.ndarray | None = None, textures: tuple[PartTexture | None, ...] = (),
-           corner_uvs: np.ndarray | None = None) -> SurfaceTable:
+           corner_uvs: np.ndarray | None = None, unlit: np.ndarray | None = None) -> SurfaceTable:
+    """The rows of ``materials``; ``unlit`` (P,) rows are Od alone (KHR_materials_unlit): the
+    ambient colour Od, no diffuse, no specular."""
     od = np.array([m.diffuse_color for m in materials], dtype=np.float64)
     os_ = np.array([m.specular_color for m in materials], dtype=np.float64)
     column = lambda name: np.array([getattr(m, name) for m in materials], dtype=np.float64)  # noqa: E731
+    lit = np.ones((len(materials), 1)) if unlit is None else (~unlit)[:, None].astype(np.float64)
     return SurfaceTable(
         names=names,
-        ambient=ia * column("ka")[:, None] * od,
-        diffuse=column("kd")[:, None] * od,
-        specular=column("ks")[:, None] * os_,
+        ambient=np.where(lit > 0, ia * column("ka")[:, None] * od, od),
+        diffuse=column("kd")[:, None] * od * lit,
+        specular=column("ks")[:, None] * os_ * lit,
         m=column("m"),
         face_parts=face_parts,
         corner_colors=corner_colors,
@@ -145,7 +148,8 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
     materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
     tinted = from_file and files.corner_colors is not None
     textured = from_file and files.textured
-    if not tinted and not textured and all(m == materials[0] for m in materials):
+    unlit = from_file and any(part.unlit for part in files.parts)
+    if not tinted and not textured and not unlit and all(m == materials[0] for m in materials):
         return one_row(files.parts[0].name, materials[0], scene.ambient, mesh.triangle_count)
     return _table(
         tuple(part.name for part in files.parts), materials, np.asarray(scene.ambient, dtype=np.float64),
@@ -153,6 +157,7 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
         corner_colors=files.corner_colors if tinted else None,
         textures=part_textures(scene.output, mesh) if textured else (),
         corner_uvs=files.corner_uvs if textured else None,
+        unlit=np.array([from_file and part.unlit for part in files.parts]),
     )
 
 

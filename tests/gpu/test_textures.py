@@ -267,3 +267,16 @@ def test_a_masked_part_shows_what_is_behind_it(renderer) -> None:
         frame = check(renderer, f"tex-mask-behind-{mode}", scene, mesh, mode)
         red = (frame.rgb[:, :, 0] > 0.9) & (frame.rgb[:, :, 1] < 0.2)
         assert red.sum() > 0.4 * (frame.alpha > 0).sum()  # the two masked columns and the rim
+
+
+def test_an_unlit_material_is_its_texture(renderer) -> None:
+    """KHR_materials_unlit: I = Od (factor × texel), whatever the lights and the ambient light."""
+    unlit = {"extensions": {"KHR_materials_unlit": {}}}
+    mesh = load_mesh(quad_glb(image_bytes(CORNERS), sampler=sampler_dict("nearest"), material=unlit), "glb")
+    assert mesh.materials.parts[0].unlit and mesh.notes == ()
+    scene = Scene(output=Output(width=96, height=96, samples=1), lights=LIT, ambient=(0.2, 0.2, 0.2),
+                  camera=HEAD_ON)
+    for mode in MODES:
+        frame = check(renderer, f"tex-unlit-{mode}", scene, mesh, mode)
+        for corner, colour in _corner_colours(frame).items():
+            np.testing.assert_allclose(colour, UPRIGHT[corner], atol=2 * LEVEL, err_msg=corner)
