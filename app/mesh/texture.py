@@ -34,6 +34,7 @@ from app.settings import MiB
 Image.preinit()  # the PNG and JPEG readers imported now, not inside a parser guard (mesh/sandbox.py)
 TEXTURE_FORMATS = ("PNG", "JPEG", "WEBP")
 MAX_TEXTURE_PIXELS = 8192 * 8192  # a header claiming more is refused before decoding
+MAX_TEXTURE_SIDE = 8192  # decoded textures are reduced to at most this many texels a side (GL's limits)
 TEXEL_CACHE_BYTES = 256 * MiB
 Wrap = Literal["repeat", "clamp", "mirror"]
 NEAREST, LINEAR = 9728, 9729  # GL / glTF filter enums
@@ -102,9 +103,10 @@ def open_texture(data: bytes, name: str, sampler: Sampler = Sampler()) -> Textur
 
 
 def reduction(texture: Texture, side: int) -> int:
-    """The power-of-two reduction (1, 2, 4 ...) that keeps the longer side at least ``side``."""
+    """The power-of-two reduction (1, 2, 4 ...) that keeps the longer side at least ``side``, and
+    at most ``MAX_TEXTURE_SIDE``."""
     longest, factor = max(texture.width, texture.height), 1
-    while longest // (2 * factor) >= max(side, 1):
+    while longest // (2 * factor) >= max(side, 1) or -(-longest // factor) > MAX_TEXTURE_SIDE:
         factor *= 2
     return factor
 

@@ -180,6 +180,12 @@ def test_decoding_is_no_larger_than_the_output_can_show() -> None:
     assert plan.lighting.surfaces.textures[0].texels.shape == (64, 64, 4)
 
 
+def test_a_long_texture_is_reduced_to_what_gl_holds() -> None:
+    strip = open_texture(image_bytes(np.zeros((1, 20000, 3), np.uint8)), "strip.png")
+    assert isinstance(strip, Texture) and reduction(strip, 100000) == 4  # 20000 / 4 = 5000 <= 8192
+    assert decoded_texels(strip, 100000).shape == (1, 5000, 4)
+
+
 def test_box_reduction_averages_in_linear_light() -> None:
     stripes = np.zeros((2, 2, 3), np.uint8)
     stripes[:, 1] = 255  # black and white columns: their mean is linear 0.5, sRGB 188
