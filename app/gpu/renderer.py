@@ -258,7 +258,8 @@ class GLRenderer:
         return result
 
     def gl_objects(self) -> dict[str, int]:
-        """Counts of the GL objects the caches hold (programs, mesh buffers, vertex arrays, targets)."""
+        """Counts of the GL objects the caches hold (programs, mesh buffers, vertex arrays, targets,
+        textures with their samplers)."""
         buffers, vertex_arrays = self.meshes.counts()
         return {
             "programs": len(self.programs.programs),
@@ -266,6 +267,7 @@ class GLRenderer:
             "vertex_arrays": vertex_arrays,
             "render_targets": len(self.targets),
             "readback_buffers": self._clamp8.buffer_count(),
+            "textures": self.textures.counts(),
         }
 
     def info(self) -> dict[str, Any]:

@@ -78,7 +78,8 @@ class GpuTextures:
             vao.render(moderngl.TRIANGLES, vertices=count, first=first)
 
     def counts(self) -> int:
-        return len(self._cache)
+        """Textures and samplers held (the 1×1 white texture not counted)."""
+        return len(self._cache) + len(self._samplers)
 
     def release(self) -> None:
         self._cache.clear()
