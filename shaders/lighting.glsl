@@ -37,6 +37,7 @@ struct Surface {
     vec3 diffuse;   // Kd * Od
     vec3 specular;  // Ks * Os
     float m;        // specular exponent, >= 0
+    vec3 emission;  // E, added unlit (never textured); 0 but for glTF emissiveFactor
 };
 
 #ifdef MATERIALS
@@ -44,6 +45,7 @@ struct MaterialRow {
     vec4 ambient;     // rgb = Ia * Ka * Od of the part
     vec4 diffuse;     // rgb = Kd * Od
     vec4 specular_m;  // rgb = Ks * Os, w = m
+    vec4 emission;    // rgb = E
 };
 layout(std430, binding = 7) readonly buffer MaterialBlock { MaterialRow u_materials[]; };
 
@@ -51,7 +53,8 @@ layout(std430, binding = 7) readonly buffer MaterialBlock { MaterialRow u_materi
 // multiplying Od (so the ambient and diffuse colours).
 Surface part_surface(float index, vec3 tint) {
     MaterialRow row = u_materials[int(index + 0.5)];
-    return Surface(row.ambient.rgb * tint, row.diffuse.rgb * tint, row.specular_m.rgb, row.specular_m.w);
+    return Surface(row.ambient.rgb * tint, row.diffuse.rgb * tint, row.specular_m.rgb, row.specular_m.w,
+                   row.emission.rgb);
 }
 #else
 uniform vec3 u_ambient_term;     // Ia * Ka * Od
@@ -60,7 +63,7 @@ uniform vec3 u_specular_color;   // Ks * Os
 uniform float u_m;               // specular exponent, >= 0
 
 Surface scene_surface() {
-    return Surface(u_ambient_term, u_diffuse_color, u_specular_color, u_m);
+    return Surface(u_ambient_term, u_diffuse_color, u_specular_color, u_m, vec3(0.0));
 }
 #endif
 uniform vec3 u_eye;              // viewer position (local viewer)
@@ -143,7 +146,8 @@ Terms light_terms(vec3 N, vec3 L, vec3 V, Surface S) {
 
 // The model's sums at a point: ``coefficient`` = Ia Ka Od + sum f_att Ip Kd Od max(N.L, 0), what a
 // texel of Od multiplies, and ``specular`` = sum f_att Ip Ks Os spec, never textured (DESIGN.md
-// section 3). Without TEXTURED each light adds its diffuse + specular to ``coefficient`` (I itself).
+// section 3), plus the emission E. Without TEXTURED each light adds its diffuse + specular to
+// ``coefficient``, and I = coefficient + E.
 struct Lit {
     vec3 coefficient;
     vec3 specular;
@@ -167,7 +171,7 @@ float attenuation(vec3 c, float d) {
 // I = Ia Ka Od + sum_i f_att,i Ip,i [Kd Od max(N.L, 0) + Ks Os spec_i], as its two sums (Lit);
 // P, N in normalised space, N unit.
 Lit illuminate_lit(vec3 P, vec3 N, Surface S) {
-    Lit lit = Lit(S.ambient, vec3(0.0));
+    Lit lit = Lit(S.ambient, S.emission);  // E: added unlit, beside the specular colour
     vec3 V = u_view_dir;
 #if defined(UBER)
     if ((u_uber_flags & 4) != 0) V = safe_normalize(u_eye - P, N);

@@ -21,6 +21,8 @@ factor is absent: base colour 1, metallic 1, roughness 1); factors are linear, c
   alpha is below ``alphaCutoff`` (default 0.5); an untextured MASK part and BLEND are drawn opaque
   (noted).
 - ``KHR_materials_unlit``: the part is Od alone (factor × texel × COLOR_0), unlit.
+- ``emissiveFactor``: an emission E added to I after the model's sum, unlit (DESIGN.md §2); the
+  ``emissiveTexture`` is not sampled (noted), so E is the factor alone.
 - Not read: the other textures (noted), emission, COLOR_0's alpha, ``doubleSided``, the other
   material extensions (noted).
 
@@ -76,8 +78,13 @@ def pbr_material(name: str, material: Any, notes: list[str]) -> FileMaterial:
         notes.append(f"glTF material {name[:60]!r} has alphaMode BLEND, drawn opaque (no transparency)")
     extensions = material.get("extensions") if isinstance(material, dict) else None
     unlit = isinstance(extensions, dict) and UNLIT in extensions
+    emissive = material.get("emissiveFactor") if isinstance(material, dict) else None
+    emission = None
+    if isinstance(emissive, list) and len(emissive) == 3 and any(_unit(c, 0.0) > 0.0 for c in emissive):
+        emission = (_unit(emissive[0], 0.0), _unit(emissive[1], 0.0), _unit(emissive[2], 0.0))
+    opacity = None if cutoff is None else _unit(factor[3], 1.0)
     return FileMaterial(name, diffuse_color=od, specular_color=os_, ks=ks, m=max(m, 0.0), alpha_cutoff=cutoff,
-                        opacity=None if cutoff is None else _unit(factor[3], 1.0), unlit=unlit)
+                        opacity=opacity, unlit=unlit, emission=emission)
 
 
 def texture_notes(document: dict[str, Any]) -> list[str]:

@@ -40,6 +40,7 @@ class FileMaterial:
     alpha_cutoff: float | None = None  # glTF alphaMode MASK: not drawn where opacity × texel alpha < it
     opacity: float | None = None  # glTF baseColorFactor's alpha (with alpha_cutoff)
     unlit: bool = False  # KHR_materials_unlit: I = Od alone (no light, no ambient weight)
+    emission: Color | None = None  # glTF emissiveFactor (linear): added to I, unlit
 
 
 @dataclass

@@ -20,6 +20,7 @@ class Surfaces:
     diffuse: np.ndarray  # (n, 3) Kd * Od
     specular: np.ndarray  # (n, 3) Ks * Os
     m: np.ndarray  # (n,)
+    emission: np.ndarray | float = 0.0  # (n, 3) E, added unlit
 
 
 def _normalize(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
@@ -63,8 +64,8 @@ def illuminate_split(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The model's two sums (n, 3) at points P (n, 3) with unit normals N (n, 3), normalised space:
     the coefficient that a texel of Od multiplies, Ia·Ka·Od + Σ f_att·Ip·Kd·Od·max(N·L, 0), and the
-    specular colour Σ f_att·Ip·Ks·Os·spec (DESIGN.md §3); the material of ``lighting``, or per
-    point from ``surfaces``."""
+    specular colour Σ f_att·Ip·Ks·Os·spec (DESIGN.md §3) plus the emission E; the material of
+    ``lighting``, or per point from ``surfaces``."""
     if lighting.viewer_local:
         V = _normalize(lighting.eye[None, :] - P, N)
     else:
@@ -76,7 +77,7 @@ def illuminate_split(
     else:
         ambient, diffuse, specular, m = surfaces.ambient, surfaces.diffuse, surfaces.specular, surfaces.m
     coefficient = np.array(np.broadcast_to(ambient, P.shape), dtype=np.float64)
-    highlight = np.zeros(P.shape)
+    highlight = np.zeros(P.shape) + (0.0 if surfaces is None else surfaces.emission)  # E: unlit
 
     def add(L: np.ndarray, color: np.ndarray, f_att: np.ndarray | float) -> None:
         n_dot_l = np.einsum("ij,ij->i", N, L)

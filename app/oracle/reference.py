@@ -47,13 +47,15 @@ def _corner_surfaces(plan: FramePlan) -> Surfaces | None:
     if table is None:
         return None
     ambient, diffuse, specular, m = table.corner_surfaces()
-    return Surfaces(ambient.reshape(-1, 3), diffuse.reshape(-1, 3), specular.reshape(-1, 3), m.reshape(-1))
+    return Surfaces(ambient.reshape(-1, 3), diffuse.reshape(-1, 3), specular.reshape(-1, 3), m.reshape(-1),
+                    table.corner_emissions().reshape(-1, 3))
 
 
 def _face_surfaces(corners: Surfaces, faces: int) -> Surfaces:
     """Flat shading's material per face: the part's, with the corner colours' mean (at the centroid)."""
     mean = lambda a: a.reshape(faces, 3, -1).mean(axis=1)  # noqa: E731
-    return Surfaces(mean(corners.ambient), mean(corners.diffuse), mean(corners.specular), corners.m[::3])
+    return Surfaces(mean(corners.ambient), mean(corners.diffuse), mean(corners.specular), corners.m[::3],
+                    mean(corners.emission))
 
 
 def _vertex_attributes(plan: FramePlan, mesh: Mesh, front: np.ndarray, sign: np.ndarray) -> np.ndarray:
@@ -131,6 +133,7 @@ def _pixel_surfaces(plan: FramePlan, frag: np.ndarray, winner: np.ndarray) -> Su
         table.diffuse[part] * tint,
         table.specular[part],
         table.m[part],
+        table.emissions()[part],
     )
 
 

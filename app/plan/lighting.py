@@ -132,12 +132,13 @@ def resolve_lighting(
 
 def intensity_bound(lighting: Lighting) -> np.ndarray:
     """(3,) per channel, the largest intensity the scene can produce anywhere on the mesh's
-    bounding sphere: Ia·Ka·Od + Σ max f_att·Ip·(Kd·Od + Ks·Os), the largest over the parts (with
+    bounding sphere: Ia·Ka·Od + E + Σ max f_att·Ip·(Kd·Od + Ks·Os), the largest over the parts (with
     each part's brightest corner colour multiplying its Od; a texel is at most 1). Point lights
     attenuate least at the sphere's nearest point to them."""
     table = lighting.table
     tint = table.brightest_tints()  # (P, 3): corner colours darken Od, by at least this much
-    ambient, diffuse, specular = table.ambient * tint, table.diffuse * tint, table.specular
+    ambient = table.ambient * tint + table.emissions()  # E is added unlit: at most itself
+    diffuse, specular = table.diffuse * tint, table.specular
     reflect = diffuse + (specular if lighting.specular else 0.0)  # (P, 3)
     nearest = np.maximum(np.linalg.norm(lighting.positions, axis=1) - 1.0, 0.0) * lighting.distance_scale
     c = lighting.attenuations
@@ -154,6 +155,7 @@ def fit_to_one(lighting: Lighting) -> Lighting:
     peak = float(intensity_bound(lighting).max())
     factor = np.full(3, 1.0 / peak if peak > 0.0 else 1.0)
     table = lighting.table
+    emission = None if table.emission is None else table.emission * factor
     table = replace(table, ambient=table.ambient * factor, diffuse=table.diffuse * factor,
-                    specular=table.specular * factor)
+                    specular=table.specular * factor, emission=emission)
     return replace(lighting, table=table, fit_factor=factor)

@@ -53,6 +53,7 @@ class SurfaceTable:
     m: np.ndarray  # (P,)
     face_parts: np.ndarray  # (F,) int32: the row of each triangle
     corner_colors: np.ndarray | None  # (F, 3, 3) float32 multipliers of Od, None: all 1
+    emission: np.ndarray | None = None  # (P, 3) emission added unlit (glTF emissiveFactor), None: 0
     textures: tuple[PartTexture | None, ...] = ()  # per row (empty: no part is textured)
     corner_uvs: np.ndarray | None = None  # (F, 3, 2) texture coordinates, with ``textures``
 
@@ -66,18 +67,25 @@ class SurfaceTable:
 
     @property
     def uniform(self) -> bool:
-        """One material over the whole mesh (one row, no corner colours, no textures)."""
-        return len(self.names) == 1 and self.corner_colors is None and not self.textured
+        """One material over the whole mesh (one row, no corner colours, textures or emission)."""
+        plain = self.corner_colors is None and self.emission is None and not self.textured
+        return len(self.names) == 1 and plain
 
     @property
     def uses_specular(self) -> bool:
         return bool((self.specular.max(axis=1) > 0.0).any())
 
     def rows(self) -> np.ndarray:
-        """(P, 12) float32 rows for the GPU: ambient, diffuse, specular (each padded to 4), m last."""
-        out = np.zeros((len(self.names), 12), dtype=np.float64)
+        """(P, 16) float32 rows for the GPU: ambient, diffuse, specular, m, emission (colours
+        padded to 4)."""
+        out = np.zeros((len(self.names), 16), dtype=np.float64)
         out[:, 0:3], out[:, 4:7], out[:, 8:11], out[:, 11] = self.ambient, self.diffuse, self.specular, self.m
+        out[:, 12:15] = self.emissions()
         return out.astype(np.float32)
+
+    def emissions(self) -> np.ndarray:
+        """(P, 3) the emission of each row (0 without)."""
+        return np.zeros((len(self.names), 3)) if self.emission is None else self.emission
 
     def brightest_tints(self) -> np.ndarray:
         """(P, 3) per part, the largest corner colour per channel (1 without corner colours)."""
@@ -97,6 +105,10 @@ class SurfaceTable:
         diffuse = self.diffuse[parts][:, None, :] * tint
         specular = np.repeat(self.specular[parts][:, None, :], 3, axis=1)
         return ambient, diffuse, specular, np.repeat(self.m[parts][:, None], 3, axis=1)
+
+    def corner_emissions(self) -> np.ndarray:
+        """(F, 3, 3) the emission at every triangle corner (for the oracle)."""
+        return np.repeat(self.emissions()[self.face_parts][:, None, :], 3, axis=1)
 
 
 def part_material(scene: Scene, part: FileMaterial | None, override: PartMaterial | None) -> Material:
@@ -119,7 +131,8 @@ def one_row(name: str, material: Material, ambient: object, faces: int) -> Surfa
 
 def _table(names: tuple[str, ...], materials: list[Material], ia: np.ndarray, face_parts: np.ndarray,
            corner_colors: np.ndarray | None = None, textures: tuple[PartTexture | None, ...] = (),
-           corner_uvs: np.ndarray | None = None, unlit: np.ndarray | None = None) -> SurfaceTable:
+           corner_uvs: np.ndarray | None = None, unlit: np.ndarray | None = None,
+           emission: np.ndarray | None = None) -> SurfaceTable:
     """The rows of ``materials``; ``unlit`` (P,) rows are Od alone (KHR_materials_unlit): the
     ambient colour Od, no diffuse, no specular."""
     od = np.array([m.diffuse_color for m in materials], dtype=np.float64)
@@ -134,6 +147,7 @@ def _table(names: tuple[str, ...], materials: list[Material], ia: np.ndarray, fa
         m=column("m"),
         face_parts=face_parts,
         corner_colors=corner_colors,
+        emission=emission if emission is not None and emission.any() else None,
         textures=textures,
         corner_uvs=corner_uvs,
     )
@@ -148,7 +162,7 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
     materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
     tinted = from_file and files.corner_colors is not None
     textured = from_file and files.textured
-    unlit = from_file and any(part.unlit for part in files.parts)
+    unlit = from_file and any(part.unlit or part.emission for part in files.parts)
     if not tinted and not textured and not unlit and all(m == materials[0] for m in materials):
         return one_row(files.parts[0].name, materials[0], scene.ambient, mesh.triangle_count)
     return _table(
@@ -158,6 +172,8 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
         textures=part_textures(scene.output, mesh) if textured else (),
         corner_uvs=files.corner_uvs if textured else None,
         unlit=np.array([from_file and part.unlit for part in files.parts]),
+        emission=np.array([part.emission if from_file and part.emission else (0.0, 0.0, 0.0)
+                           for part in files.parts], dtype=np.float64),
     )
 
 

@@ -280,3 +280,18 @@ def test_an_unlit_material_is_its_texture(renderer) -> None:
         frame = check(renderer, f"tex-unlit-{mode}", scene, mesh, mode)
         for corner, colour in _corner_colours(frame).items():
             np.testing.assert_allclose(colour, UPRIGHT[corner], atol=2 * LEVEL, err_msg=corner)
+
+
+def test_emission_is_added_unlit(renderer) -> None:
+    """glTF emissiveFactor: E added to I after the sum, never textured — on a black texture with
+    no light the picture is E exactly, and lit it matches the oracle in every mode."""
+    black = image_bytes(np.zeros((2, 2, 3), np.uint8))
+    mesh = load_mesh(quad_glb(black, material={"emissiveFactor": [0.25, 0.5, 0.0]}), "glb")
+    assert mesh.materials.parts[0].emission == (0.25, 0.5, 0.0)
+    _, frame, _ = both(renderer, ambient_scene(64), mesh, "flat")
+    covered = frame.rgb[frame.alpha > 0]
+    assert len(covered) > 1000
+    np.testing.assert_allclose(covered, np.broadcast_to([0.25, 0.5, 0.0], covered.shape), atol=1e-6)
+    lit = Scene(output=Output(width=80, height=80, samples=1), lights=LIT, camera=HEAD_ON)
+    for mode in MODES:
+        check(renderer, f"tex-emission-{mode}", lit, mesh, mode)
