@@ -77,7 +77,7 @@ def pbr_material(name: str, material: Any, notes: list[str]) -> FileMaterial:
     if mode == "BLEND":
         notes.append(f"glTF material {name[:60]!r} has alphaMode BLEND, drawn opaque (no transparency)")
     extensions = material.get("extensions") if isinstance(material, dict) else None
-    unlit = isinstance(extensions, dict) and UNLIT in extensions
+    unlit = True if isinstance(extensions, dict) and UNLIT in extensions else None
     emissive = material.get("emissiveFactor") if isinstance(material, dict) else None
     emission = None
     if isinstance(emissive, list) and len(emissive) == 3 and any(_unit(c, 0.0) > 0.0 for c in emissive):

@@ -39,7 +39,7 @@ class FileMaterial:
     texture: str | None = None  # the name of the part's base-colour texture (the texels: ParsedMesh)
     alpha_cutoff: float | None = None  # glTF alphaMode MASK: not drawn where opacity × texel alpha < it
     opacity: float | None = None  # glTF baseColorFactor's alpha (with alpha_cutoff)
-    unlit: bool = False  # KHR_materials_unlit: I = Od alone (no light, no ambient weight)
+    unlit: bool | None = None  # KHR_materials_unlit: I = Od alone (no light, no ambient weight)
     emission: Color | None = None  # glTF emissiveFactor (linear): added to I, unlit
 
 

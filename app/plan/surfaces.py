@@ -171,7 +171,7 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
         corner_colors=files.corner_colors if tinted else None,
         textures=part_textures(scene.output, mesh) if textured else (),
         corner_uvs=files.corner_uvs if textured else None,
-        unlit=np.array([from_file and part.unlit for part in files.parts]),
+        unlit=np.array([bool(from_file and part.unlit) for part in files.parts]),
         emission=np.array([part.emission if from_file and part.emission else (0.0, 0.0, 0.0)
                            for part in files.parts], dtype=np.float64),
     )
