@@ -5,7 +5,6 @@ path; decoding no larger than the output can show, cached; the hash covers the t
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import struct
@@ -14,7 +13,6 @@ import zlib
 
 import numpy as np
 import pytest
-from PIL import Image
 
 from app.mesh import FileMaterial, load_mesh, mesh_from_arrays
 from app.mesh.mtl import parse_map
@@ -205,14 +203,6 @@ def test_array_meshes_with_textures_hash_the_texels() -> None:
     with pytest.raises(Exception, match="textures do not match its parts"):
         mesh_from_arrays(vertices, [[0, 1, 2]], parts=(FileMaterial("p"),), corner_uvs=uvs,
                          textures=(one, two))
-
-
-def test_pillow_decodes_jpeg_by_draft() -> None:
-    """JPEG draft decoding gives a scaled IDCT: the reduction is made while decoding."""
-    jpeg = image_bytes(np.random.default_rng(5).integers(0, 255, (800, 800, 3)), "JPEG")
-    image = Image.open(io.BytesIO(jpeg))
-    image.draft("RGB", (100, 100))
-    assert image.size == (100, 100)
 
 
 def test_gltf_alpha_modes() -> None:
