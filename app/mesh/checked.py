@@ -9,6 +9,7 @@ constructed anew (its read-only flags set, no cached value carried over).
 from __future__ import annotations
 
 import functools
+import hashlib
 import io
 import math
 import pickle
@@ -18,8 +19,10 @@ from typing import Any
 import numpy as np
 
 from app.common.errors import MeshError
-from app.mesh.model import Mesh, MeshMaterials, validate_arrays, validate_materials
+from app.mesh.materials import MeshMaterials, validate_materials
+from app.mesh.model import Mesh, validate_arrays
 from app.mesh.parsed import FileMaterial
+from app.mesh.texture import MAX_TEXTURE_PIXELS, MIN_FILTERS, NEAREST, Sampler, Texture
 from app.settings import MAX_TRIANGLES
 
 
@@ -71,13 +74,48 @@ def _color(value: object) -> tuple[float, float, float] | None:
     return red, green, blue
 
 
+def _optional_text(value: object) -> str | None:
+    if value is not None and not isinstance(value, str):
+        raise MeshError("a material name of the parser is not text")
+    return value
+
+
 def _part(value: object) -> FileMaterial:
     if type(value) is not FileMaterial or not isinstance(value.name, str):
         raise MeshError("a part of the parser is not a material")
+    if value.unlit is not None and not isinstance(value.unlit, bool):
+        raise MeshError("a material flag of the parser is malformed")
     return FileMaterial(
         value.name, _color(value.diffuse_color), _color(value.specular_color),
         _number(value.ka), _number(value.kd), _number(value.ks), _number(value.m),
+        _optional_text(value.texture), _number(value.alpha_cutoff), _number(value.opacity),
+        value.unlit, _color(value.emission),
     )
+
+
+def _sampler(value: object) -> Sampler:
+    if type(value) is not Sampler:
+        raise MeshError("a texture sampler of the parser is malformed")
+    wraps = ("repeat", "clamp", "mirror")
+    if value.wrap_s not in wraps or value.wrap_t not in wraps or value.min_filter not in MIN_FILTERS \
+            or value.mag_filter not in (NEAREST, NEAREST + 1):
+        raise MeshError("a texture sampler of the parser is malformed")
+    return Sampler(value.wrap_s, value.wrap_t, value.mag_filter, value.min_filter)
+
+
+def _texture(value: object) -> Texture | None:
+    """The texture rebuilt with its digest recomputed here (its texels are decoded where it is
+    drawn, by app/mesh/texture.py's bounded decoder, which checks the header again)."""
+    if value is None:
+        return None
+    if type(value) is not Texture or not isinstance(value.data, bytes) or not isinstance(value.name, str):
+        raise MeshError("a texture of the parser is malformed")
+    width, height = value.width, value.height
+    if not all(type(side) is int and side > 0 for side in (width, height)) \
+            or width * height > MAX_TEXTURE_PIXELS:
+        raise MeshError("a texture of the parser has a malformed size")
+    digest = hashlib.sha256(value.data).hexdigest()
+    return Texture(value.name, value.data, width, height, digest, _sampler(value.sampler))
 
 
 def _materials(value: object, faces: int) -> MeshMaterials | None:
@@ -87,9 +125,13 @@ def _materials(value: object, faces: int) -> MeshMaterials | None:
         raise MeshError("the parser's materials are not a list of parts")
     parts = tuple(_part(part) for part in value.parts)
     face_parts = _array(value.face_parts, np.int32, (faces,), "face parts")
-    colors = value.corner_colors
+    colors, uvs = value.corner_colors, value.corner_uvs
     corner = None if colors is None else _array(colors, np.float32, (faces, 3, 3), "corner colours")
-    return validate_materials(parts, face_parts, corner, faces)
+    corner_uvs = None if uvs is None else _array(uvs, np.float32, (faces, 3, 2), "texture coordinates")
+    if not isinstance(value.textures, tuple):
+        raise MeshError("the parser's textures are not a list")
+    textures = tuple(_texture(texture) for texture in value.textures)
+    return validate_materials(parts, face_parts, corner, faces, corner_uvs, textures)
 
 
 def _text(value: object, what: str) -> str:

@@ -136,8 +136,9 @@ def mesh_file_digest(size: int, blocks: Iterable[bytes]) -> str:
 
 def array_fields(arrays: Sequence[np.ndarray | None], parts: str | None) -> list[bytes]:
     """The fields of ``facet/arrays-v2``: for each array slot in its fixed order (vertices, faces,
-    normals, face parts, corner colours), a header ``dtype shape`` (``<f8 (8, 3)``) and the C-order
-    bytes, or two empty fields where the slot is empty; then the parts' repr ("" for none)."""
+    normals, face parts, corner colours, corner texture coordinates), a header ``dtype shape``
+    (``<f8 (8, 3)``) and the C-order bytes, or two empty fields where the slot is empty; then the
+    parts' repr ("" for none)."""
     fields: list[bytes] = []
     for array in arrays:
         if array is None:

@@ -37,7 +37,8 @@ from app.settings import MAX_TRIANGLES
 log = logging.getLogger("facet.sandbox")
 SHARED_LIBRARIES = ("/usr/lib", "/lib", "/usr/lib64", "/lib64", "/usr/local/lib", "/etc/ld.so.cache")
 _TRUSTED_CLASSES = frozenset({
-    ("app.mesh.model", "Mesh"), ("app.mesh.model", "MeshMaterials"), ("app.mesh.parsed", "FileMaterial"),
+    ("app.mesh.model", "Mesh"), ("app.mesh.materials", "MeshMaterials"), ("app.mesh.parsed", "FileMaterial"),
+    ("app.mesh.texture", "Texture"), ("app.mesh.texture", "Sampler"),
 })
 OUT_OF_MEMORY = "the mesh needs more memory than a worker may use"
 _reported: set[str] = set()  # each missing layer is logged once per process

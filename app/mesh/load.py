@@ -128,7 +128,8 @@ def _mesh(parsed: ParsedMesh, name: str, max_triangles: int, digest: str) -> Mes
     v = raw.astype(np.float64, copy=False)
     del raw
     _unique_names(parsed)
-    materials = validate_materials(parsed.parts, parsed.face_parts, parsed.corner_colors, len(f))
+    materials = validate_materials(parsed.parts, parsed.face_parts, parsed.corner_colors, len(f),
+                                   parsed.corner_uvs, parsed.textures)  # corners: per face, kept
     notes = tuple(dict.fromkeys(parsed.notes))
     return build_mesh(name, v, f, n, digest, materials, notes)
 

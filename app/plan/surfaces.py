@@ -5,8 +5,16 @@ ambient term Ia·Ka·Od, diffuse Cd = Kd·Od, specular Cs = Ks·Os and the expon
 A part's material is, field by field: the scene's per-part override (``scene.parts[name]``), else
 the file's value (with ``material.source: "file"``), else the scene's ``Material``. Per-corner
 colours of the file (glTF COLOR_0, PLY/OFF/STL/3MF colours) multiply Od (so the ambient and
-diffuse terms) corner by corner. A mesh whose parts all resolve to one material, without corner
-colours, needs no table: it renders with the scene's uniforms and pays nothing.
+diffuse terms) corner by corner. Every mesh has a table (one shape for every consumer): a mesh
+without materials, or whose parts all resolve to one material without corner colours or textures,
+has a one-row table (``SurfaceTable.uniform``), which the GPU draws with uniforms and pays nothing.
+
+Textures (``PartTexture``): a part's base-colour texture multiplies its Od (so Ca and Cd, never Cs),
+decoded for this render no larger than the output can show. The rule (``texture_side``): the part
+could fill the output, so it needs at most (the output's longer side) / (the UV extent of the part,
+in texture widths, at least 1/16) texels along the texture's longer side; the image is decoded at
+the largest power-of-two reduction that still has that many (app/mesh/texture.py), and the GPU
+mipmaps it from there.
 """
 
 from __future__ import annotations
@@ -16,9 +24,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.mesh import FileMaterial, Mesh
-from app.scene import Material, PartMaterial, Scene
+from app.mesh.texture import Sampler, decoded_texels, reduction
+from app.scene import Material, Output, PartMaterial, Scene
 
 FIELDS = ("ka", "kd", "ks", "m", "diffuse_color", "specular_color")
+MIN_UV_EXTENT = 1.0 / 16.0  # a part using less of its texture is decoded as if it used this much
+
+
+@dataclass(frozen=True, eq=False)
+class PartTexture:
+    """One part's texture as this render samples it."""
+
+    texels: np.ndarray  # (h, w, 4) uint8 sRGB-encoded RGBA, top row first (v = 0)
+    key: tuple[str, int]  # (content hash, reduction): equal keys are equal texels
+    sampler: Sampler
+    alpha_cutoff: float | None = None  # alphaMode MASK: not drawn where opacity × texel alpha < this
+    opacity: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -32,16 +53,39 @@ class SurfaceTable:
     m: np.ndarray  # (P,)
     face_parts: np.ndarray  # (F,) int32: the row of each triangle
     corner_colors: np.ndarray | None  # (F, 3, 3) float32 multipliers of Od, None: all 1
+    emission: np.ndarray | None = None  # (P, 3) emission added unlit (glTF emissiveFactor), None: 0
+    textures: tuple[PartTexture | None, ...] = ()  # per row (empty: no part is textured)
+    corner_uvs: np.ndarray | None = None  # (F, 3, 2) texture coordinates, with ``textures``
+
+    @property
+    def textured(self) -> bool:
+        return bool(self.textures)
+
+    @property
+    def alpha_mask(self) -> bool:
+        return any(t is not None and t.alpha_cutoff is not None for t in self.textures)
+
+    @property
+    def uniform(self) -> bool:
+        """One material over the whole mesh (one row, no corner colours, textures or emission)."""
+        plain = self.corner_colors is None and self.emission is None and not self.textured
+        return len(self.names) == 1 and plain
 
     @property
     def uses_specular(self) -> bool:
         return bool((self.specular.max(axis=1) > 0.0).any())
 
     def rows(self) -> np.ndarray:
-        """(P, 12) float32 rows for the GPU: ambient, diffuse, specular (each padded to 4), m last."""
-        out = np.zeros((len(self.names), 12), dtype=np.float64)
+        """(P, 16) float32 rows for the GPU: ambient, diffuse, specular, m, emission (colours
+        padded to 4)."""
+        out = np.zeros((len(self.names), 16), dtype=np.float64)
         out[:, 0:3], out[:, 4:7], out[:, 8:11], out[:, 11] = self.ambient, self.diffuse, self.specular, self.m
+        out[:, 12:15] = self.emissions()
         return out.astype(np.float32)
+
+    def emissions(self) -> np.ndarray:
+        """(P, 3) the emission of each row (0 without)."""
+        return np.zeros((len(self.names), 3)) if self.emission is None else self.emission
 
     def brightest_tints(self) -> np.ndarray:
         """(P, 3) per part, the largest corner colour per channel (1 without corner colours)."""
@@ -62,6 +106,10 @@ class SurfaceTable:
         specular = np.repeat(self.specular[parts][:, None, :], 3, axis=1)
         return ambient, diffuse, specular, np.repeat(self.m[parts][:, None], 3, axis=1)
 
+    def corner_emissions(self) -> np.ndarray:
+        """(F, 3, 3) the emission at every triangle corner (for the oracle)."""
+        return np.repeat(self.emissions()[self.face_parts][:, None, :], 3, axis=1)
+
 
 def part_material(scene: Scene, part: FileMaterial | None, override: PartMaterial | None) -> Material:
     """The effective material of one part (field by field: override, file, scene)."""
@@ -75,35 +123,80 @@ def part_material(scene: Scene, part: FileMaterial | None, override: PartMateria
     return base.model_copy(update=values)
 
 
-def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable | None:
-    """The per-part table of ``mesh`` under ``scene``, or None where one material covers the mesh."""
-    files = mesh.materials
-    from_file = files is not None and scene.material.source == "file"
-    if files is None or (not from_file and not scene.parts):
-        return None
-    materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
-    tinted = from_file and files.corner_colors is not None
-    if not tinted and all(m == materials[0] for m in materials):
-        return None
-    ia = np.asarray(scene.ambient, dtype=np.float64)
+def one_row(name: str, material: Material, ambient: object, faces: int) -> SurfaceTable:
+    """The table of a mesh under one material (``ambient``: Ia)."""
+    return _table((name,), [material], np.asarray(ambient, dtype=np.float64),
+                  np.broadcast_to(np.int32(0), (faces,)))
+
+
+def _table(names: tuple[str, ...], materials: list[Material], ia: np.ndarray, face_parts: np.ndarray,
+           corner_colors: np.ndarray | None = None, textures: tuple[PartTexture | None, ...] = (),
+           corner_uvs: np.ndarray | None = None, unlit: np.ndarray | None = None,
+           emission: np.ndarray | None = None) -> SurfaceTable:
+    """The rows of ``materials``; ``unlit`` (P,) rows are Od alone (KHR_materials_unlit): the
+    ambient colour Od, no diffuse, no specular."""
     od = np.array([m.diffuse_color for m in materials], dtype=np.float64)
     os_ = np.array([m.specular_color for m in materials], dtype=np.float64)
     column = lambda name: np.array([getattr(m, name) for m in materials], dtype=np.float64)  # noqa: E731
+    lit = np.ones((len(materials), 1)) if unlit is None else (~unlit)[:, None].astype(np.float64)
     return SurfaceTable(
-        names=tuple(part.name for part in files.parts),
-        ambient=ia * column("ka")[:, None] * od,
-        diffuse=column("kd")[:, None] * od,
-        specular=column("ks")[:, None] * os_,
+        names=names,
+        ambient=np.where(lit > 0, ia * column("ka")[:, None] * od, od),
+        diffuse=column("kd")[:, None] * od * lit,
+        specular=column("ks")[:, None] * os_ * lit,
         m=column("m"),
-        face_parts=files.face_parts,
-        corner_colors=files.corner_colors if tinted else None,
+        face_parts=face_parts,
+        corner_colors=corner_colors,
+        emission=emission if emission is not None and emission.any() else None,
+        textures=textures,
+        corner_uvs=corner_uvs,
     )
 
 
-def material_of(scene: Scene, mesh: Mesh) -> Material:
-    """The one material of a mesh that needs no table (its single part's, or the scene's)."""
+def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
+    """The per-part table of ``mesh`` under ``scene``: one row where one material covers the mesh."""
     files = mesh.materials
-    if files is None:
-        return scene.material
-    part = files.parts[0]
-    return part_material(scene, part, scene.parts.get(part.name))
+    from_file = files is not None and scene.material.source == "file"
+    if files is None or (not from_file and not scene.parts):
+        return one_row("scene", scene.material, scene.ambient, mesh.triangle_count)
+    materials = [part_material(scene, part, scene.parts.get(part.name)) for part in files.parts]
+    tinted = from_file and files.corner_colors is not None
+    textured = from_file and files.textured
+    unlit = from_file and any(part.unlit or part.emission for part in files.parts)
+    if not tinted and not textured and not unlit and all(m == materials[0] for m in materials):
+        return one_row(files.parts[0].name, materials[0], scene.ambient, mesh.triangle_count)
+    return _table(
+        tuple(part.name for part in files.parts), materials, np.asarray(scene.ambient, dtype=np.float64),
+        files.face_parts,
+        corner_colors=files.corner_colors if tinted else None,
+        textures=part_textures(scene.output, mesh) if textured else (),
+        corner_uvs=files.corner_uvs if textured else None,
+        unlit=np.array([bool(from_file and part.unlit) for part in files.parts]),
+        emission=np.array([part.emission if from_file and part.emission else (0.0, 0.0, 0.0)
+                           for part in files.parts], dtype=np.float64),
+    )
+
+
+def texture_side(out: Output, uvs: np.ndarray) -> int:
+    """The texels a part's texture needs along its longer side (the rule in the module docstring);
+    ``uvs`` (n, 2): the part's texture coordinates."""
+    extent = float(np.ptp(uvs, axis=0).max()) if len(uvs) else 1.0
+    return int(np.ceil(max(out.width, out.height) / max(extent, MIN_UV_EXTENT)))
+
+
+def part_textures(out: Output, mesh: Mesh) -> tuple[PartTexture | None, ...]:
+    """Each part's texture decoded for ``out`` (None: the part has none)."""
+    files = mesh.materials
+    assert files is not None and files.corner_uvs is not None
+    textures: list[PartTexture | None] = []
+    for index in range(len(files.parts)):
+        texture = files.texture_of(index)
+        if texture is None:
+            textures.append(None)
+            continue
+        side = texture_side(out, files.corner_uvs[files.face_parts == index].reshape(-1, 2))
+        key = (texture.digest, reduction(texture, side))
+        part = files.parts[index]
+        textures.append(PartTexture(decoded_texels(texture, side), key, texture.sampler, part.alpha_cutoff,
+                                    1.0 if part.opacity is None else part.opacity))
+    return tuple(textures)

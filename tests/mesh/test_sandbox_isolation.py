@@ -33,6 +33,7 @@ from app.mesh import FileMaterial, MeshError, MeshMaterials, load_mesh, mesh_fro
 from app.mesh.checked import checked_mesh
 from app.mesh.isolate import ParseFailed, _decode, load_isolated, read_roots, run_isolated
 from app.mesh.model import Mesh
+from tests import textured_files
 from tests.mesh.test_materials import TWO_MTL, TWO_OBJ
 from tests.server import ROOT
 
@@ -234,6 +235,25 @@ def test_a_mesh_with_materials_crosses_intact():
     assert isolated.materials.parts == direct.materials.parts
     assert np.array_equal(isolated.materials.face_parts, direct.materials.face_parts)
     assert isolated.describe() == direct.describe()
+
+
+def test_a_textured_mesh_crosses_intact_and_a_forged_texture_digest_is_recomputed():
+    four = np.array([[[255, 0, 0], [0, 255, 0]], [[0, 0, 255], [255, 255, 255]]], np.uint8)
+    data = textured_files.quad_glb(textured_files.image_bytes(four))
+    direct = load_mesh(data, "glb", "quad")
+    isolated, _ = load_isolated(data, "glb", "quad")
+    assert direct.materials is not None and isolated.materials is not None
+    assert isolated.materials.textured and direct.materials.textured
+    assert np.array_equal(isolated.materials.corner_uvs, direct.materials.corner_uvs)
+    ours, theirs = isolated.materials.textures[0], direct.materials.textures[0]
+    assert ours is not None and theirs is not None
+    assert (ours.data, ours.digest, ours.sampler) == (theirs.data, theirs.digest, theirs.sampler)
+    assert isolated.content_hash == direct.content_hash
+    forged = dataclasses.replace(theirs, digest="0" * 64)  # a child that lies about the texels' hash
+    materials = dataclasses.replace(direct.materials, textures=(forged,))
+    rebuilt = checked_mesh(dataclasses.replace(direct, materials=materials))
+    assert rebuilt.materials is not None and rebuilt.materials.textures[0] is not None
+    assert rebuilt.materials.textures[0].digest == theirs.digest
 
 
 def test_what_the_child_reports_blocked_is_named_from_the_hooks_events_only():
