@@ -16,7 +16,7 @@ import signal
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 
-import trimesh
+import trimesh  # noqa: F401  the readers import it lazily: imported here, the fork server preloads it
 
 from app.common.errors import FacetError
 from app.common.lru import ByteLRU
@@ -24,6 +24,7 @@ from app.gpu import GLRenderer
 from app.gpu.context import internals_report as gl_internals
 from app.mesh import Mesh, load_builtin, load_mesh, sandbox
 from app.mesh.load import internals_report as mesh_internals
+from app.mesh.samples import sample_bytes
 from app.pipeline import draw, pixels_of, render_png, render_sheet
 from app.pool.messages import (
     Failed,
@@ -89,17 +90,20 @@ class RenderWorker:
 
     def _warm_up(self) -> None:
         """Compile the program and allocate the target of the default request (GET /v1/render/teapot);
-        run every loader once, so that their lazy imports happen before uploads are parsed under the
-        sandbox guard."""
+        load every format's sample file (app/mesh/samples.py), so that the readers' lazy imports
+        happen before uploads are parsed under the sandbox guard. A failure is logged, per step."""
         try:
             render_png(self.renderer, Scene(), load_builtin(WARM_MESH), self.config.compress_level)
-            box = trimesh.creation.box()
-            for kind in FORMATS:
-                data = box.export(file_type=kind, **({"embed_buffers": True} if kind == "gltf" else {}))
-                data = data.get("model.gltf", b"") if isinstance(data, dict) else data
-                load_mesh(data.encode() if isinstance(data, str) else data, kind)
         except Exception:  # a missing built-in must not stop the worker; the probe reports real trouble
-            log.exception("warm-up failed")
+            log.exception("warm-up failed: rendering the built-in %s", WARM_MESH)
+        for kind in FORMATS:
+            try:
+                data, siblings = sample_bytes(kind)
+                load_mesh(data, kind, f"sample.{kind}", siblings=siblings)
+            except Exception:
+                log.exception("warm-up failed: loading the %s sample", kind)
+            else:
+                log.debug("warm-up: loaded the %s sample", kind)
         for missing in gl_internals() + mesh_internals():
             log.warning(
                 "a library internal Facet relies on is missing (degraded, see SECURITY.md): %s", missing
