@@ -5,8 +5,15 @@ be opened).
 
 Memory: before each file the kernel's peak-RSS mark is reset (``/proc/self/clear_refs`` = 5), so
 ``VmHWM`` after the load minus ``VmRSS`` before it is the file's own peak, numpy/C allocations
-included. Every format's parser is warmed up first (lazy imports, caches), so the figures are those
-of a long-running worker.
+included. Every format's parser is warmed up first on the project's sample files (lazy imports,
+caches), so the figures are those of a long-running worker.
+
+Calibration, measured here, in this process, so the test's bounds hold on any machine (their
+margins: tests/service/test_hostile.py): ``reference_cpu_s``, the CPU time of loading the small
+legal sample of the file's format (app/mesh/samples.py; the least of REPEATS), and ``read_cpu_s``,
+the CPU time of reading the file into fresh memory (an anonymous mmap, so its page faults count as
+they do for the loader's own first read; the least of REPEATS): what a loader given a path cannot
+avoid, a memory-speed pass whose cost grows with the file's size.
 
     python tests/hostile/replay.py FILE...      # or with no arguments: the committed corpus
 """
@@ -14,9 +21,11 @@ of a long-running worker.
 from __future__ import annotations
 
 import json
+import mmap
 import re
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -27,6 +36,8 @@ from app.mesh import (  # noqa: E402
     load_mesh,
     sandbox,  # noqa: E402
 )
+from app.mesh.samples import sample_bytes  # noqa: E402
+from app.settings import FORMATS  # noqa: E402
 
 
 def _status_kib(field: str) -> int:
@@ -43,20 +54,37 @@ def _reset_peak() -> bool:
         return False
 
 
-def warm_up() -> None:
-    import trimesh
-
-    mesh = trimesh.creation.icosphere(1)
-    for kind in ("stl", "obj", "ply", "off", "glb"):
-        data = mesh.export(file_type=kind)
-        load_mesh(data.encode() if isinstance(data, str) else data, kind)
-    load_mesh(trimesh.Scene(mesh).export(file_type="gltf", embed_buffers=True)["model.gltf"], "gltf")
+REPEATS = 5
 
 
-def replay(path: Path, max_triangles: int) -> dict[str, object]:
-    resettable = _reset_peak()
-    rss_before = _status_kib("VmRSS")
-    cpu0, wall0 = time.process_time(), time.perf_counter()
+def least_cpu_s(work: Callable[[], object], repeats: int = REPEATS) -> float:
+    """The least CPU time (s) of ``repeats`` runs of ``work``: the least is the least disturbed."""
+    best = float("inf")
+    for _ in range(repeats):
+        cpu0 = time.process_time()
+        work()
+        best = min(best, time.process_time() - cpu0)
+    return best
+
+
+def read_fresh(path: Path) -> None:
+    """Read the file into freshly mapped pages (never reused heap memory)."""
+    size = path.stat().st_size
+    with path.open("rb", buffering=0) as file, mmap.mmap(-1, max(size, 1)) as buffer:
+        file.readinto(buffer)
+
+
+def warm_up() -> dict[str, float]:
+    """Load every format's sample (the worker's own warm-up) and return the calibration: format ->
+    the CPU seconds of loading its sample once."""
+    def load(kind: str) -> Callable[[], object]:
+        data, siblings = sample_bytes(kind)
+        return lambda: load_mesh(data, kind, siblings=siblings)
+    return {kind: least_cpu_s(load(kind)) for kind in FORMATS}
+
+
+def refuse(path: Path, max_triangles: int) -> tuple[int, str, list]:
+    """Load ``path`` under the sandbox guard: (status, message, what the guard blocked)."""
     status, message = 200, ""
     with sandbox.guard(allow=(path,)) as guard:
         try:
@@ -65,16 +93,33 @@ def replay(path: Path, max_triangles: int) -> dict[str, object]:
             status, message = exc.status, exc.message
         except Exception as exc:  # anything else is a bug the test reports
             status, message = 0, f"{type(exc).__name__}: {exc}"[:300]
+    return status, message, guard.violations
+
+
+def replay(path: Path, max_triangles: int, reference_cpu_s: float) -> dict[str, object]:
+    """The first load's status, wall time and peak memory; CPU time, the least of the first and
+    REPEATS - 1 more (a scheduling spike on a shared machine is not the loader's cost)."""
+    resettable = _reset_peak()
+    rss_before = _status_kib("VmRSS")
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    status, message, violations = refuse(path, max_triangles)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     peak = _status_kib("VmHWM") if resettable else 0
+    # after the first load, which they would give a warmer heap and a higher RSS baseline
+    least_cpu = min(cpu, least_cpu_s(lambda: refuse(path, max_triangles), REPEATS - 1))
+    read_cpu_s = least_cpu_s(lambda: read_fresh(path))
     return {
         "file": path.name,
         "status": status,
         "message": message,
-        "wall_s": round(wall, 4),
-        "cpu_s": round(cpu, 4),
+        "wall_s": round(wall, 6),
+        "first_cpu_s": round(cpu, 6),
+        "cpu_s": round(least_cpu, 6),
         "extra_rss_mib": round(max(0, peak - rss_before) / 1024, 2) if resettable else None,
-        "violations": guard.violations,
+        "size_mib": round(path.stat().st_size / 2**20, 3),
+        "read_cpu_s": round(read_cpu_s, 6),
+        "reference_cpu_s": round(reference_cpu_s, 6),
+        "violations": violations,
     }
 
 
@@ -85,9 +130,10 @@ def main(argv: list[str]) -> int:
     here = Path(__file__).resolve().parent
     paths = [Path(a) for a in argv] or [here / n for n, e in json.loads(
         (here / "expected.json").read_text()).items() if not e["generated"]]
-    warm_up()
+    reference = warm_up()
     for path in paths:
-        print(json.dumps(replay(path, max_triangles)), flush=True)
+        kind = path.suffix.lstrip(".").lower()
+        print(json.dumps(replay(path, max_triangles, reference[kind])), flush=True)
     return 0
 
 
