@@ -2,11 +2,13 @@
 # See docs/docker.md. Build:   docker build -t facet .
 # Without a Docker engine:     scripts/container-check   (buildah, --isolation chroot)
 #
-# BASE is any Debian bookworm image with python3 (3.11+: tomllib) and its venv module: the official
-# python:3.12-slim-bookworm (Python in /usr/local) or a plain Debian base with python3 and
-# python3-venv (Python in /usr/bin). Both stages must use the same BASE: the virtual
+# BASE is any Debian bookworm image with python3 (3.11+: tomllib, numpy 2.4) and its venv module:
+# the official python:3.12-slim-bookworm (Python in /usr/local) or a plain Debian base with python3
+# and python3-venv (Python in /usr/bin). Both stages must use the same BASE: the virtual
 # environment made in the build stage is copied into the runtime stage as it is.
-ARG BASE=python:3.12-slim-bookworm
+# The default is pinned by digest (the multi-arch index of python:3.12.7-slim-bookworm), so a
+# rebuild gets the same base until the digest is bumped on purpose: docs/docker.md, "The base".
+ARG BASE=python:3.12-slim-bookworm@sha256:032c52613401895aa3d418a4c563d2d05f993bc3ecc065c8f4e2280978acd249
 
 # ---------------------------------------------------------------------------------- build
 FROM ${BASE} AS build
@@ -21,21 +23,29 @@ ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_CACHE_DIR=1 PIP_ROOT_USER_ACTION=igno
 RUN python3 -m venv /opt/build && python3 -m venv --without-pip /opt/facet
 WORKDIR /src
 
-# The dependencies first, as wheels, in a layer that only pyproject.toml invalidates.
-COPY pyproject.toml ./
-RUN /opt/build/bin/python -c "import sys, tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; extras = [e for e in sys.argv[1].split(',') if e]; print('\n'.join(p['dependencies'] + [d for e in extras for d in p['optional-dependencies'][e]]))" "$EXTRAS" > requirements.txt \
- && /opt/build/bin/pip wheel --wheel-dir /wheels -r requirements.txt
+# The dependencies first, as wheels, from the hash-locked requirements (requirements/*.lock, made
+# by pip-compile --generate-hashes from pyproject.toml: docs/docker.md): every file pip fetches must
+# match a hash in the lock, binary wheels only (nothing is compiled). This layer changes only with
+# the locks. With EXTRAS, the lock that includes them (requirements/docker-ray.lock).
+COPY requirements requirements
+RUN lock=requirements/docker${EXTRAS:+-$EXTRAS}.lock \
+ && { [ -f "$lock" ] || { echo "no $lock for EXTRAS=$EXTRAS (see docs/docker.md)" >&2; exit 1; }; } \
+ && /opt/build/bin/pip install --require-hashes --only-binary=:all: --no-deps -r requirements/build.lock \
+ && /opt/build/bin/pip wheel --require-hashes --only-binary=:all: --no-deps --wheel-dir /wheels -r "$lock" \
+ && /opt/build/bin/pip --python /opt/facet/bin/python install --no-index --find-links /wheels \
+      --require-hashes --no-deps -r "$lock"
 
-# Then Facet's own wheel, installed with its dependencies from /wheels only into /opt/facet
-# (a venv without pip: the runtime image carries no installer and no build tools).
-COPY README.md ./
+# Then Facet's own wheel (built with the locked setuptools/wheel, no build isolation), installed
+# without dependencies into /opt/facet: a venv without pip, so the runtime image carries no
+# installer and no build tools.
+COPY pyproject.toml README.md ./
 COPY app app
 COPY shaders shaders
 COPY meshes meshes
-RUN /opt/build/bin/pip wheel --no-deps --wheel-dir /wheels . \
- && /opt/build/bin/pip --python /opt/facet/bin/python install --no-index --find-links /wheels \
-      "facet${EXTRAS:+[$EXTRAS]}" \
- && /opt/facet/bin/facet --help > /dev/null
+RUN /opt/build/bin/pip wheel --no-deps --no-build-isolation --wheel-dir /src/dist . \
+ && /opt/build/bin/pip --python /opt/facet/bin/python install --no-index --no-deps /src/dist/facet-*.whl \
+ && /opt/facet/bin/facet --help > /dev/null \
+ && ! /opt/facet/bin/python -c "import pip" 2>/dev/null
 
 # -------------------------------------------------------------------------------- runtime
 FROM ${BASE} AS runtime
@@ -43,9 +53,17 @@ ARG DEBIAN_FRONTEND=noninteractive
 # Mesa: EGL (libegl1 is the glvnd loader, libegl-mesa0 Mesa's vendor library), the DRI drivers
 # (llvmpipe), GL for EGL (libgl1) and OSMesa as the fallback. Runtime libraries only: no -dev
 # package, so Facet names them by soname (libEGL.so.1, libGL.so.1, libOSMesa.so.8).
+# Then the base's own installers go: pip (and setuptools/wheel where the base has them), ensurepip
+# and its bundled wheels, Debian's python-wheels: nothing in the image can install a package.
 RUN apt-get update \
  && apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libosmesa6 \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/archives/*.deb \
+ && rm -rf /usr/local/bin/pip* /usr/local/lib/python3*/ensurepip /usr/lib/python3*/ensurepip \
+      /usr/share/python-wheels /usr/local/lib/python3*/site-packages/pip \
+      /usr/local/lib/python3*/site-packages/pip-* /usr/local/lib/python3*/site-packages/setuptools* \
+      /usr/local/lib/python3*/site-packages/_distutils_hack /usr/local/lib/python3*/site-packages/wheel* \
+      /usr/local/lib/python3*/site-packages/distutils-precedence.pth \
+ && ! python3 -c "import pip" 2>/dev/null \
  && groupadd --gid 10001 facet \
  && useradd --uid 10001 --gid facet --home-dir /home/facet --create-home --shell /usr/sbin/nologin facet
 
