@@ -6,12 +6,19 @@ request they are on), its worker is killed, and the request must be answered wit
 naming the signal within 1 s of the kill; the pool must be back to full capacity (both workers
 alive, the killed one replaced) within 5 s. All the while a second client sends small renders:
 every one succeeds, and no request of either client hangs (each has a 30 s timeout and none is hit).
+
+On a loaded machine those seconds stretch, so each bound also grows with the machine's pace in the
+same run: the median round trip of the second client's small renders (``pace_s``, 10-30 ms idle).
+Answering a killed render is one such round trip's work (the supervisor sees the pipe close), a
+replacement worker a few renders' (fork, GL context, warm-up): ANSWER_PACES and CAPACITY_PACES of
+them, on top of the idle bounds. A lost answer or a restart loop takes 30 s, far past either.
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import statistics
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -33,6 +40,10 @@ SLOW = {
     },
 }
 FAST = {"width": 24, "height": 24, "samples": 1}
+ANSWER_S, CAPACITY_S = 1.0, 5.0  # on an idle 2-core machine: 0.11 s and 1.6 s measured
+# Measured with an image build and other suites beside it: answers within 0.87-1.09 s (past the
+# fixed 1 s once), capacity within 2.6-3.7 s, at a pace of 50 ms: bounds of 2.0 s and 10 s then.
+ANSWER_PACES, CAPACITY_PACES = 20, 100
 
 
 @pytest.fixture(scope="module")
@@ -132,9 +143,11 @@ def test_worker_killed_during_render(server, sig):
     answers = sorted(r["answer_s"] for r in rounds)
     capacity = sorted(r["capacity_s"] if r["capacity_s"] is not None else float("inf") for r in rounds)
     name = signal.Signals(sig).name
-    print(f"{name}: answered within {answers[-1]:.3f} s, full capacity within {capacity[-1]:.2f} s")
-    assert answers[-1] < 1.0
-    assert capacity[-1] < 5.0
+    pace_s = statistics.median(t for _, t in background.results)
+    print(f"{name}: answered within {answers[-1]:.3f} s, full capacity within {capacity[-1]:.2f} s, "
+          f"pace {pace_s * 1e3:.1f} ms")
+    assert answers[-1] < ANSWER_S + ANSWER_PACES * pace_s
+    assert capacity[-1] < CAPACITY_S + CAPACITY_PACES * pace_s
     statuses = [s for s, _ in background.results]
     assert len(statuses) >= KILLS_PER_SIGNAL
     assert set(statuses) == {200}, sorted(set(map(str, statuses)))

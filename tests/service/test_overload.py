@@ -1,7 +1,10 @@
 """Overload: a server of 2 workers and a queue of 2 has a capacity of 4 requests in flight. Offered
-3x that (12 closed-loop clients), the excess is refused at once (503 with Retry-After, refusals in
-< 100 ms at the 99th percentile) while the accepted requests keep their 99th-percentile latency
-within 2x of the same pool loaded to its capacity without excess (4 clients). Both are measured in
+3x that (12 closed-loop clients), the excess is refused at once (503 with Retry-After, refusals at
+the 99th percentile in under half the 99th-percentile latency of the requests accepted beside them:
+a refusal that waited for a slot would take as long as they do) while the accepted requests keep
+their 99th-percentile latency within 2x of the same pool loaded to its capacity without excess (4
+clients). Every bound is a ratio of latencies measured on the same server in the same run, so it
+holds on a slow or shared machine. Both are measured in
 the same test on the same server, in alternating phases (capacity, overload, capacity, overload)
 so that the machine's drift falls on both; a single client's latency alone is reported too.
 Refused clients retry after 20 ms (not after Retry-After's 1 s). The clients run in processes of
@@ -137,7 +140,11 @@ def test_excess_is_refused_fast_and_accepted_latency_holds(server):
     assert len(at_capacity["ok"]) >= 100 and len(overloaded["ok"]) >= 100
     assert len(refusals) >= 100
     assert all(after == "1" for _, after in overloaded["refused"])
-    assert p99(refusals) < 0.100
+    # Measured on a 2-core EPYC VM with other suites and an image build running beside it: refusal
+    # p99 138 ms against 429 ms accepted (0.32 of it; an absolute 100 ms failed there), accepted
+    # 429 ms against 2 x 256 ms at capacity; at least 324 accepted and 778 refused of the >= 100 each
+    # that a 99th percentile needs.
+    assert p99(refusals) < 0.5 * loaded
     assert loaded <= 2.0 * base
 
 
