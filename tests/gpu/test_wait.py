@@ -49,6 +49,14 @@ def test_python_threads_run_while_the_gl_finishes(renderer: GLRenderer) -> None:
         thread.join()
         sys.setswitchinterval(switch)
     renderer._read_bytes(drawn)
-    assert waited > 0.005  # the draw was still running: the wait had something to wait for
     rate = free / slept
-    assert during > 0.25 * rate * waited  # the spinner ran through the wait (held: ~0.1 ms of it)
+    print(f"\nwaited {waited * 1e3:.1f} ms; the spinner ran {during / (rate * waited):.2f} of its free rate")
+    # the draw was still running, so the wait had something to wait for: 82k triangles at 2048²
+    # with 4 samples, 16.7 M samples shaded on two cores (1.4-4.4 s measured on a loaded 2-core
+    # machine; at llvmpipe's fastest, well over 5 ms)
+    assert waited > 0.005
+    # The spinner ran through the wait. Held, the GIL would let it run ~0.1 ms of the wait (the
+    # switch interval), < 0.02 of its free rate; released, it shares the two cores with llvmpipe's
+    # threads (and, on a shared machine, with others): 0.24-0.83 of its rate measured on a loaded
+    # 2-core machine, with and without a CPU hog beside it (the former bound of 0.25 was at its edge).
+    assert during > 0.1 * rate * waited
