@@ -18,7 +18,12 @@ from tests.pool.test_crash import Background
 from tests.server import Server
 
 HEADER_S, BODY_S, LIMIT = 1.0, 1.5, 256 * 1024
-SLACK_S = 1.5  # scheduling on a shared machine
+# The deadlines are the server's own timers on its event loop (no render runs there), so a cut-off
+# is late only by scheduling: 0.00-0.04 s late measured on a loaded 2-core machine (an image build
+# and other suites beside it), against SLACK_S. Others' renders meanwhile: median 37-40 ms, max 148
+# ms, against PROMPT_S; a server blocked by the slow clients would hold them a deadline or more.
+SLACK_S = 1.5
+PROMPT_S = 2.0
 
 
 @pytest.fixture(scope="module")
@@ -65,9 +70,12 @@ def others(server: Server) -> Background:
 
 
 def assert_served(background: Background) -> None:
+    seconds = sorted(t for _, t in background.results)
+    print(f"\nothers' renders: {len(seconds)}, median {seconds[len(seconds) // 2] * 1e3:.0f} ms, "
+          f"max {seconds[-1] * 1e3:.0f} ms")
     assert len(background.results) >= 5
     assert {status for status, _ in background.results} == {200}
-    assert max(seconds for _, seconds in background.results) < 2.0
+    assert seconds[-1] < PROMPT_S
 
 
 def test_trickled_heads_and_idle_connections_are_cut_off(server):
@@ -77,6 +85,7 @@ def test_trickled_heads_and_idle_connections_are_cut_off(server):
         idle = [pool.submit(closed_after, connect(server), b"", 0.1, 10) for _ in range(2)]
         results = [f.result() for f in trickling + idle]
     assert_served(background)
+    print(f"cut off after {min(t for t, _ in results):.2f}-{max(t for t, _ in results):.2f} s")
     for seconds, answer in results:
         assert HEADER_S - 0.1 <= seconds <= HEADER_S + SLACK_S
         assert answer == b""  # closed without an answer (the request never began)
@@ -95,6 +104,7 @@ def test_trickled_body_gets_408_then_is_cut_off(server):
             f.result() for f in [pool.submit(closed_after, s, b'{"mesh": "cube"   ', 0.1, 10) for s in socks]
         ]
     assert_served(background)
+    print(f"cut off after {min(t for t, _ in results):.2f}-{max(t for t, _ in results):.2f} s")
     for seconds, answer in results:
         assert BODY_S - 0.1 <= seconds <= BODY_S + SLACK_S
         assert answer.startswith(b"HTTP/1.1 408 ")
