@@ -156,6 +156,8 @@ def test_a_step_past_its_time_is_ended_with_what_it_started(tmp_path: Path) -> N
              "time.sleep(60)")
     start = time.monotonic()
     rc, wall, _ = gpu_check.run_bounded([sys.executable, "-c", child], dict(os.environ), 2.0, log)
+    # a 2 s budget: ended at about 2 s (plus a Python start-up), so 15 s and 20 s are hang guards
+    # (a step that was never ended would run its 60 s), with 7x margin on a loaded 2-core machine
     assert rc is None and wall < 15 and time.monotonic() - start < 20
     grandchild = int(log.read_text().split()[0])
     for _ in range(50):

@@ -231,6 +231,9 @@ def test_worker_crash_and_timeout_fail_only_their_file(
     for name in names:
         _write(src / name, data)
     monkeypatch.setattr(batch_local, "worker_main", crashing_worker)
+    # timeout: the silence after which a worker is ended. Each real file is an 80-triangle mesh at
+    # 32², milliseconds of work, so 3 s is a budget of > 100x it on a loaded machine; slow.stl sleeps
+    # 60 s, 20x past it.
     summary = thumbnails([src], out, size=32, jobs=2, timeout=3.0, progress=False)
     reasons = {f.output: f.reason for f in summary.failures}
     assert (summary.succeeded, summary.failed) == (5, 2), reasons
@@ -308,7 +311,7 @@ def test_sigkill_at_random_points_never_leaves_a_partial_png(tmp_path: Path) -> 
             returncode, kills = None, kills + 1
             if manifest.exists():  # did it die with thumbnails done and to do?
                 mid_batch += lines < len(manifest_lines(manifest)) < lines + outputs
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 10  # a hang guard: a killed batch's workers must go, long before
         while _alive_in_group(process.pid) and time.monotonic() < deadline:
             time.sleep(0.02)
         assert _alive_in_group(process.pid) == [], "workers outlived the killed batch"
@@ -411,6 +414,7 @@ def test_ray_actor_crash_and_timeout_fail_only_their_file(
     for name in ["a.stl", "b.stl", "crash.stl", "c.stl", "d.stl", "slow.stl", "e.stl"]:
         _write(src / name, data)
     monkeypatch.setattr(batch_ray, "ThumbActor", _crashy_actor())
+    # timeout: 3 s per file queued on an actor, as in the local engine's test above (> 100x the work)
     summary = thumbnails([src], out, size=32, jobs=jobs, engine="ray", timeout=3.0, chunk_files=3,
                          progress=False)
     reasons = {f.output: f.reason for f in summary.failures}

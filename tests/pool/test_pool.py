@@ -211,6 +211,10 @@ def test_worker_mesh_cache_and_resend_after_eviction(pool):
 
 def test_rss_ceiling_replaces_the_worker(pool):
     baseline = wait_for(lambda: worker(pool)["rss_mb"], what="rss")  # a fresh-ish worker's resident memory
+    # A budget from the work, not the machine: a fresh worker of the same build starts within a few
+    # MB of the baseline, the float32 2048² render below adds ~100 MB (a 64 MiB target, its read-back
+    # and the image): the 40 MB ceiling lies between, 2.5x under the growth. Nothing here is timed
+    # (wait_for's 60 s is a hang guard).
     bloated = started(Settings(workers=1, worker_rss_limit_mb=baseline + 40, retry_crashed=False))
     try:
         first = worker(bloated)["pid"]
