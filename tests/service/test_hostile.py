@@ -32,9 +32,11 @@ EXPECTED: dict[str, dict] = json.loads((HERE / "expected.json").read_text())
 # counting passes such as bytes.count: work at memory speed) plus SAMPLE_LOADS loads of the small
 # legal sample of its format (the fixed costs: imports done, a header parsed, an error built). What
 # it must not do is walk the file byte by byte in Python: one multiline regex over the 20 MB OBJ face
-# line (app/mesh/references.py's mtllib scan) costs 9-14 reads. Measured on a 2-core EPYC VM, idle
-# and with a CPU hog on one core: the worst refusal, glb_flat_instances_1e6.glb (a read, a copy of
-# its JSON chunk, two counts), used 0.50-0.73 of its budget; the small files at most 0.25.
+# line (app/mesh/references.py's mtllib scan, as it was) costs 9-14 reads. Measured on a 2-core
+# EPYC VM, idle, with a CPU hog on one core and with the machine loaded to 8 (11 runs): the worst
+# refusal, glb_flat_instances_1e6.glb (a read, a copy of its JSON chunk, two counts), used 0.45-0.73
+# of its budget, the small files at most 0.34; that OBJ line through the whole-file regex 1.34-2.66
+# (it fails, as it should), through a one-pass bytes.find scan 15-23 ms of ~70 ms (0.2-0.3).
 READ_PASSES = 5
 SAMPLE_LOADS = 10
 # Memory: the file's bytes, one copy of them (a sliced chunk, a decode) and 16 MiB of working set.
