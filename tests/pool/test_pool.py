@@ -36,6 +36,7 @@ def many_lights(size: int) -> dict[str, Any]:
 
 SLOW = many_lights(384)  # ~0.8 s on 2 idle llvmpipe cores
 FAST = {"output": {"width": 32, "height": 32, "samples": 1}}
+UNTIMED_S = 600  # a deadline or grace period where a test is not about time (the client waits 120 s)
 
 
 def wait_for(condition, timeout: float = 60.0, what: str = "condition") -> Any:
@@ -53,7 +54,12 @@ def wait_for(condition, timeout: float = 60.0, what: str = "condition") -> Any:
 
 @pytest.fixture(scope="module")
 def server():
-    with Server({"FACET_WORKERS": "1", "FACET_QUEUE_SIZE": "1"}) as running:
+    # these tests are about outcomes, not time: the job deadline and the shutdown's grace are set
+    # far past the slow render's work (SLOW, ~0.8 s idle), which a loaded 2-core machine stretched
+    # past the default 30 s deadline (a 504 in a graceful-shutdown run at a load average of 16)
+    env = {"FACET_WORKERS": "1", "FACET_QUEUE_SIZE": "1", "FACET_JOB_DEADLINE_S": str(UNTIMED_S),
+           "FACET_SHUTDOWN_TIMEOUT_S": str(UNTIMED_S)}
+    with Server(env) as running:
         yield running
 
 
@@ -107,10 +113,10 @@ def test_graceful_shutdown_finishes_the_job_in_flight(server):
     with server.client() as client, ThreadPoolExecutor(1) as pool:
         pending = pool.submit(client.post, "/v1/render", json={"mesh": "cube", "scene": SLOW})
         wait_for(lambda: any(w["state"] == "busy" for w in server.workers()), what="busy")
-        stopper = threading.Thread(target=server.stop)
+        stopper = threading.Thread(target=server.stop, args=(UNTIMED_S,))
         stopper.start()
-        r = pending.result(timeout=120)
-        stopper.join(120)
+        r = pending.result(timeout=600)
+        stopper.join(600)
     assert r.status_code == 200
     assert server.proc is not None and server.proc.returncode in (0, -signal.SIGTERM)  # uvicorn re-raises it
     assert "Application shutdown complete" in server.log()
@@ -231,7 +237,7 @@ def test_rss_ceiling_replaces_the_worker(pool):
 
 
 def test_close_finishes_jobs_in_flight_and_refuses_new_ones():
-    pool = started(Settings(workers=1))
+    pool = started(Settings(workers=1, job_deadline_s=UNTIMED_S, shutdown_timeout_s=UNTIMED_S))
     results: list[Any] = []
     thread = threading.Thread(target=lambda: results.append(submit(pool, many_lights(256), builtin("cube"))))
     thread.start()

@@ -166,12 +166,15 @@ def test_sigterm_lets_renders_in_flight_complete():
             "output": {"width": 192, "height": 192, "samples": 1},
         },
     }
-    env = {"FACET_WORKERS": str(WORKERS), "FACET_QUEUE_SIZE": str(QUEUE), "FACET_ACCESS_LOG": "false"}
+    # About finishing, not time: the deadline and the shutdown's grace far past four such renders'
+    # work (the default 30 s grace was exceeded at a load average of 16: two queued jobs answered 500)
+    env = {"FACET_WORKERS": str(WORKERS), "FACET_QUEUE_SIZE": str(QUEUE), "FACET_ACCESS_LOG": "false",
+           "FACET_JOB_DEADLINE_S": "600", "FACET_SHUTDOWN_TIMEOUT_S": "600"}
     with Server(env) as running, ThreadPoolExecutor(CAPACITY) as pool:
 
         def post() -> int:
             with running.client() as client:
-                return client.post("/v1/render", json=slow, timeout=120).status_code
+                return client.post("/v1/render", json=slow, timeout=600).status_code
 
         futures = [pool.submit(post) for _ in range(CAPACITY)]
         end = time.monotonic() + 60
@@ -180,7 +183,7 @@ def test_sigterm_lets_renders_in_flight_complete():
         time.sleep(0.1)  # the other two are queued behind them
         assert running.proc is not None
         running.proc.send_signal(signal.SIGTERM)
-        statuses = [f.result(timeout=120) for f in futures]
-        running.proc.wait(120)
+        statuses = [f.result(timeout=600) for f in futures]
+        running.proc.wait(600)
     assert statuses == [200] * CAPACITY
     assert running.proc.returncode in (0, -signal.SIGTERM)
