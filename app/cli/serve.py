@@ -47,11 +47,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"facet: error: {refusal}", file=sys.stderr)
         return 2
     app = create_app(settings)
+    http = http_protocol(app.state.service)  # h11 with the guards of http_guard (plain h11 if it cannot be)
     uvicorn.run(
         app,
         host=args.host,
         port=args.port,
-        http=http_protocol(app.state.service),  # h11 with a head deadline (plain h11 if it cannot be)
+        http=http,
+        # the guarded protocol caps connections at accept; plain h11 gets uvicorn's own cap (503)
+        limit_concurrency=settings.max_connections if isinstance(http, str) else None,
         access_log=False,  # the app writes one JSON line per request
         log_level=args.log_level,
         timeout_graceful_shutdown=int(settings.shutdown_timeout_s) or None,

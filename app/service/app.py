@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse
 from fastapi_offline import FastAPIOffline
 from prometheus_client import disable_created_metrics
 
+from app.service.admission import UploadBudget
 from app.service.errors import ErrorBody, install_error_handlers
 from app.service.middleware import Edge, configure_access_log
 from app.service.openapi import install_openapi, responses_for
@@ -59,7 +60,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     install_error_handlers(app)
     mount_playground(app)
-    app.add_middleware(Edge, service=service)
+    budget = UploadBudget(settings.upload_budget_bytes, settings.retry_after_s, service.registry)
+    app.add_middleware(Edge, service=service, budget=budget)
 
     install_openapi(app, [RenderRequest, SheetRequest, ErrorBody], bearer=settings.token() is not None)
     return app

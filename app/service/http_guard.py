@@ -1,5 +1,6 @@
 """The connection layer of ``facet serve``: uvicorn's h11 protocol with a header deadline, a cap on
-what is read of an oversized body, and a count of the bytes read from connections.
+what is read of an oversized body, a send timeout, a cap on open connections, and a count of the
+bytes read from connections.
 
 uvicorn times out idle keep-alive connections, but not a client that trickles its request line and
 headers (slowloris): such a connection would be held forever. Here every request's head must
@@ -10,18 +11,28 @@ Bodies: reads are at most 16 KiB, and once a request has sent more than the body
 the connection is read no further (the app answers 413 and closes it), so at most the limit plus
 48 KiB of an oversized upload is ever read, however fast it is sent.
 
+Sending: a client that does not take in its answer holds the connection and the unsent bytes.
+When the transport's write buffer passes its high-water mark (asyncio calls ``pause_writing``), or
+a connection closes with bytes still unsent, the client has ``FACET_SEND_TIMEOUT_S`` to take them
+(``resume_writing``: the buffer drained to its low-water mark) before the connection is aborted.
+
+Connections: past ``FACET_MAX_CONNECTIONS`` open at once, a new connection is answered 503 with
+``Retry-After`` and ``Connection: close`` as soon as it is accepted, and closed, its request unread.
+
 Fragile internals. This module subclasses uvicorn's non-public ``H11Protocol``
 (``uvicorn.protocols.http.h11_impl``) and ``FlowControl`` (``uvicorn.protocols.http.flow_control``)
-and relies on: the methods ``H11Protocol.connection_made``, ``connection_lost``, ``data_received``
-and ``on_response_complete``; the instance attributes ``H11Protocol.cycle`` (a new
-``RequestResponseCycle`` once h11 has parsed a head), ``flow`` (the ``FlowControl`` that the cycles
-are given, replaced here by ``_CappedFlow``), ``transport`` and ``loop``;
+and relies on: the methods ``H11Protocol.connection_made``, ``connection_lost``, ``data_received``,
+``on_response_complete``, ``pause_writing`` and ``resume_writing``; the instance attributes
+``H11Protocol.cycle`` (a new ``RequestResponseCycle`` once h11 has parsed a head), ``flow`` (the
+``FlowControl`` that the cycles are given, replaced here by ``_CappedFlow``), ``transport``,
+``loop`` and ``connections`` (the server's set of open connections);
 ``RequestResponseCycle.response_complete``; and ``FlowControl(transport)`` with
 ``pause_reading``/``resume_reading``. pyproject.toml pins uvicorn to the range this is tested with.
 ``missing_internals()`` checks all of it at start-up (``facet serve``: ``http_protocol()``); if
 anything is missing, one warning names it and the server runs plain uvicorn h11 instead, without
-the head deadline and the read cap (the app's own 413 and 408 on the body still apply): put nginx
-in front with ``client_header_timeout``, ``client_body_timeout`` and ``client_max_body_size``.
+the head deadline, the read cap and the send timeout (the app's own 413 and 408 on the body still
+apply, and uvicorn's ``limit_concurrency`` caps connections): put nginx in front with
+``client_header_timeout``, ``client_body_timeout``, ``send_timeout`` and ``client_max_body_size``.
 The check sees names, not behaviour: tests/service/test_slow_clients.py tests the behaviour.
 
 The size of each read is asyncio's private ``max_size`` of its socket transport; it is set only
@@ -53,11 +64,18 @@ log = logging.getLogger("facet.serve")
 
 # what the classes below rely on in uvicorn's non-public classes (see the module's docstring)
 METHODS: dict[str, tuple[str, ...]] = {
-    "H11Protocol": ("connection_made", "connection_lost", "data_received", "on_response_complete"),
+    "H11Protocol": (
+        "connection_made",
+        "connection_lost",
+        "data_received",
+        "on_response_complete",
+        "pause_writing",
+        "resume_writing",
+    ),
     "FlowControl": ("pause_reading", "resume_reading"),
 }
 INSTANCE_ATTRIBUTES: dict[str, tuple[str, ...]] = {
-    "H11Protocol": ("cycle", "flow", "transport", "loop"),
+    "H11Protocol": ("cycle", "flow", "transport", "loop", "connections"),
     "RequestResponseCycle": ("response_complete",),
 }
 PINNED = "uvicorn>=0.27,<0.58"  # as pyproject.toml pins it: the range this module is tested with
@@ -65,6 +83,14 @@ FALLBACK_HTTP = "h11"  # uvicorn's own h11 protocol, as uvicorn.run(http="h11") 
 
 READ_SIZE = 16 * 1024
 BODY_SLACK = 32 * 1024  # over the body limit: chunked framing of a legitimate upload fits in it
+OVER_CAPACITY = (  # the whole answer to a connection past the cap, written at accept
+    b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nretry-after: %d\r\n"
+    b"connection: close\r\ncontent-length: %d\r\n\r\n%s"
+)
+OVER_CAPACITY_BODY = (
+    b'{"status":503,"message":"the server has its limit of open connections; retry later",'
+    b'"field":null,"request_id":null}'
+)
 
 
 class _CappedFlow(FlowControl):
@@ -80,16 +106,56 @@ class _CappedFlow(FlowControl):
 class GuardedH11Protocol(H11Protocol):
     header_timeout_s = 10.0
     max_body_bytes = 64 * 1024 * 1024
+    send_timeout_s = 30.0
+    max_connections = 512
+    retry_after_s = 1
     service: Service | None = None
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         self._head_timer: asyncio.TimerHandle | None = None
+        self._send_timer: asyncio.TimerHandle | None = None
         self._body_read = 0
         super().connection_made(transport)
         self.flow = _CappedFlow(transport)
         if hasattr(transport, "max_size"):
             transport.max_size = READ_SIZE  # asyncio's socket transport: bytes per recv
+        if len(self.connections) > self.max_connections:
+            self._refuse_over_capacity()
+            return
         self._arm()
+
+    def _cut(self, reason: str) -> None:
+        if self.service is not None:
+            self.service.connections_cut.labels(reason).inc()
+
+    def _refuse_over_capacity(self) -> None:
+        self._cut("connection_cap")
+        body = OVER_CAPACITY_BODY
+        self.transport.write(OVER_CAPACITY % (self.retry_after_s, len(body), body))
+        self.transport.close()
+        self._arm_send()  # a client that never reads its 503 is aborted like any other
+
+    def _arm_send(self) -> None:
+        if self._send_timer is None:
+            self._send_timer = self.loop.call_later(self.send_timeout_s, self._send_too_slow)
+
+    def _disarm_send(self) -> None:
+        if self._send_timer is not None:
+            self._send_timer.cancel()
+            self._send_timer = None
+
+    def _send_too_slow(self) -> None:
+        self._send_timer = None
+        self._cut("send_timeout")
+        self.transport.abort()  # the unsent bytes are dropped, the connection_lost follows
+
+    def pause_writing(self) -> None:
+        super().pause_writing()
+        self._arm_send()
+
+    def resume_writing(self) -> None:
+        self._disarm_send()
+        super().resume_writing()
 
     def _arm(self) -> None:
         if self._head_timer is None:
@@ -103,8 +169,7 @@ class GuardedH11Protocol(H11Protocol):
     def _head_too_slow(self) -> None:
         self._head_timer = None
         if not self.transport.is_closing():
-            if self.service is not None:
-                self.service.connections_cut.labels("header_timeout").inc()
+            self._cut("header_timeout")
             self.transport.close()
 
     def data_received(self, data: bytes) -> None:
@@ -125,12 +190,15 @@ class GuardedH11Protocol(H11Protocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._disarm()
+        self._disarm_send()
         super().connection_lost(exc)
 
     def on_response_complete(self) -> None:
         self._disarm()  # idle until the next request: uvicorn's keep-alive timeout applies
         if isinstance(self.flow, _CappedFlow) and self.flow.capped:
             self.transport.close()  # the rest of an oversized body is never read
+        if self.transport.is_closing() and self.transport.get_write_buffer_size() > 0:
+            self._arm_send()  # closing with bytes unsent: the client must take them in time
         super().on_response_complete()
 
 
@@ -142,6 +210,9 @@ def guarded_protocol(service: Service) -> type[Any]:
         {
             "header_timeout_s": service.settings.header_timeout_s,
             "max_body_bytes": service.settings.max_body_bytes,
+            "send_timeout_s": service.settings.send_timeout_s,
+            "max_connections": service.settings.max_connections,
+            "retry_after_s": service.settings.retry_after_s,
             "service": service,
         },
     )
@@ -204,10 +275,12 @@ def fallback_warning(missing: list[str]) -> str:
     return (
         f"facet: warning: uvicorn {version} lacks internals that app/service/http_guard.py relies on "
         f"({', '.join(missing)}); serving with plain uvicorn h11 instead. Lost: the slowloris deadline "
-        "on request heads (FACET_HEADER_TIMEOUT_S) and the cap on what is read of an oversized body "
-        "(the app still answers 413 past FACET_MAX_BODY_BYTES and 408 past FACET_BODY_TIMEOUT_S), and "
-        "the connection byte and cut counters in /metrics. Put nginx in front of Facet with "
-        "client_header_timeout, client_body_timeout and client_max_body_size, or install "
+        "on request heads (FACET_HEADER_TIMEOUT_S), the cap on what is read of an oversized body "
+        "(the app still answers 413 past FACET_MAX_BODY_BYTES and 408 past FACET_BODY_TIMEOUT_S), the "
+        "send timeout (FACET_SEND_TIMEOUT_S; FACET_MAX_CONNECTIONS still holds, as uvicorn's "
+        "limit_concurrency), and the connection byte and cut counters in /metrics. Put nginx in front "
+        "of Facet with client_header_timeout, client_body_timeout, send_timeout and "
+        "client_max_body_size, or install "
         f"{PINNED!r} (the range pyproject.toml pins)."
     )
 

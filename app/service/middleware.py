@@ -2,8 +2,10 @@
 (constant-time; with a token set, only the allow-list ``PUBLIC_PATHS``/``PUBLIC_PREFIXES`` answers
 without it), the body-size limit enforced on the byte stream (a chunked upload without
 Content-Length is cut off too), the body deadline (a client trickling its body is cut off), the JSON
-access-log line and the request metrics. A body refused mid-stream is answered with
-``Connection: close``, so the server stops reading the rest."""
+access-log line and the request metrics (labels from closed sets: app/service/edge_policy.py), and
+the budget of body bytes in flight (app/service/admission.py). A refusal (401, 413, 415, 429, 503)
+and a body refused mid-stream are answered with ``Connection: close``, so the server stops reading
+the rest; with a token set, cacheable answers are private to it."""
 
 from __future__ import annotations
 
@@ -19,6 +21,8 @@ from collections.abc import MutableMapping
 from typing import TYPE_CHECKING, Any
 
 from app.common.errors import FacetError
+from app.service.admission import BodyAccount, UploadBudget
+from app.service.edge_policy import answer_headers, duplicate_authorization, method_label, route_label
 from app.service.errors import error_response
 
 if TYPE_CHECKING:
@@ -69,12 +73,16 @@ class BodyTimeout(BodyAborted):
     """The body did not arrive in time (408)."""
 
 
-class Edge:
-    """Pure ASGI middleware: request id, bearer auth, the body limit on the stream, the JSON access
-    log line and the request metrics."""
+class BodySpent(BodyAborted):
+    """The body's bytes passed the budget of body bytes in flight (503)."""
 
-    def __init__(self, app: Any, service: Service):
-        self.app, self.service = app, service
+
+class Edge:
+    """Pure ASGI middleware: request id, bearer auth, the body limit on the stream, the body-bytes
+    budget, the JSON access log line and the request metrics."""
+
+    def __init__(self, app: Any, service: Service, budget: UploadBudget):
+        self.app, self.service, self.budget = app, service, budget
         self.token = service.settings.token()
 
     def _token_valid(self, headers: dict[str, str]) -> bool:
@@ -85,8 +93,13 @@ class Edge:
         matches = hmac.compare_digest(credential.strip().encode(), self.token.encode())
         return scheme.lower() == "bearer" and matches
 
-    def _gate(self, scope: dict[str, Any], headers: dict[str, str]) -> FacetError | None:
+    def _gate(
+        self, scope: dict[str, Any], headers: dict[str, str], account: BodyAccount
+    ) -> FacetError | None:
         path = scope.get("path", "")
+        twice = duplicate_authorization(scope.get("headers", []))
+        if twice is not None:
+            return twice
         scope.setdefault("state", {})["authorized"] = valid = self._token_valid(headers)
         if not valid and not is_public(path):
             return FacetError(
@@ -107,10 +120,14 @@ class Edge:
             has_body = declared not in ("", "0") or "transfer-encoding" in headers
             close = {"Connection": "close"} if has_body else {}  # its body is not read
             return FacetError(error.message, error.status, None, {**error.headers, **close})
+        if declared.isdigit() and not account.reserve_declared(int(declared)):
+            return self.budget.spent()  # nothing of the body is read
         return None
 
     def _aborted(self, aborted: BodyAborted, limit: int) -> FacetError:
         close = {"Connection": "close"}  # the rest of the body is not read
+        if isinstance(aborted, BodySpent):
+            return self.budget.spent()
         if isinstance(aborted, BodyTooLarge):
             return FacetError(f"the request body is over the limit of {limit} bytes", 413, "body", close)
         seconds = self.service.settings.body_timeout_s
@@ -129,15 +146,14 @@ class Edge:
         state["request_id"] = request_id
         sent = {"status": 500, "bytes": 0, "started": False}
         limit, received, body_done = self.service.settings.max_body_bytes, 0, False
+        account, private = BodyAccount(self.budget), self.token is not None
         body_deadline = time.monotonic() + self.service.settings.body_timeout_s
 
         async def send_logged(message: MutableMapping[str, Any]) -> None:
             if message["type"] == "http.response.start":
                 sent["status"], sent["started"] = message["status"], True
-                message = {
-                    **message,
-                    "headers": [*message.get("headers", []), (b"x-request-id", request_id.encode())],
-                }
+                out = answer_headers(message["status"], list(message.get("headers", [])), private)
+                message = {**message, "headers": [*out, (b"x-request-id", request_id.encode())]}
             elif message["type"] == "http.response.body":
                 sent["bytes"] = int(sent["bytes"]) + len(message.get("body", b""))
             await send(message)
@@ -157,6 +173,8 @@ class Edge:
                 body_done = not message.get("more_body", False)
                 if received > limit:
                     raise BodyTooLarge
+                if not account.arrived(received):
+                    raise BodySpent
             return dict(message)
 
         async def answer(error: FacetError) -> None:
@@ -164,7 +182,7 @@ class Edge:
             await response(scope, receive, send_logged)
 
         try:
-            error = self._gate(scope, headers)
+            error = self._gate(scope, headers, account)
             if error is not None:
                 await answer(error)
             else:
@@ -173,14 +191,14 @@ class Edge:
             if not sent["started"]:
                 await answer(self._aborted(aborted, limit))
         finally:
+            account.release()
             self._record(scope, state, sent, request_id, time.perf_counter() - start)
 
     def _record(
         self, scope: dict[str, Any], state: dict[str, Any], sent: dict[str, Any], rid: str, elapsed: float
     ):
-        route = scope.get("route")
-        label = getattr(route, "path", None) or "unmatched"
-        self.service.requests.labels(scope.get("method", ""), label, str(sent["status"])).inc()
+        label = route_label(scope)
+        self.service.requests.labels(method_label(scope.get("method", "")), label, str(sent["status"])).inc()
         self.service.latency.labels(label).observe(elapsed)
         if not self.service.settings.access_log:
             return

@@ -22,6 +22,7 @@ from app.pool import ParseWork, RenderWork, SheetWork
 from app.scene import Scene
 from app.service.errors import validation_error
 from app.service.middleware import BodyAborted, authorized
+from app.service.multipart import read_form
 from app.service.openapi import MESH_FILE, MESH_FORMAT, json_text, request_body
 from app.service.query import QUERY_DOC, query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
@@ -50,9 +51,7 @@ async def _body_json(request: Request) -> bytes:
 async def _form(request: Request, service: Service) -> Any:
     limit = MAX_SIBLINGS
     try:
-        form = await request.form(
-            max_files=2 + limit, max_fields=4 + limit, max_part_size=service.settings.max_body_bytes
-        )
+        form = await read_form(request, 2 + limit, 4 + limit, service.settings.max_body_bytes)
     except BodyAborted:
         raise
     except Exception as exc:
@@ -185,9 +184,9 @@ async def upload_mesh(request: Request) -> JSONResponse:
 async def list_meshes(request: Request) -> JSONResponse:
     service: Service = request.app.state.service
     builtin = [{**item, "hash": digest} for digest, item in service.builtins.values()]
-    uploaded = [
+    uploaded = [  # listed only where FACET_LIST_UPLOADS allows (SECURITY.md: knowing the hash)
         {**asdict(u.info), "format": u.file_type, "bytes": len(u.data)} for _, u in service.uploads.items()
-    ]
+    ] if service.settings.uploads_listed() else []
     return JSONResponse({"builtin": builtin, "uploaded": uploaded, "formats": list(FORMATS)})
 
 

@@ -66,6 +66,20 @@ class Settings(BaseSettings):
         60.0, gt=0, description="the whole request body must arrive within this (408, then closed)"
     )
 
+    # -- the edge: what one client may hold (issue 19; SECURITY.md's limits table)
+    send_timeout_s: float = Field(
+        30.0, gt=0, description="a response the client does not take in for this long: connection dropped"
+    )
+    max_connections: int = Field(
+        512, ge=1, description="open client connections; one more is answered 503 and closed at accept"
+    )
+    upload_budget_bytes: int = Field(
+        256 * MiB, ge=1024, description="request body bytes in flight, all requests together (503 past it)"
+    )
+    list_uploads: bool | None = Field(
+        None, description="GET /v1/meshes lists uploads (default: only when no token is set)"
+    )
+
     # -- caches
     upload_cache_bytes: int = Field(256 * MiB, ge=0, description="server: uploaded mesh files kept by hash")
     worker_mesh_cache_bytes: int = Field(256 * MiB, ge=0, description="each worker: parsed meshes (LRU)")
@@ -79,10 +93,25 @@ class Settings(BaseSettings):
     )
     access_log: bool = True
 
-    @field_validator("gl_backend", "api_token", "egl_device", mode="before")
+    @field_validator("gl_backend", "api_token", "egl_device", "list_uploads", mode="before")
     @classmethod
     def _empty_is_unset(cls, value: object) -> object:
         return None if isinstance(value, str) and not value.strip() else value
+
+    @field_validator("api_token", mode="after")
+    @classmethod
+    def _token_has_no_padding(cls, value: SecretStr | None) -> SecretStr | None:
+        secret = value.get_secret_value() if value is not None else ""
+        if secret != secret.strip():
+            raise ValueError(
+                "the token has leading or trailing whitespace (a quoting mistake?); every client "
+                "would be locked out: set it without the surrounding spaces"
+            )
+        return value
+
+    def uploads_listed(self) -> bool:
+        """Whether GET /v1/meshes lists uploads: FACET_LIST_UPLOADS, else only without a token."""
+        return self.list_uploads if self.list_uploads is not None else self.token() is None
 
     @property
     def readiness_max_age_s(self) -> float:
