@@ -36,15 +36,21 @@ def duplicate_authorization(raw_headers: list[tuple[bytes, bytes]]) -> FacetErro
     return None
 
 
+def has_body(headers: dict[str, str]) -> bool:
+    """Whether a request head announces a body (a length other than 0, or chunked)."""
+    return headers.get("content-length", "") not in ("", "0") or "transfer-encoding" in headers
+
+
 def answer_headers(
-    status: int, headers: list[tuple[bytes, bytes]], private: bool
+    status: int, headers: list[tuple[bytes, bytes]], private: bool, body_unread: bool
 ) -> list[tuple[bytes, bytes]]:
-    """An answer's headers as they go out: ``Connection: close`` on a refusal; with a token set
-    (``private``), a cacheable answer is ``Cache-Control: private`` and varies by ``Authorization``
-    (a shared cache must not hand one client's image to another)."""
+    """An answer's headers as they go out: ``Connection: close`` on a refusal and on any answer
+    given before the request's body was all read (``body_unread``: the rest is never read); with a
+    token set (``private``), a cacheable answer is ``Cache-Control: private`` and varies by
+    ``Authorization`` (a shared cache must not hand one client's image to another)."""
     out = list(headers)
     names = {name.lower() for name, _ in out}
-    if status in CLOSING_STATUSES and b"connection" not in names:
+    if (status in CLOSING_STATUSES or body_unread) and b"connection" not in names:
         out.append(CLOSE)
     if private and b"cache-control" in names:
         out = [

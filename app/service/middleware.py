@@ -22,7 +22,13 @@ from typing import TYPE_CHECKING, Any
 
 from app.common.errors import FacetError
 from app.service.admission import BodyAccount, UploadBudget
-from app.service.edge_policy import answer_headers, duplicate_authorization, method_label, route_label
+from app.service.edge_policy import (
+    answer_headers,
+    duplicate_authorization,
+    has_body,
+    method_label,
+    route_label,
+)
 from app.service.errors import error_response
 
 if TYPE_CHECKING:
@@ -117,8 +123,7 @@ class Edge:
         if path.startswith("/v1/render") and self.service.pool.full():
             # shed load before any parsing: an overloaded server spends next to nothing on refusals
             error = self.service.pool.queue_full()
-            has_body = declared not in ("", "0") or "transfer-encoding" in headers
-            close = {"Connection": "close"} if has_body else {}  # its body is not read
+            close = {"Connection": "close"} if has_body(headers) else {}  # its body is not read
             return FacetError(error.message, error.status, None, {**error.headers, **close})
         if declared.isdigit() and not account.reserve_declared(int(declared)):
             return self.budget.spent()  # nothing of the body is read
@@ -146,13 +151,14 @@ class Edge:
         state["request_id"] = request_id
         sent = {"status": 500, "bytes": 0, "started": False}
         limit, received, body_done = self.service.settings.max_body_bytes, 0, False
-        account, private = BodyAccount(self.budget), self.token is not None
+        account, private, announced = BodyAccount(self.budget), self.token is not None, has_body(headers)
         body_deadline = time.monotonic() + self.service.settings.body_timeout_s
 
         async def send_logged(message: MutableMapping[str, Any]) -> None:
             if message["type"] == "http.response.start":
                 sent["status"], sent["started"] = message["status"], True
-                out = answer_headers(message["status"], list(message.get("headers", [])), private)
+                unread = announced and not body_done
+                out = answer_headers(message["status"], list(message.get("headers", [])), private, unread)
                 message = {**message, "headers": [*out, (b"x-request-id", request_id.encode())]}
             elif message["type"] == "http.response.body":
                 sent["bytes"] = int(sent["bytes"]) + len(message.get("body", b""))
