@@ -4,7 +4,7 @@ connections, TMPDIR an empty folder of the test's): of 8 concurrent 30 MiB uploa
 and 6 answered 503 with Retry-After before their bodies are read; a chunked body that would pass the
 budget is refused mid-stream; the server's RSS grows by what the budget admits, not by 240 MiB; no
 file is opened under its temporary directory. Past the connection cap, a new connection is answered
-503 at once and closed."""
+503 at once and closed. Without a token, renders are publicly cacheable and uploads listed."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import trimesh
 
 from tests.server import Server
 from tests.service.test_edge import connect, metrics, read_all, sample
@@ -197,3 +198,14 @@ def test_past_the_connection_cap_a_connection_is_refused_at_once(server: Server)
     for sock in held:
         sock.close()
     assert sample(metrics(server), 'facet_http_connections_cut_total{reason="connection_cap"}') == 1
+
+
+def test_without_a_token_renders_are_public_and_uploads_listed(server: Server) -> None:
+    stl = trimesh.creation.box().export(file_type="stl")
+    with server.client() as client:
+        image = client.get("/v1/render/cube", params={"width": "32", "height": "24", "samples": "1"})
+        uploaded = client.post("/v1/meshes", files={"mesh": ("box.stl", stl)}).json()
+        listing = client.get("/v1/meshes").json()
+    assert image.status_code == 200 and image.headers["cache-control"].startswith("public, max-age=")
+    assert "vary" not in image.headers
+    assert uploaded["hash"] in {item["hash"] for item in listing["uploaded"]}
