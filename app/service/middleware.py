@@ -56,6 +56,12 @@ def authorized(scope: MutableMapping[str, Any]) -> bool:
     return bool(scope.get("state", {}).get("authorized", False))
 
 
+def client_request_id(headers: dict[str, str]) -> str:
+    """The client's ``X-Request-Id`` if it is a short token, else a new one."""
+    given = headers.get("x-request-id", "")
+    return given if REQUEST_ID_RE.fullmatch(given) else uuid.uuid4().hex[:16]
+
+
 def configure_access_log() -> None:
     """One JSON line per request on stderr (once per process)."""
     if access_log.handlers:
@@ -144,11 +150,8 @@ class Edge:
             return
         start = time.perf_counter()
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
-        request_id = headers.get("x-request-id", "")
-        if not REQUEST_ID_RE.fullmatch(request_id):
-            request_id = uuid.uuid4().hex[:16]
         state = scope.setdefault("state", {})
-        state["request_id"] = request_id
+        state["request_id"] = request_id = client_request_id(headers)
         sent = {"status": 500, "bytes": 0, "started": False}
         limit, received, body_done = self.service.settings.max_body_bytes, 0, False
         account, private, announced = BodyAccount(self.budget), self.token is not None, has_body(headers)

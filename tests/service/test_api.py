@@ -25,6 +25,7 @@ TOKEN = "test-token-7f3a"
 LIMITS = {
     "FACET_WORKERS": "2",
     "FACET_API_TOKEN": TOKEN,
+    "FACET_LIST_UPLOADS": "true",  # with a token, uploads are listed only when this says so
     "FACET_MAX_BODY_BYTES": "6000000",
     "FACET_MAX_PIXELS": str(512 * 512),
     "FACET_MAX_LIGHTS": "8",
