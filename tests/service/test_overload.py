@@ -49,6 +49,7 @@ class RawClient:
     request, so that the load generator (on the same two cores) disturbs the server less."""
 
     def __init__(self, port: int):
+        self.port = port
         self.sock = socket.create_connection(("127.0.0.1", port), timeout=30)
         self.buffer = b""
 
@@ -63,6 +64,9 @@ class RawClient:
         while len(self.buffer) < length:
             self.buffer += self._recv()
         self.buffer = self.buffer[length:]
+        if headers.get("connection") == "close":  # a refusal closes its connection: open another
+            self.sock.close()
+            self.sock, self.buffer = socket.create_connection(("127.0.0.1", self.port), timeout=30), b""
         return int(lines[0].split()[1]), headers
 
     def _recv(self) -> bytes:
