@@ -1,10 +1,26 @@
-"""The render pool's Prometheus metrics (registered on the service's registry)."""
+"""The render pool's Prometheus metrics (registered on the service's registry). Every label value
+is the server's own word (a restart reason, a cache, a shading mode); the one a worker reports, a
+sandbox event, is kept to the audit hook's closed set, so even a subverted parser adds no series."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+
+from app.mesh.sandbox import NETWORK_EVENTS, PROCESS_EVENTS
+
+SANDBOX_EVENTS = frozenset({"open"}) | NETWORK_EVENTS | PROCESS_EVENTS
+
+
+class ClosedLabelCounter:
+    """A one-label counter whose label values outside ``allowed`` are counted as ``other``."""
+
+    def __init__(self, counter: Counter, allowed: frozenset[str]):
+        self.counter, self.allowed = counter, allowed
+
+    def labels(self, value: str) -> Counter:
+        return self.counter.labels(value if value in self.allowed else "other")
 
 
 class PoolMetrics:
@@ -28,7 +44,10 @@ class PoolMetrics:
         self.queue_depth = Gauge("facet_queue_depth", "jobs waiting for a worker", **kw)
         self.in_flight = Gauge("facet_jobs_in_flight", "jobs being rendered", **kw)
         self.workers_alive = Gauge("facet_workers_alive", "render worker processes alive", **kw)
-        self.sandbox_blocked = Counter(
-            "facet_sandbox_blocked", "file opens, connections, processes refused while parsing uploads",
-            ["event"], **kw,
+        self.sandbox_blocked = ClosedLabelCounter(
+            Counter(
+                "facet_sandbox_blocked", "file opens, connections, processes refused while parsing uploads",
+                ["event"], **kw,
+            ),
+            SANDBOX_EVENTS,
         )

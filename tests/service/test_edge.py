@@ -13,7 +13,10 @@ from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
+from prometheus_client import CollectorRegistry
 
+from app.pool.metrics import PoolMetrics
+from app.service.edge_policy import method_label, route_label
 from tests.server import Server
 
 TOKEN = "edge-token-5d1e"
@@ -67,6 +70,25 @@ def sample(text: str, name: str) -> float:
 
 
 # ------------------------------------------------------------------------------------ metrics
+
+
+class _Route:
+    path = "/v1/render/{mesh}"
+
+
+def test_label_values_come_from_closed_sets() -> None:
+    assert [method_label(m) for m in ("GET", "PATCH", "get", "BREW", "X" * 15000)] == [
+        "GET", "PATCH", "OTHER", "OTHER", "OTHER",
+    ]  # fmt: skip
+    assert route_label({"route": _Route(), "path": "/v1/render/teapot"}) == "/v1/render/{mesh}"
+    assert route_label({"path": "/anything/at/all"}) == "other"
+    registry = CollectorRegistry()
+    blocked = PoolMetrics(registry).sandbox_blocked
+    for event in ("open", "socket.connect", "invented\nby a worker", "open"):
+        blocked.labels(event).inc()
+    for event, count in (("open", 2), ("socket.connect", 1), ("other", 1)):
+        assert registry.get_sample_value("facet_sandbox_blocked_total", {"event": event}) == count
+
 
 
 def invented(i: int) -> bytes:
