@@ -54,6 +54,19 @@ def read_all(sock: socket.socket) -> bytes:
     return answer
 
 
+def read_answer(sock: socket.socket) -> bytes:
+    """One answer: its head and its Content-Length of body (whether or not the server closes)."""
+    answer = b""
+    while b"\r\n\r\n" not in answer and (data := sock.recv(65536)):
+        answer += data
+    length = re.search(rb"\r\ncontent-length: (\d+)", answer.split(b"\r\n\r\n")[0].lower())
+    while length and len(answer.partition(b"\r\n\r\n")[2]) < int(length.group(1)):
+        if not (data := sock.recv(65536)):
+            break
+        answer += data
+    return answer
+
+
 def metrics(server: Server) -> str:
     with server.client() as client:
         return client.get("/metrics").text
@@ -103,7 +116,7 @@ def answer_401(server: Server, requests: range) -> int:
     for i in requests:
         with connect(server) as sock:
             sock.sendall(invented(i))
-            count += read_all(sock).startswith(b"HTTP/1.1 401 ")
+            count += read_answer(sock).startswith(b"HTTP/1.1 401 ")
     return count
 
 
