@@ -11,13 +11,10 @@ Bodies: reads are at most 16 KiB, and once a request has sent more than the body
 the connection is read no further (the app answers 413 and closes it), so at most the limit plus
 48 KiB of an oversized upload is ever read, however fast it is sent.
 
-Sending: a client that does not take in its answer holds the connection and the unsent bytes.
-When the transport's write buffer passes its high-water mark (asyncio calls ``pause_writing``), or
-a connection closes with bytes still unsent, the client has ``FACET_SEND_TIMEOUT_S`` to take them
-(``resume_writing``: the buffer drained to its low-water mark) before the connection is aborted.
-
-Connections: past ``FACET_MAX_CONNECTIONS`` open at once, a new connection is answered 503 with
-``Retry-After`` and ``Connection: close`` as soon as it is accepted, and closed, its request unread.
+Sending: once the write buffer passes its high-water mark (``pause_writing``), or a connection
+closes with bytes unsent, the client has ``FACET_SEND_TIMEOUT_S`` to take them in (the buffer back
+at its low-water mark: ``resume_writing``), else the connection is aborted. Past
+``FACET_MAX_CONNECTIONS`` open at once, a new connection is answered 503 at accept and closed.
 
 Fragile internals. This module subclasses uvicorn's non-public ``H11Protocol``
 (``uvicorn.protocols.http.h11_impl``) and ``FlowControl`` (``uvicorn.protocols.http.flow_control``)
@@ -46,6 +43,7 @@ import asyncio
 import dis
 import inspect
 import logging
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 try:
@@ -83,13 +81,10 @@ FALLBACK_HTTP = "h11"  # uvicorn's own h11 protocol, as uvicorn.run(http="h11") 
 
 READ_SIZE = 16 * 1024
 BODY_SLACK = 32 * 1024  # over the body limit: chunked framing of a legitimate upload fits in it
-OVER_CAPACITY = (  # the whole answer to a connection past the cap, written at accept
+_BODY = b'{"status":503,"message":"too many open connections; retry later","field":null,"request_id":null}'
+OVER_CAPACITY = (  # the whole answer to a connection past the cap, written at accept (% Retry-After)
     b"HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\nretry-after: %d\r\n"
-    b"connection: close\r\ncontent-length: %d\r\n\r\n%s"
-)
-OVER_CAPACITY_BODY = (
-    b'{"status":503,"message":"the server has its limit of open connections; retry later",'
-    b'"field":null,"request_id":null}'
+    b"connection: close\r\ncontent-length: " + str(len(_BODY)).encode() + b"\r\n\r\n" + _BODY
 )
 
 
@@ -130,19 +125,26 @@ class GuardedH11Protocol(H11Protocol):
 
     def _refuse_over_capacity(self) -> None:
         self._cut("connection_cap")
-        body = OVER_CAPACITY_BODY
-        self.transport.write(OVER_CAPACITY % (self.retry_after_s, len(body), body))
+        self.transport.write(OVER_CAPACITY % self.retry_after_s)
         self.transport.close()
         self._arm_send()  # a client that never reads its 503 is aborted like any other
 
+    def _arm_timer(self, name: str, seconds: float, fire: Callable[[], None]) -> None:
+        """Start the deadline kept in attribute ``name`` unless it runs already."""
+        if getattr(self, name) is None:
+            setattr(self, name, self.loop.call_later(seconds, fire))
+
+    def _disarm_timer(self, name: str) -> None:
+        handle: asyncio.TimerHandle | None = getattr(self, name)
+        if handle is not None:
+            handle.cancel()
+            setattr(self, name, None)
+
     def _arm_send(self) -> None:
-        if self._send_timer is None:
-            self._send_timer = self.loop.call_later(self.send_timeout_s, self._send_too_slow)
+        self._arm_timer("_send_timer", self.send_timeout_s, self._send_too_slow)
 
     def _disarm_send(self) -> None:
-        if self._send_timer is not None:
-            self._send_timer.cancel()
-            self._send_timer = None
+        self._disarm_timer("_send_timer")
 
     def _send_too_slow(self) -> None:
         self._send_timer = None
@@ -158,13 +160,10 @@ class GuardedH11Protocol(H11Protocol):
         super().resume_writing()
 
     def _arm(self) -> None:
-        if self._head_timer is None:
-            self._head_timer = self.loop.call_later(self.header_timeout_s, self._head_too_slow)
+        self._arm_timer("_head_timer", self.header_timeout_s, self._head_too_slow)
 
     def _disarm(self) -> None:
-        if self._head_timer is not None:
-            self._head_timer.cancel()
-            self._head_timer = None
+        self._disarm_timer("_head_timer")
 
     def _head_too_slow(self) -> None:
         self._head_timer = None
