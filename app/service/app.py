@@ -13,6 +13,7 @@ from fastapi_offline import FastAPIOffline
 from prometheus_client import disable_created_metrics
 from pydantic import BaseModel
 
+from app.service.admission import UploadBudget
 from app.service.bodies import RESPONSE_MODELS
 from app.service.errors import ErrorBody, install_error_handlers
 from app.service.middleware import Edge, configure_access_log
@@ -66,7 +67,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             )
     install_error_handlers(app)
     mount_playground(app)
-    app.add_middleware(Edge, service=service)
+    budget = UploadBudget(settings.upload_budget_bytes, settings.retry_after_s, service.registry)
+    app.add_middleware(Edge, service=service, budget=budget)
 
     models: list[type[BaseModel]] = [RenderRequest, SheetRequest, ErrorBody, *RESPONSE_MODELS]
     install_openapi(app, models, bearer=settings.token() is not None)

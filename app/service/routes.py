@@ -26,6 +26,7 @@ from app.scene import Output, Scene
 from app.service.bounds import json_part
 from app.service.errors import validation_error
 from app.service.middleware import BodyAborted, authorized
+from app.service.multipart import read_form
 from app.service.negotiate import VARY, negotiated
 from app.service.query import query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
@@ -54,9 +55,7 @@ async def _body_json(request: Request) -> bytes:
 async def _form(request: Request, service: Service) -> Any:
     limit = MAX_SIBLINGS
     try:
-        form = await request.form(
-            max_files=2 + limit, max_fields=4 + limit, max_part_size=service.settings.max_body_bytes
-        )
+        form = await read_form(request, 2 + limit, 4 + limit, service.settings.max_body_bytes)
     except BodyAborted:
         raise
     except Exception as exc:
@@ -196,9 +195,9 @@ async def upload_mesh(request: Request) -> JSONResponse:
 async def list_meshes(request: Request) -> JSONResponse:
     service: Service = request.app.state.service
     builtin = [{**item, "hash": digest} for digest, item in service.builtins.values()]
-    uploaded = [
+    uploaded = [  # listed only where FACET_LIST_UPLOADS allows (SECURITY.md: knowing the hash)
         {**asdict(u.info), "format": u.file_type, "bytes": len(u.data)} for _, u in service.uploads.items()
-    ]
+    ] if service.settings.uploads_listed() else []
     return JSONResponse({"builtin": builtin, "uploaded": uploaded, "formats": list(FORMATS)})
 
 

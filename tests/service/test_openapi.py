@@ -31,7 +31,8 @@ SMALL = {"output": {"width": 40, "height": 32, "samples": 1}}
 
 @pytest.fixture(scope="module")
 def server():
-    with Server({"FACET_WORKERS": "1", "FACET_API_TOKEN": TOKEN}) as running:
+    # uploads are listed with a token only when FACET_LIST_UPLOADS says so (the client lists one)
+    with Server({"FACET_WORKERS": "1", "FACET_API_TOKEN": TOKEN, "FACET_LIST_UPLOADS": "true"}) as running:
         yield running
 
 
