@@ -6,6 +6,13 @@ most its last group of lines (a resume renders those files again).
 A later run reads it back (last record per output wins; a torn last line is ignored) to decide
 what is up to date: a record is current when its source hash, scene digest and view match and
 the PNG it describes is on disk with the recorded size and sha256.
+
+Durability per backend: on a file system, ``syncfs`` of the outputs' filesystem, then the group's
+lines, fsynced (so a line never names a PNG a power cut could lose). On an object store (a
+remote manifest URL) each PNG's PUT has returned, durable, before its result is recorded, and a
+group of lines is one *part object* written whole (app/storage/part_log.py); the run's end
+rewrites ``manifest.jsonl`` whole from the base and its parts. A killed run loses at most its last
+group on either.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import os
 import stat
 import threading
 import time
+from collections.abc import Iterable
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import IO, Literal
@@ -23,6 +31,9 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from app.common.errors import UsageError
 from app.common.files import sync_filesystem
+from app.storage import Location
+from app.storage.io import read_output
+from app.storage.part_log import PartLog
 
 
 class Record(BaseModel):
@@ -74,35 +85,48 @@ def _sha256_of(handle: IO[bytes]) -> str:
     return digest.hexdigest()
 
 
-def read_records(path: str | os.PathLike[str]) -> dict[str, Record]:
-    """The last record of each output in the manifest; unreadable lines are skipped."""
+def _parse_lines(lines: Iterable[bytes]) -> dict[str, Record]:
     records: dict[str, Record] = {}
-    try:
-        fd = open_regular(path, os.O_RDONLY)
-    except FileNotFoundError:
-        return records
-    except OSError as exc:
-        raise ManifestError(f"{path}: the manifest cannot be read ({exc.strerror or exc}; "
-                            "a symbolic link is not followed)") from None
-    with os.fdopen(fd, "rb") as handle:
-        for line in handle:
-            if not line.endswith(b"\n"):
-                break  # a torn last line from a killed run
-            try:
-                record = Record.model_validate_json(line)
-            except ValidationError:
-                continue
-            records[record.output] = record
+    for line in lines:
+        if not line.endswith(b"\n"):
+            break  # a torn last line from a killed run
+        try:
+            record = Record.model_validate_json(line)
+        except ValidationError:
+            continue
+        records[record.output] = record
     return records
 
 
-def png_complete(path: Path, record: Record) -> bool:
-    """The PNG described by an ok record exists as a regular file (not a link), with the recorded
-    size and content hash."""
+def read_records(path: str | os.PathLike[str] | Location) -> dict[str, Record]:
+    """The last record of each output in the manifest (a local file, or a remote base object
+    and its parts); unreadable lines are skipped."""
+    if isinstance(path, Location) and not path.local:
+        return _parse_lines(PartLog(path).read().splitlines(keepends=True))
+    local = path.url if isinstance(path, Location) else path
+    try:
+        fd = open_regular(local, os.O_RDONLY)
+    except FileNotFoundError:
+        return {}
+    except OSError as exc:
+        raise ManifestError(f"{local}: the manifest cannot be read ({exc.strerror or exc}; "
+                            "a symbolic link is not followed)") from None
+    with os.fdopen(fd, "rb") as handle:
+        return _parse_lines(handle)
+
+
+def png_complete(outdir: Path | Location, rel: str, record: Record) -> bool:
+    """The PNG described by an ok record exists as a regular file (not a link) or an object, with
+    the recorded size and content hash."""
     if record.png_bytes is None:
         return False
+    out = outdir if isinstance(outdir, Location) else Location(str(outdir))
+    if not out.local:
+        data = read_output(out, rel, record.png_bytes)
+        return data is not None and len(data) == record.png_bytes and \
+            hashlib.sha256(data).hexdigest() == record.png_sha256
     try:
-        fd = open_regular(path, os.O_RDONLY)
+        fd = open_regular(out.child(rel).url, os.O_RDONLY)
     except (OSError, ManifestError):
         return False
     with os.fdopen(fd, "rb") as handle:
@@ -115,18 +139,18 @@ class ManifestWriter:
     a group is committed at ``group_records`` records, or ``group_s`` seconds after its first (a
     background thread commits a stale one), and on ``close``."""
 
-    def __init__(self, path: str | os.PathLike[str], outputs: str | os.PathLike[str] | None = None,
+    def __init__(self, path: str | os.PathLike[str] | Location,
+                 outputs: str | os.PathLike[str] | Location | None = None,
                  group_s: float = 0.25, group_records: int = 64):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.outputs, self.group_s, self.group_records = outputs, group_s, group_records
-        try:
-            fd = open_regular(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
-        except OSError as exc:
-            raise ManifestError(f"{self.path}: the manifest cannot be written ({exc.strerror or exc}; "
-                                "a symbolic link is not followed)") from None
-        self._handle: IO[bytes] = os.fdopen(fd, "ab")
-        self._repair_tail()
+        where = path if isinstance(path, Location) else Location(os.fspath(path))
+        self.path = Path(where.url) if where.local else where.url
+        self._log = None if where.local else PartLog(where)  # a remote manifest: part objects
+        local_outputs = outputs.url if isinstance(outputs, Location) and outputs.local else outputs
+        self.outputs = None if isinstance(local_outputs, Location) else local_outputs  # synced before lines
+        self.group_s, self.group_records = group_s, group_records
+        self._handle: IO[bytes] | None = None
+        if self._log is None:
+            self._open_local(Path(where.url))
         self._lock = threading.Lock()
         self._pending: list[bytes] = []
         self._since = 0.0  # monotonic time of the oldest pending line
@@ -134,8 +158,19 @@ class ManifestWriter:
         self._flusher = threading.Thread(target=self._flush_stale, name="manifest", daemon=True)
         self._flusher.start()
 
+    def _open_local(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            fd = open_regular(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+        except OSError as exc:
+            raise ManifestError(f"{path}: the manifest cannot be written ({exc.strerror or exc}; "
+                                "a symbolic link is not followed)") from None
+        self._handle = os.fdopen(fd, "ab")
+        self._repair_tail()
+
     def _repair_tail(self) -> None:
         """A run killed mid-line left a partial line: end it so the next record starts afresh."""
+        assert self._handle is not None
         size = self._handle.tell()
         if size == 0:
             return
@@ -146,6 +181,10 @@ class ManifestWriter:
             self._write(b"\n")
 
     def _write(self, data: bytes) -> None:
+        if self._log is not None:
+            self._log.append(data)  # one part object, durable when written
+            return
+        assert self._handle is not None
         self._handle.write(data)
         self._handle.flush()
         os.fsync(self._handle.fileno())
@@ -183,7 +222,10 @@ class ManifestWriter:
         self._flusher.join()
         with self._lock:
             self._commit()
-        self._handle.close()
+        if self._log is not None:
+            self._log.compact()
+        if self._handle is not None:
+            self._handle.close()
 
     def __enter__(self) -> ManifestWriter:
         return self

@@ -15,18 +15,21 @@ import fnmatch
 import functools
 import os
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from app.batch.manifest import Record, png_complete
 from app.common.errors import MeshError, UsageError
-from app.mesh import content_digest, gather
+from app.mesh import content_digest
 from app.mesh.content_hash import mesh_file_digest
 from app.mesh.siblings import open_mesh_file
 from app.scene import Scene
 from app.scene.presets import ISO_AZIMUTH, ISO_ELEVATION
 from app.settings import FORMATS
+from app.storage import Location, StorageOptions, is_url, parse_location
+from app.storage.io import gather_source, list_prefix
+from app.storage.objects import exists as exists_object
 
 MESH_SUFFIXES = tuple(f".{kind}" for kind in FORMATS)
 VIEW_ANGLES: dict[str, tuple[float, float]] = {  # (azimuth, elevation) in degrees
@@ -48,9 +51,10 @@ class Thumbnail:
 
     view: str
     rel: str  # path relative to the output folder, POSIX separators: the manifest key
-    path: str  # absolute target path
+    path: str  # absolute target path or URL
     scene: str  # digest of the scene with this view applied
-    outdir: str = ""  # the output folder: written under it only, through no link (app/common/files.py)
+    outdir: str = ""  # the output folder or prefix: written under it only (app/storage/io.py)
+    options: StorageOptions = ()  # the output's storage options (a remote outdir)
 
 
 @dataclass(frozen=True)
@@ -58,16 +62,26 @@ class FileJob:
     """One source file and the thumbnails still to make from it (it is parsed once)."""
 
     index: int
-    source: str
+    source: str  # an absolute path or a URL
     outputs: tuple[Thumbnail, ...]
-    root: str | None = None  # the folder it was found in: its real path must stay inside
+    root: str | None = None  # the local folder it was found in: its real path must stay inside
+    options: StorageOptions = ()  # the source's storage options (a remote source)
+
+    @property
+    def location(self) -> Location:
+        return Location(self.source, self.options)
 
 
 @dataclass(frozen=True)
 class Source:
-    path: Path
-    rel: PurePosixPath  # relative to the folder it was found in
-    root: Path | None = None  # that folder (walked); None for a file named directly
+    path: str  # an absolute local path or a URL
+    rel: PurePosixPath  # relative to the folder (or prefix) it was found in
+    root: Path | None = None  # that local folder (walked); None for a file named directly or remote
+    options: StorageOptions = ()  # the storage options of a remote source
+
+    @property
+    def location(self) -> Location:
+        return Location(str(self.path), self.options)
 
 
 def parse_views(spec: str | Sequence[str]) -> list[str]:
@@ -120,48 +134,85 @@ def _matches(rel: PurePosixPath, patterns: Iterable[str]) -> bool:
     return any(fnmatch.fnmatch(str(rel) if "/" in p else rel.name, p) for p in patterns)
 
 
+def _wanted(rel: PurePosixPath, include: Sequence[str], exclude: Sequence[str]) -> bool:
+    """A file found by walking is taken: a mesh extension, not hidden, passing the filters."""
+    if rel.name.startswith(".") or not rel.name.lower().endswith(MESH_SUFFIXES):
+        return False
+    return not (include and not _matches(rel, include)) and not _matches(rel, exclude)
+
+
+def _discover_remote(top: Location, include: Sequence[str], exclude: Sequence[str],
+                     skip: Location | None) -> list[Source]:
+    """The objects under a remote prefix (hidden steps, excluded folders and ``skip`` left out);
+    an object named directly is taken whatever its extension."""
+    listed = list(list_prefix(top))
+    if not listed:
+        if not exists_object(top):
+            raise BatchError(f"{top.url}: no such object or prefix")
+        return [Source(top.url, PurePosixPath(top.name), None, top.options)]
+    found: list[Source] = []
+    for key, _size in listed:
+        rel, url = PurePosixPath(key), top.child(key).url
+        if skip is not None and url.startswith(skip.url.rstrip("/") + "/"):
+            continue
+        if any(p.name.startswith(".") or _matches(p, exclude) for p in rel.parents if str(p) != "."):
+            continue
+        if _wanted(rel, include, exclude):
+            found.append(Source(url, rel, None, top.options))
+    return found
+
+
 def discover(
     paths: Iterable[str | os.PathLike[str]],
     include: Sequence[str] = (),
     exclude: Sequence[str] = (),
-    skip: Path | None = None,
+    skip: Path | Location | None = None,
+    options: StorageOptions = (),
 ) -> list[Source]:
-    """Mesh files under ``paths`` (folders are walked recursively, hidden entries and ``skip``
-    left out). Files named directly are taken whatever their extension; the filters apply to
-    files found by walking. Each file appears once."""
+    """Mesh files under ``paths`` (folders and remote prefixes are walked recursively, hidden
+    entries and ``skip`` left out). Files named directly are taken whatever their extension; the
+    filters apply to files found by walking. Each file appears once. ``options``: the storage
+    options of the remote ones."""
     found: list[Source] = []
-    seen: set[Path] = set()
+    seen: set[str] = set()
 
-    def add(path: Path, rel: PurePosixPath, root: Path | None) -> None:
-        key = path.resolve()
+    def add(source: Source) -> None:
+        key = source.path if is_url(source.path) else str(Path(source.path).resolve())
         if key not in seen:
             seen.add(key)
-            found.append(Source(path.absolute(), rel, root))
+            found.append(source)
 
     for item in paths:
-        top = Path(item)
-        if not top.is_dir():  # a file named directly, whatever it is: reading it judges it
-            if not os.path.lexists(top):
-                raise BatchError(f"{item}: no such file or folder")
-            add(top, PurePosixPath(top.name), None)
+        if is_url(item):
+            remote_skip = skip if isinstance(skip, Location) and not skip.local else None
+            for source in _discover_remote(parse_location(item, options), include, exclude, remote_skip):
+                add(source)
             continue
-        for root, dirs, files in os.walk(top):
-            base = PurePosixPath(Path(root).relative_to(top).as_posix())
-            dirs[:] = sorted(
-                d
-                for d in dirs
-                if not d.startswith(".")
-                and not _matches(base / d, exclude)
-                and (skip is None or (Path(root) / d).resolve() != skip)
-            )
-            for name in sorted(files):
-                rel = base / name
-                if name.startswith(".") or not name.lower().endswith(MESH_SUFFIXES):
-                    continue
-                if (include and not _matches(rel, include)) or _matches(rel, exclude):
-                    continue
-                add(Path(root) / name, rel, top.absolute())
+        local_skip = Path(skip.url).resolve() if isinstance(skip, Location) and skip.local else skip
+        for source in _discover_local(Path(item), include, exclude, local_skip):
+            add(source)
     return found
+
+
+def _discover_local(top: Path, include: Sequence[str], exclude: Sequence[str],
+                    skip: Path | Location | None) -> Iterator[Source]:
+    if not top.is_dir():  # a file named directly, whatever it is: reading it judges it
+        if not os.path.lexists(top):
+            raise BatchError(f"{top}: no such file or folder")
+        yield Source(str(top.absolute()), PurePosixPath(top.name), None)
+        return
+    for root, dirs, files in os.walk(top):
+        base = PurePosixPath(Path(root).relative_to(top).as_posix())
+        dirs[:] = sorted(
+            d
+            for d in dirs
+            if not d.startswith(".")
+            and not _matches(base / d, exclude)
+            and (skip is None or (Path(root) / d).resolve() != skip)
+        )
+        for name in sorted(files):
+            if _wanted(base / name, include, exclude):
+                yield Source(str((Path(root) / name).absolute()), base / name, top.absolute())
 
 
 def name_outputs(sources: Sequence[Source], views: Sequence[str]) -> list[dict[str, str]]:
@@ -171,7 +222,7 @@ def name_outputs(sources: Sequence[Source], views: Sequence[str]) -> list[dict[s
     for stem in stems:
         count[stem] += 1
     names: list[dict[str, str]] = []
-    owner: dict[str, Path] = {}
+    owner: dict[str, str] = {}
     for source, stem in zip(sources, stems, strict=True):
         base = str(source.rel) if count[stem] > 1 else stem
         outs = {v: f"{base}.png" if len(views) == 1 else f"{base}.{view_label(v)}.png" for v in views}
@@ -189,8 +240,9 @@ def source_digest(source: Source) -> str:
     names (an OBJ's MTL, a glTF's buffers), so editing an MTL re-renders its OBJ; "" if unreadable
     (or refused: read as the worker reads it, app/mesh/siblings.py)."""
     try:
-        if source.path.suffix.lower() in (".obj", ".gltf", ".glb"):
-            data, siblings, _ = gather(source.path, source.root)
+        if is_url(source.path) or Path(source.path).suffix.lower() in (".obj", ".gltf", ".glb"):
+            root = None if source.root is None else str(source.root)
+            data, siblings, _ = gather_source(source.location, root)
             return content_digest(data, siblings)
         fd = open_mesh_file(source.path, source.root)  # content_digest(data), read in blocks
         try:
@@ -198,18 +250,19 @@ def source_digest(source: Source) -> str:
             return mesh_file_digest(size, iter(functools.partial(os.read, fd, 1 << 20), b""))
         finally:
             os.close(fd)
-    except (OSError, MeshError, ValueError):
+    except (OSError, MeshError, ValueError):  # StorageError is a ValueError too
         return ""
 
 
 def plan(
     sources: Sequence[Source],
     scenes: dict[str, Scene],
-    outdir: Path,
+    outdir: Path | Location,
     records: dict[str, Record],
 ) -> tuple[list[FileJob], list[Record]]:
     """The jobs still to do and the records of outputs that are up to date (skipped): same
-    source content, same scene and view, PNG complete on disk."""
+    source content, same scene and view, PNG complete in ``outdir`` (a folder or a prefix)."""
+    out = outdir if isinstance(outdir, Location) else Location(str(outdir))
     digests = {view: s.digest() for view, s in scenes.items()}
     jobs: list[FileJob] = []
     current: list[Record] = []
@@ -223,11 +276,11 @@ def plan(
                 if record.scene == digests[view]:
                     if source_hash is None:
                         source_hash = source_digest(source)
-                    if record.source_sha256 == source_hash and png_complete(outdir / rel, record):
+                    if record.source_sha256 == source_hash and png_complete(out, rel, record):
                         current.append(record)
                         continue
-            needed.append(Thumbnail(label, rel, str(outdir / rel), digests[view], str(outdir)))
+            needed.append(Thumbnail(label, rel, out.child(rel).url, digests[view], out.url, out.options))
         if needed:
             root = None if source.root is None else str(source.root)
-            jobs.append(FileJob(len(jobs), str(source.path), tuple(needed), root))
+            jobs.append(FileJob(len(jobs), source.path, tuple(needed), root, source.options))
     return jobs, current

@@ -32,6 +32,7 @@ from app.batch.ray_engine import run_ray
 from app.batch.stages import Result
 from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
+from app.storage import Location, StorageOptions, parse_location
 
 __all__ = ["BatchError", "Failure", "Summary", "thumbnails"]
 
@@ -91,6 +92,20 @@ def base_scene(
     if shading is not None:
         data["shading"] = shading
     return Scene.model_validate(data)
+
+
+@contextmanager
+def _prepared(out: Location) -> Iterator[None]:
+    """A local output folder: made, locked (``_locked``), its stale temps removed. An object store
+    prefix has no lock and no temps (a PUT leaves none): two runs must not share one prefix."""
+    if not out.local:
+        yield
+        return
+    folder = Path(out.url)
+    folder.mkdir(parents=True, exist_ok=True)
+    with _locked(folder):
+        remove_stale_temps(folder)
+        yield
 
 
 @contextmanager
@@ -155,7 +170,7 @@ def _check(engine: str, jobs: int) -> None:
 
 
 def _run_recorded(
-    manifest_path: Path, outdir: Path, count: int, progress: bool | None, summary: Summary,
+    manifest_path: Location, outdir: Location, count: int, progress: bool | None, summary: Summary,
     render: Callable[[Callable[[FileJob, list[Result]], None]], None],
 ) -> None:
     """Run ``render``, recording each finished file in the manifest and on the progress bar (the
@@ -212,30 +227,31 @@ def thumbnails(
     backend: str | None = None,
     gpus_per_actor: float = 0.0,
     chunk_files: int = 8,
+    storage_options: StorageOptions = (),
 ) -> Summary:
     """Render a thumbnail per view of every mesh file under ``paths`` into ``outdir``.
 
     Resumable: outputs whose manifest record matches (source sha256, scene digest, view) and
     whose PNG is complete are skipped. Failures are recorded and counted, never raised; user
     errors (bad view, missing source, colliding names) raise BatchError before anything runs.
-    ``progress``: None shows a bar only when stderr is a terminal.
+    ``progress``: None shows a bar only when stderr is a terminal. Sources, ``outdir`` and
+    ``manifest`` may be local paths or URLs (app/storage); ``storage_options`` go to the remote
+    backends (``(("anon", True),)``, ``(("endpoint_url", "http://..."),)``).
     """
     start = time.perf_counter()
     _check(engine, jobs)
     sources_given = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
-    out = Path(outdir).absolute()
+    out = parse_location(outdir, storage_options)
     base = base_scene(scene, size, shading)
     scenes = {view: view_scene(base, view) for view in parse_views(views)}
     # local workers start now, and compile their programs while the folders are walked and hashed
     local = LocalEngine(scenes, jobs, backend, max_triangles, timeout) if engine == "local" else None
     try:
-        sources = discover(sources_given, include, exclude, skip=out.resolve())
-        manifest_path = Path(manifest).absolute() if manifest else out / MANIFEST_NAME
-        summary = Summary(manifest=str(manifest_path), engine=engine)
-        out.mkdir(parents=True, exist_ok=True)
-        with _locked(out):
-            remove_stale_temps(out)
-            todo, current = plan(sources, scenes, out, read_records(manifest_path))
+        sources = discover(sources_given, include, exclude, skip=out, options=storage_options)
+        manifest_at = parse_location(manifest, storage_options) if manifest else out.child(MANIFEST_NAME)
+        summary = Summary(manifest=manifest_at.url, engine=engine)
+        with _prepared(out):
+            todo, current = plan(sources, scenes, out, read_records(manifest_at))
             summary.files, summary.skipped = len(sources), len(current)
 
             def render(on_result: Callable[[FileJob, list[Result]], None]) -> None:
@@ -245,7 +261,7 @@ def thumbnails(
                     run_ray(todo, scenes, on_result, jobs, address, backend, max_triangles, timeout,
                             gpus_per_actor, chunk_files)
 
-            _run_recorded(manifest_path, out, len(todo), progress, summary, render)
+            _run_recorded(manifest_at, out, len(todo), progress, summary, render)
     finally:
         if local is not None:
             local.stop()

@@ -30,11 +30,13 @@ from typing import Any
 from app import pipeline
 from app.batch.plan import FileJob, Thumbnail
 from app.common.errors import MeshError
-from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
+from app.common.files import DEFAULT_MODE, UnsafeOutput
 from app.gpu import GLRenderer, GLUnavailable
-from app.mesh import content_digest, gather, load_mesh, mesh_from_arrays
+from app.mesh import content_digest, load_mesh, mesh_from_arrays
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
+from app.storage import Location
+from app.storage.io import gather_source, write_output
 
 _END = object()
 # the warm-up mesh: a closed octahedron from arrays (a built-in would be a PLY, whose reader
@@ -82,10 +84,12 @@ Source = tuple[bytes, dict[str, bytes]]  # a mesh file's bytes and the files bes
 
 
 def read_source(job: FileJob) -> Source:
-    """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py), each a
-    regular file within its size limit opened with ``O_NOFOLLOW | O_NONBLOCK``, whose real path
-    stays inside the folder the job was found in (MeshError otherwise: the job fails, never hangs)."""
-    data, siblings, _warnings = gather(job.source, job.root)  # what is left out becomes a note of the mesh
+    """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py), through
+    the storage layer (app/storage/io.py): locally each a regular file within its size limit
+    opened with ``O_NOFOLLOW | O_NONBLOCK``, whose real path stays inside the folder the job was
+    found in; remotely each an object judged by its ``info`` before a bounded read, siblings from
+    the object's own prefix (MeshError otherwise: the job fails, never hangs)."""
+    data, siblings, _warnings = gather_source(job.location, job.root)  # left out: a note of the mesh
     return data, siblings
 
 
@@ -94,10 +98,12 @@ def file_mode() -> int:
 
 
 def write_png(output: Thumbnail, data: bytes, mode: int | None = None) -> None:
-    """Atomically, under the output folder and through no symbolic link (UnsafeOutput otherwise,
-    app/common/files.py), with the usual permissions (0666 less the umask), not yet durable: the
-    manifest makes a group of PNGs durable at once before it records them (app/batch/manifest.py)."""
-    write_atomic_under(output.outdir, output.rel, data, file_mode() if mode is None else mode, durable=False)
+    """Whole (app/storage/io.py): on a file system atomically, under the output folder and through
+    no symbolic link (UnsafeOutput otherwise), with the usual permissions (0666 less the umask),
+    not yet durable (the manifest makes a group of PNGs durable at once before it records them,
+    app/batch/manifest.py); on an object store one PUT, durable when it returns."""
+    write_output(Location(output.outdir, output.options), output.rel, data,
+                 file_mode() if mode is None else mode)
 
 
 @dataclass

@@ -13,6 +13,7 @@ from app.batch import thumbnails
 from app.cli.flags import add_render_flags, scene_from_args
 from app.common.errors import UsageError
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
+from app.storage import parse_options
 
 MAX_LISTED_FAILURES = 20
 
@@ -38,6 +39,7 @@ def cmd_thumbs(args: argparse.Namespace) -> int:
         backend=args.backend,
         gpus_per_actor=args.ray_gpus_per_actor,
         chunk_files=args.chunk,
+        storage_options=parse_options(args.storage_option, args.anon),
     )
     for failure in summary.failures[:MAX_LISTED_FAILURES]:
         print(f"facet thumbs: failed: {failure.source} [{failure.view}]: {failure.reason}", file=sys.stderr)
@@ -54,8 +56,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="batch thumbnails of mesh files and folders (resumable, atomic, local or Ray)",
         description="Render a thumbnail per view of every STL/OBJ/PLY/OFF/GLB/glTF file under SRC.",
     )
-    p.add_argument("sources", nargs="+", metavar="SRC", help="mesh files or folders (walked recursively)")
-    p.add_argument("-o", "--outdir", required=True, help="output folder (mirrors the source folders)")
+    p.add_argument("sources", nargs="+", metavar="SRC",
+                   help="mesh files or folders (walked recursively): paths or URLs (s3://, gs://, az://, file://)")
+    p.add_argument("-o", "--outdir", required=True,
+                   help="output folder or URL prefix (mirrors the source folders)")
     p.add_argument("--views", action="append",
                    help="iso|front|top|side|scene|turntable:N, comma-separated or repeated (default iso)")
     p.add_argument("-j", "--jobs", type=int, default=1, help="worker processes or Ray actors (default 1)")
@@ -74,6 +78,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ray-gpus-per-actor", type=float, default=0.0, metavar="N",
                    help="Ray: num_gpus per actor")
     p.add_argument("--chunk", type=int, default=8, help="Ray: files per task (default 8)")
+    p.add_argument("--storage-option", action="append", default=[], metavar="KEY=VALUE",
+                   help="an option of the remote storage backend (s3fs, gcsfs, adlfs), e.g. "
+                        "endpoint_url=http://127.0.0.1:9000; a JSON value is parsed; repeatable")
+    p.add_argument("--anon", action="store_true",
+                   help="read a public bucket without credentials (the backend's anon=True)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar (default: only when stderr is a terminal)")
     add_render_flags(p)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 from app.common.errors import MeshError
@@ -122,22 +123,26 @@ def mtl_note(name: str, reason: str) -> str:
     return f"the material file {name[:80]!r} is not read: {reason}"
 
 
-def _gather_mtl(folder: Path, data: bytes) -> tuple[dict[str, bytes], dict[str, str]]:
+SiblingReader = Callable[[str, int], bytes]  # a sibling's bytes by the name the mesh uses, at most limit
+
+
+def _gather_mtl(
+    data: bytes, read: SiblingReader, exists: Callable[[str], bool]
+) -> tuple[dict[str, bytes], dict[str, str]]:
     found: dict[str, bytes] = {}
     skipped: dict[str, str] = {}
-    exists = lambda name: references.problem(name) is None and (folder / name).is_file()  # noqa: E731
-    for name in references.mtllib_names(data, exists):
+    for name in references.mtllib_names(data, lambda name: references.problem(name) is None and exists(name)):
         reason = references.problem(name)
         try:
             if reason is not None:
                 raise Unreadable(reason)
-            found[name] = read_beside(folder, name, MAX_MTL_BYTES)
+            found[name] = read(name, MAX_MTL_BYTES)
         except Unreadable as exc:
             skipped[name] = mtl_note(name, str(exc))
     return found, skipped
 
 
-def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]:
+def _gather_buffers(data: bytes, binary: bool, read: SiblingReader) -> dict[str, bytes]:
     text = glb_json(data) if binary else data
     found: dict[str, bytes] = {}
     for i, uri in references.buffer_uris(gltf_document(text, binary)):
@@ -146,11 +151,25 @@ def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]
         try:
             if reason is not None:
                 raise Unreadable(reason)
-            found[uri] = read_beside(folder, references.uri_name(uri), MAX_BUFFER_BYTES)
+            found[uri] = read(references.uri_name(uri), MAX_BUFFER_BYTES)
         except Unreadable as exc:
             raise MeshError(f"glTF buffer {i} refers to an external file ({shown}) that is not read: "
                             f"{exc}") from None
     return found
+
+
+def siblings_of(
+    data: bytes, ftype: str, read: SiblingReader, exists: Callable[[str], bool]
+) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The files a mesh of type ``ftype`` names beside itself (an OBJ's MTLs, a glTF's buffers),
+    each name judged by the sibling rules (app/mesh/references.py: no '..', no absolute names, no
+    schemes) before ``read`` (Unreadable if it cannot be) is asked for it; and the MTLs left out,
+    with why. A folder on disk and a prefix of an object store (app/storage) share this."""
+    if ftype == "obj":
+        return _gather_mtl(data, read, exists)
+    if ftype in ("gltf", "glb") and data:
+        return _gather_buffers(data, ftype == "glb", read), {}
+    return {}, {}
 
 
 def _mesh_unreadable(path: str | os.PathLike[str], exc: Unreadable) -> MeshError:
@@ -199,12 +218,11 @@ def gather_explained(
     """``gather`` with the warnings keyed by the name they are about (for the loader's notes)."""
     real, data = read_mesh_file(path, root)  # read it ourselves: the parsers get bytes, never the folder
     folder = Path(real).parent  # a link's siblings are the ones beside the file it names
-    if ftype == "obj":
-        found, skipped = _gather_mtl(folder, data)
-        return data, found, skipped
-    if ftype in ("gltf", "glb") and data:
-        return data, _gather_buffers(folder, data, ftype == "glb"), {}
-    return data, {}, {}
+    found, skipped = siblings_of(
+        data, ftype, lambda name, limit: read_beside(folder, name, limit),
+        lambda name: (folder / name).is_file(),
+    )
+    return data, found, skipped
 
 
 def gather(
