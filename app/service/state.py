@@ -1,6 +1,13 @@
-"""What the endpoints of the HTTP API share: the settings, the render pool, the upload store (by
-content hash), the built-ins' hashes, the request metrics; the limits checked before a render;
-mesh resolution (a built-in name or an uploaded hash, never a path or URL); ETags and PNG answers."""
+"""What the endpoints of the HTTP API share: the settings, the render pool, the upload cache (by
+content hash) and the mesh store behind it, the built-ins' hashes, the request metrics; the
+limits checked before a render; mesh resolution (a built-in name or an uploaded hash, never a path
+or URL); ETags and PNG answers.
+
+With ``FACET_MESH_STORE`` set, every upload a worker parsed is written once to the store (by its
+content hash, with its siblings: app/storage/mesh_store.py) before the request is answered, and a
+hash this replica has not cached is read from the store, verified, parsed by a worker and cached;
+the upload cache is then the store's bounded local cache. Without it, uploads live in the cache
+alone (a hash uploaded to another replica is unknown here)."""
 
 from __future__ import annotations
 
@@ -23,6 +30,8 @@ from app.pool import Image, MeshInfo, MeshRef, RenderPool, Reply, Work
 from app.scene import Scene
 from app.settings import FORMATS, RENDERER_VERSION
 from app.settings.service import Settings
+from app.storage import StorageError, parse_location
+from app.storage.mesh_store import CorruptStoreObject, MeshStore, StoredMesh
 
 HASH_RE = re.compile(r"[0-9a-f]{64}")
 PNG = "image/png"
@@ -45,8 +54,23 @@ class Upload:
 class ResolvedMesh:
     ref: MeshRef
     data: bytes | None = None
-    fresh_upload: bool = False  # not yet in the upload store (stored once a worker parsed it)
+    fresh_upload: bool = False  # not yet in the upload cache (cached once a worker parsed it)
     siblings: dict[str, bytes] | None = None  # the upload's extra files, by the names the mesh uses
+    in_store: bool = False  # a hash not cached here: read from the mesh store before the render
+    from_store: bool = False  # read from the mesh store (not written back to it)
+
+
+def upload_name(text: str) -> str:
+    """An upload's display name: its file name's stem, safe characters only (never a path)."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", text)[:64] or "mesh"
+
+
+def mesh_store(settings: Settings) -> MeshStore | None:
+    """The store of ``FACET_MESH_STORE`` (objects up to the body limit), None when unset."""
+    if not settings.mesh_store:
+        return None
+    options = tuple(sorted(settings.mesh_store_options.items()))
+    return MeshStore(parse_location(settings.mesh_store, options), settings.max_body_bytes)
 
 
 def etag(*parts: str) -> str:
@@ -72,6 +96,7 @@ class Service:
         self.registry = CollectorRegistry()
         self.pool = RenderPool(settings, self.registry)
         self.uploads: ByteLRU[Upload] = ByteLRU(settings.upload_cache_bytes)
+        self.store = mesh_store(settings)
         self.builtins: dict[str, tuple[str, dict[str, Any]]] = {}
         self.requests = Counter(
             "facet_http_requests",
@@ -126,10 +151,10 @@ class Service:
                     f"{self.settings.max_triangles}", 413, where)
             return ResolvedMesh(MeshRef(digest, "builtin", name))
         upload = self.uploads.get(name) if HASH_RE.fullmatch(name) else None
+        if upload is None and self.store is not None and HASH_RE.fullmatch(name):
+            return ResolvedMesh(MeshRef(name, "upload", "mesh"), in_store=True)  # read in ``run``
         if upload is None:
-            shown = json.dumps(name[:64])
-            raise FacetError(f"unknown mesh {shown}: not a built-in ({', '.join(self.builtins)}) "
-                "nor the hash of an uploaded mesh", 404, where)
+            raise self.unknown(name, where)
         return ResolvedMesh(
             MeshRef(name, "upload", upload.name, upload.file_type), upload.data, siblings=upload.siblings
         )
@@ -152,19 +177,59 @@ class Service:
                 f"mesh: unsupported format '{kind[:20]}'; supported: {', '.join(FORMATS)}", 415, "mesh"
             )
         digest = await asyncio.to_thread(content_digest, data, siblings)
-        name = re.sub(r"[^A-Za-z0-9._-]", "_", (stem if dot else filename))[:64] or "mesh"
+        name = upload_name(stem if dot else filename)
         known = self.uploads.get(digest)
         if known is not None:
             ref = MeshRef(digest, "upload", known.name, known.file_type)
             return ResolvedMesh(ref, known.data, siblings=known.siblings)
         return ResolvedMesh(MeshRef(digest, "upload", name, kind), data, fresh_upload=True, siblings=siblings)
 
+    def unknown(self, name: str, where: str = "mesh") -> FacetError:
+        return FacetError(f"unknown mesh {json.dumps(name[:64])}: not a built-in "
+                          f"({', '.join(self.builtins)}) nor the hash of an uploaded mesh", 404, where)
+
+    async def from_store(self, digest: str) -> ResolvedMesh:
+        """The upload of ``digest`` read from the mesh store and verified (its bytes must hash to
+        its name): 404 if the store has none; 500 if the object there is corrupt (the store's
+        fault, not the request's: it is not used nor cached, and uploading the mesh again
+        replaces it); 503 if the store cannot be reached."""
+        assert self.store is not None
+        try:
+            stored = await asyncio.to_thread(self.store.get, digest)
+        except CorruptStoreObject as exc:
+            raise FacetError(f"mesh: the mesh store's object for {digest} is corrupt ({exc}); it is not "
+                             "used: upload the mesh again to replace it", 500, "mesh") from None
+        except (OSError, StorageError) as exc:
+            raise FacetError(f"mesh: the mesh store cannot be read ({type(exc).__name__}: "
+                             f"{str(exc)[:200]})", 503, "mesh") from None
+        if stored is None:
+            raise self.unknown(digest)
+        ref = MeshRef(digest, "upload", upload_name(stored.name), stored.file_type)
+        return ResolvedMesh(ref, stored.data, True, stored.siblings or None, from_store=True)
+
+    async def keep(self, mesh: ResolvedMesh, info: MeshInfo) -> None:
+        """A parsed upload into the store (unless it came from there: before the request is
+        answered, so any replica can render its hash at once; 503 if it cannot be), then into
+        the cache (only once stored, so a failed write is tried again by the next upload)."""
+        assert mesh.data is not None
+        if self.store is not None and not mesh.from_store:
+            siblings = dict(mesh.siblings or {})
+            stored = StoredMesh(mesh.ref.hash, mesh.ref.name, mesh.ref.file_type, mesh.data, siblings)
+            try:
+                await asyncio.to_thread(self.store.put, stored)
+            except (OSError, StorageError) as exc:
+                raise FacetError(f"mesh: the mesh store cannot be written ({type(exc).__name__}: "
+                                 f"{str(exc)[:200]})", 503, "mesh") from None
+        upload = Upload(mesh.data, mesh.ref.name, mesh.ref.file_type, info, mesh.siblings)
+        self.uploads.put(mesh.ref.hash, upload, upload.nbytes)
+
     async def run(self, request: Request, work: Work, mesh: ResolvedMesh) -> Reply:
         request_id = getattr(request.state, "request_id", None)
+        if mesh.in_store:
+            mesh = await self.from_store(mesh.ref.hash)
         reply = await self.pool.submit(work, mesh.ref, mesh.data, request_id, mesh.siblings)
         if mesh.fresh_upload and mesh.data is not None and reply.mesh is not None:
-            upload = Upload(mesh.data, mesh.ref.name, mesh.ref.file_type, reply.mesh, mesh.siblings)
-            self.uploads.put(mesh.ref.hash, upload, upload.nbytes)
+            await self.keep(mesh, reply.mesh)
         if isinstance(reply.outcome, Image):
             request.state.render_s = reply.outcome.timings.get("total")
         return reply

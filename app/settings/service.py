@@ -4,7 +4,7 @@ service's request limits, the render pool, the GL backend, caches, health, auth 
 from __future__ import annotations
 
 import os
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -72,6 +72,16 @@ class Settings(BaseSettings):
     gpu_mesh_cache_bytes: int = Field(256 * MiB, ge=0, description="each worker: GPU mesh buffers (LRU)")
     cache_max_age_s: int = Field(3600, ge=0, description="Cache-Control max-age of rendered images")
 
+    # -- the mesh store every replica shares (docs/docker.md); the upload cache is its local cache
+    mesh_store: str | None = Field(
+        None, description="FACET_MESH_STORE: a folder or fsspec URL (s3://, gs://, az://) where uploads "
+        "are kept by content hash for every replica; unset: each replica keeps its own uploads"
+    )
+    mesh_store_options: dict[str, Any] = Field(
+        default_factory=dict, description="FACET_MESH_STORE_OPTIONS: the store backend's options, a JSON "
+        "object (e.g. {\"endpoint_url\": \"http://minio:9000\"}); credentials come from its standard chain"
+    )
+
     # -- health, auth, logs
     readiness_interval_s: float = Field(10.0, gt=0, description="a probe image is rendered this often")
     api_token: SecretStr | None = Field(
@@ -79,7 +89,7 @@ class Settings(BaseSettings):
     )
     access_log: bool = True
 
-    @field_validator("gl_backend", "api_token", "egl_device", mode="before")
+    @field_validator("gl_backend", "api_token", "egl_device", "mesh_store", mode="before")
     @classmethod
     def _empty_is_unset(cls, value: object) -> object:
         return None if isinstance(value, str) and not value.strip() else value
