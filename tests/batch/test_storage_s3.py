@@ -20,7 +20,9 @@ from trimesh.exchange.gltf import export_gltf
 
 from app.batch.manifest import read_records
 from app.batch.runner import thumbnails
+from app.cli.main import main
 from app.storage import Location
+from app.storage.objects import read_object
 from tests.mesh.test_materials import TWO_MTL, TWO_OBJ, two_primitive_gltf
 from tests.s3server import S3Server, s3_environment
 from tests.server import ROOT, serve_env
@@ -138,3 +140,19 @@ def test_a_killed_run_resumed_renders_nothing_it_recorded(s3: S3Server, tree: Pa
     after = read_records(manifest)
     assert len(after) == 35 * 2
     assert all(after[rel].time == record.time for rel, record in done.items())
+
+
+def test_endpoints_come_from_the_standard_chain_or_the_storage_options(
+    s3: S3Server, tree: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("AWS_ENDPOINT_URL_S3")
+    monkeypatch.setenv("AWS_ENDPOINT_URL", s3.url)  # the generic variable (botocore >= 1.31)
+    fresh = (("skip_instance_cache", True),)
+    found = read_object(Location(f"s3://{BUCKET}/in/stl/ico0.stl", fresh), 1 << 20)
+    assert found == mixed_tree()["stl/ico0.stl"]
+    monkeypatch.delenv("AWS_ENDPOINT_URL")  # no endpoint in the environment: the option gives it
+    command = ["thumbs", f"s3://{BUCKET}/in", "-o", f"s3://{BUCKET}/cli", "--include", "stl/ico0.stl",
+               "--size", "32", "--no-progress", "--storage-option", f"endpoint_url={s3.url}"]
+    assert main(command) == 0
+    assert s3.filesystem().cat_file(f"{BUCKET}/cli/stl/ico0.png").startswith(b"\x89PNG")
+    assert main([*command[:-2], "--storage-option", "endpoint_url"]) == 2  # key=value, or a usage error
