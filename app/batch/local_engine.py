@@ -26,6 +26,7 @@ from multiprocessing.connection import wait
 from typing import Any
 
 from app.batch.plan import FileJob
+from app.batch.remote_io import REMOTE_WRITES_IN_FLIGHT
 from app.batch.stages import Result, failed, worker_main
 from app.gpu import GLUnavailable
 from app.gpu.context import gl_was_used
@@ -33,6 +34,7 @@ from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 
 JOBS_AHEAD = 3  # jobs in flight per worker: one parsing, one rendering, one encoding
+JOBS_AHEAD_REMOTE = JOBS_AHEAD + REMOTE_WRITES_IN_FLIGHT  # ... and those whose PUTs are in flight
 MAX_STARTUP_DEATHS = 3
 STARTUP_TIMEOUT = 120.0  # seconds for a worker to import, create its GL context and say "ready"
 OnResult = Callable[[FileJob, list[Result]], None]
@@ -109,11 +111,14 @@ class LocalEngine:
         self.suspects: deque[FileJob] = deque()
         self.pool = [_Worker(self.ctx, self.args) for _ in range(max(1, workers))]
         self.startup_deaths = 0
+        self.jobs_ahead = JOBS_AHEAD
 
     def run(self, jobs: list[FileJob], on_result: OnResult) -> None:
         """Render ``jobs``; ``on_result`` is called once per job, in completion order."""
         self.on_result = on_result
         self.pending.extend(jobs)
+        remote = bool(jobs) and ("://" in jobs[0].source or "://" in jobs[0].outputs[0].outdir)
+        self.jobs_ahead = JOBS_AHEAD_REMOTE if remote else JOBS_AHEAD
         surplus = self.pool[max(1, len(jobs)):]  # fewer files than workers: the rest stop now
         for worker in surplus:
             worker.stop(timeout=0)
@@ -152,7 +157,7 @@ class LocalEngine:
                 w.isolated = True
                 w.give(self.suspects.popleft())
             elif not w.isolated:
-                while self.pending and len(w.outstanding) < JOBS_AHEAD:
+                while self.pending and len(w.outstanding) < self.jobs_ahead:
                     w.give(self.pending.popleft())
 
     def collect(self) -> None:

@@ -66,6 +66,7 @@ class FileJob:
     outputs: tuple[Thumbnail, ...]
     root: str | None = None  # the local folder it was found in: its real path must stay inside
     options: StorageOptions = ()  # the source's storage options (a remote source)
+    listed_size: int | None = None  # a remote object's size by the listing (read without a HEAD)
 
     @property
     def location(self) -> Location:
@@ -78,6 +79,7 @@ class Source:
     rel: PurePosixPath  # relative to the folder (or prefix) it was found in
     root: Path | None = None  # that local folder (walked); None for a file named directly or remote
     options: StorageOptions = ()  # the storage options of a remote source
+    listed_size: int | None = None  # a remote object's size as listed
 
     @property
     def location(self) -> Location:
@@ -151,14 +153,14 @@ def _discover_remote(top: Location, include: Sequence[str], exclude: Sequence[st
             raise BatchError(f"{top.url}: no such object or prefix")
         return [Source(top.url, PurePosixPath(top.name), None, top.options)]
     found: list[Source] = []
-    for key, _size in listed:
+    for key, size in listed:
         rel, url = PurePosixPath(key), top.child(key).url
         if skip is not None and url.startswith(skip.url.rstrip("/") + "/"):
             continue
         if any(p.name.startswith(".") or _matches(p, exclude) for p in rel.parents if str(p) != "."):
             continue
         if _wanted(rel, include, exclude):
-            found.append(Source(url, rel, None, top.options))
+            found.append(Source(url, rel, None, top.options, size))
     return found
 
 
@@ -282,5 +284,6 @@ def plan(
             needed.append(Thumbnail(label, rel, out.child(rel).url, digests[view], out.url, out.options))
         if needed:
             root = None if source.root is None else str(source.root)
-            jobs.append(FileJob(len(jobs), source.path, tuple(needed), root, source.options))
+            jobs.append(FileJob(len(jobs), source.path, tuple(needed), root, source.options,
+                                source.listed_size))
     return jobs, current

@@ -32,7 +32,8 @@ from app.batch.ray_engine import run_ray
 from app.batch.stages import Result
 from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
-from app.storage import Location, StorageOptions, parse_location
+from app.storage import Location, StorageOptions, is_url, parse_location
+from app.storage.objects import import_backend
 
 __all__ = ["BatchError", "Failure", "Summary", "thumbnails"]
 
@@ -242,6 +243,9 @@ def thumbnails(
     _check(engine, jobs)
     sources_given = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
     out = parse_location(outdir, storage_options)
+    for where in (out, *(parse_location(p, storage_options) for p in sources_given if is_url(p))):
+        if not where.local:
+            import_backend(where)  # before the workers fork: they start with it imported
     base = base_scene(scene, size, shading)
     scenes = {view: view_scene(base, view) for view in parse_views(views)}
     # local workers start now, and compile their programs while the folders are walked and hashed

@@ -29,6 +29,7 @@ from typing import Any
 
 from app import pipeline
 from app.batch.plan import FileJob, Thumbnail
+from app.batch.remote_io import WriteBehind, read_ahead
 from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, UnsafeOutput
 from app.gpu import GLRenderer, GLUnavailable
@@ -84,13 +85,17 @@ Source = tuple[bytes, dict[str, bytes]]  # a mesh file's bytes and the files bes
 
 
 def read_source(job: FileJob) -> Source:
-    """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py), through
-    the storage layer (app/storage/io.py): locally each a regular file within its size limit
-    opened with ``O_NOFOLLOW | O_NONBLOCK``, whose real path stays inside the folder the job was
-    found in; remotely each an object judged by its ``info`` before a bounded read, siblings from
-    the object's own prefix (MeshError otherwise: the job fails, never hangs)."""
-    data, siblings, _warnings = gather_source(job.location, job.root)  # left out: a note of the mesh
+    """The file and the siblings it names, through app/storage/io.py: locally regular files opened
+    ``O_NOFOLLOW | O_NONBLOCK`` inside the folder walked; remotely objects judged by their listed
+    size or ``info`` before a bounded read, siblings from the object's own prefix (MeshError
+    otherwise: the job fails, never hangs)."""
+    data, siblings, _warnings = gather_source(job.location, job.root, listed_size=job.listed_size)
     return data, siblings
+
+
+def write_failed(result: Result, exc: BaseException) -> Result:
+    """The result of an output whose write raised (app/batch/remote_io.py)."""
+    return Result(result.output, "failed", _describe(exc), result.source_sha256, timings=result.timings)
 
 
 def file_mode() -> int:
@@ -98,10 +103,8 @@ def file_mode() -> int:
 
 
 def write_png(output: Thumbnail, data: bytes, mode: int | None = None) -> None:
-    """Whole (app/storage/io.py): on a file system atomically, under the output folder and through
-    no symbolic link (UnsafeOutput otherwise), with the usual permissions (0666 less the umask),
-    not yet durable (the manifest makes a group of PNGs durable at once before it records them,
-    app/batch/manifest.py); on an object store one PUT, durable when it returns."""
+    """Whole (app/storage/io.py): on a file system by a rename under the output folder through no
+    link, 0666 less the umask, made durable by the manifest's group sync; remotely one PUT."""
     write_output(Location(output.outdir, output.options), output.rel, data,
                  file_mode() if mode is None else mode)
 
@@ -132,11 +135,11 @@ class _Stages:
     def load(self, jobs: Iterable[FileJob]) -> None:
         """Loader thread: read, hash once, parse."""
         try:
-            for job in jobs:
+            for job, fetched in read_ahead(jobs, self.fetch):
                 t0 = time.perf_counter()
                 digest = None
                 try:
-                    data, siblings = self.fetch(job)
+                    data, siblings = fetched()
                     digest = content_digest(data, siblings)  # the one hash of the file (and siblings)
                     t1 = time.perf_counter()
                     mesh = load_mesh(data, file_type=Path(job.source).suffix, name=Path(job.source).stem,
@@ -287,16 +290,12 @@ def worker_main(
             yield job
 
     mode = file_mode()
-
-    def store(output: Thumbnail, png: bytes) -> None:
-        write_png(output, png, mode)
-
-    def finish(job: FileJob, results: list[Result]) -> None:
-        result_conn.send(("done", job.index, results))
-
+    writes = WriteBehind(lambda output, png: write_png(output, png, mode),
+                         lambda job, results: result_conn.send(("done", job.index, results)), write_failed)
     try:
-        run_pipeline(incoming(), read_source, renderer, scenes, store, finish, max_triangles)
+        run_pipeline(incoming(), read_source, renderer, scenes, writes.store, writes.finish, max_triangles)
     except (BrokenPipeError, EOFError):  # the parent is gone
         pass
     finally:
+        writes.close()
         renderer.release()

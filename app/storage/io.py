@@ -30,14 +30,16 @@ def _sibling_reader(folder: Location) -> SiblingReader:
     return read
 
 
-def gather_source(source: Location, root: str | None = None, limit: int = MAX_MESH_BYTES) -> Gathered:
+def gather_source(source: Location, root: str | None = None, limit: int = MAX_MESH_BYTES,
+                  listed_size: int | None = None) -> Gathered:
     """The mesh at ``source`` and the files it names beside itself, with notes on those left out
     (app/mesh/siblings.py's ``gather``: MeshError for an unreadable mesh or glTF buffer). Local:
-    ``root`` is the folder walked, which the real path must stay inside."""
+    ``root`` is the folder walked, which the real path must stay inside. Remote: ``listed_size``
+    is the size the listing gave (``objects.read_object``)."""
     if source.local:
         return gather(source.url, root)
     try:
-        data = read_object(source, limit)
+        data = read_object(source, limit, listed_size)
     except ObjectUnreadable as exc:
         raise MeshError(f"cannot read the mesh file '{source.name}': {exc}") from None
     folder = source.parent()

@@ -33,10 +33,10 @@ class ObjectMissing(ObjectUnreadable):
     """No object by that name."""
 
 
-def filesystem(location: Location) -> tuple[Any, str]:
-    """(fsspec filesystem, path inside it) of a remote location. fsspec caches one instance per
-    process and options (and makes a fresh one after a fork); listings are not cached, so an
-    object written by another process or replica is seen at once."""
+def import_backend(location: Location) -> Any:
+    """The fsspec module, with the backend of ``location`` imported (StorageError naming the
+    package if it is missing). A batch calls it before forking its workers, so that they start
+    with the backend imported (s3fs with botocore: ~0.5 s a process)."""
     module = REMOTE_SCHEMES.get(location.scheme, "fsspec")
     try:
         fsspec = importlib.import_module("fsspec")
@@ -45,6 +45,14 @@ def filesystem(location: Location) -> tuple[Any, str]:
     except ImportError:
         raise StorageError(f"{location.url[:120]}: the {location.scheme}:// backend needs the "
                            f"'{module}' package: pip install 'facet[cloud]'", field="source") from None
+    return fsspec
+
+
+def filesystem(location: Location) -> tuple[Any, str]:
+    """(fsspec filesystem, path inside it) of a remote location. fsspec caches one instance per
+    process and options (and makes a fresh one after a fork); listings are not cached, so an
+    object written by another process or replica is seen at once."""
+    fsspec = import_backend(location)
     options = {"use_listings_cache": False, **dict(location.options)}
     try:
         fs, path = fsspec.core.url_to_fs(location.url, **options)
@@ -76,15 +84,21 @@ def judged_size(location: Location, limit: int) -> int:
     return size
 
 
-def read_object(location: Location, limit: int) -> bytes:
+def read_object(location: Location, limit: int, listed_size: int | None = None) -> bytes:
     """The bytes of the object at ``location`` judged by ``judged_size``, read with at most
-    ``limit + 1`` bytes asked for; ObjectUnreadable (ObjectMissing) otherwise."""
-    size = judged_size(location, limit)
+    ``limit + 1`` bytes asked for; ObjectUnreadable (ObjectMissing) otherwise. ``listed_size``:
+    the size the backend's listing gave (its ``info`` of each object, ``walk_objects``), which
+    judges the object in place of a HEAD: one request less per file; the bounded read still
+    refuses an object that grew past ``limit`` since."""
+    if listed_size is not None and listed_size > limit:
+        raise ObjectUnreadable(f"it has {listed_size} bytes, more than the limit of {limit}")
+    size = judged_size(location, limit) if listed_size is None else listed_size
     fs, path = filesystem(location)
     try:
-        data = bytes(fs.cat_file(path, start=0, end=min(size, limit) + 1) if size else fs.cat_file(path))
+        # a ranged GET bounds the read; an empty object has no range to ask for (416)
+        data = bytes(fs.cat_file(path, start=0, end=limit + 1) if size else fs.cat_file(path))
     except FileNotFoundError:
-        raise ObjectMissing("it was removed while it was read") from None
+        raise ObjectMissing("there is no such object (removed since it was listed?)") from None
     except OSError as exc:
         raise ObjectUnreadable(f"it cannot be read ({exc})") from None
     if len(data) > limit:
