@@ -85,10 +85,8 @@ Source = tuple[bytes, dict[str, bytes]]  # a mesh file's bytes and the files bes
 
 
 def read_source(job: FileJob) -> Source:
-    """The file and the siblings it names, through app/storage/io.py: locally regular files opened
-    ``O_NOFOLLOW | O_NONBLOCK`` inside the folder walked; remotely objects judged by their listed
-    size or ``info`` before a bounded read, siblings from the object's own prefix (MeshError
-    otherwise: the job fails, never hangs)."""
+    """The file and the siblings it names, read under the local or remote rules of
+    app/storage/io.py (MeshError otherwise: the job fails, never hangs)."""
     data, siblings, _warnings = gather_source(job.location, job.root, listed_size=job.listed_size)
     return data, siblings
 
