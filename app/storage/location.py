@@ -81,10 +81,11 @@ class Location:
         return Location(f"{self.url.rstrip('/')}/{rel}", self.options)
 
     def parent(self) -> Location:
+        """The folder or prefix holding this one (a bucket is its own parent)."""
         if self.local:
             return Location(os.path.dirname(self.url), self.options)
-        head, _, _ = self.url.rstrip("/").rpartition("/")
-        return Location(head if "://" in head and not head.endswith(":/") else self.url, self.options)
+        head = self.url.rpartition("/")[0]
+        return Location(head if "://" in head else self.url, self.options)
 
     def __str__(self) -> str:
         return self.url
