@@ -1,14 +1,18 @@
 """The storage layer (app/storage) on fsspec's ``memory://`` backend, in-process: locations and
 options, bounded reads judged by ``info``, siblings from the object's own prefix under the
-sibling rules, outputs written whole, the manifest as part objects, and resuming planned the
-same way as on disk. (``memory://`` is one process's memory: the engine's worker processes
-cannot share it, so whole runs are tested on the S3 server, tests/batch/test_storage_s3.py.)"""
+sibling rules, outputs written whole, the manifest as part objects, resuming planned the same
+way as on disk; and the worker's remote reads ahead and writes in flight. (``memory://`` is one
+process's memory: the engine's worker processes cannot share it, so whole runs are tested on the
+S3 server, tests/batch/test_storage_s3.py.)"""
 
 from __future__ import annotations
 
 import hashlib
 import pickle
+import threading
+import time
 from pathlib import Path, PurePosixPath
+from types import SimpleNamespace
 
 import fsspec
 import pytest
@@ -16,6 +20,7 @@ import trimesh
 
 from app.batch.manifest import ManifestWriter, Record, read_records
 from app.batch.plan import discover, plan, source_digest, view_scene
+from app.batch.remote_io import WriteBehind, read_ahead
 from app.common.errors import MeshError
 from app.common.files import UnsafeOutput
 from app.scene import Scene
@@ -144,3 +149,51 @@ def test_resuming_is_planned_the_same_way_on_an_object_store(memory: str) -> Non
     write_output(out, done.rel, b"png-bytez")  # same size, other bytes: rendered again
     jobs, current = plan(sources, scenes, out, records)
     assert current == [] and len(jobs) == 2
+
+
+def test_remote_writes_in_flight_report_a_job_only_once_its_puts_returned() -> None:
+    written: list[str] = []
+    sent: list[tuple[str, list[tuple[str, str]]]] = []
+    gate = threading.Event()
+
+    def write(output: SimpleNamespace, png: bytes) -> None:
+        gate.wait(10)
+        if output.rel == "bad.png":
+            raise OSError(5, "the bucket said no")
+        written.append(output.rel)
+
+    def failed(result: SimpleNamespace, exc: BaseException) -> SimpleNamespace:
+        return SimpleNamespace(output=result.output, status=f"failed: {exc}")
+
+    writes = WriteBehind(write, lambda job, results: sent.append(
+        (job, [(r.output.rel, r.status) for r in results])), failed, depth=2)
+    outputs = [SimpleNamespace(outdir="s3://b/out", rel=name) for name in ("a.png", "bad.png")]
+    for output in outputs:
+        writes.store(output, b"png")
+    writes.finish("job", [SimpleNamespace(output=o, status="ok") for o in outputs])
+    time.sleep(0.2)
+    assert sent == []  # its PUTs have not returned: no record may precede them
+    gate.set()
+    writes.close()
+    assert written == ["a.png"]
+    assert sent == [("job", [("a.png", "ok"), ("bad.png", "failed: [Errno 5] the bucket said no")])]
+
+
+def test_remote_sources_are_read_ahead_in_order_and_errors_stay_with_their_job() -> None:
+    jobs = [SimpleNamespace(source=f"s3://b/{i}.stl", index=i) for i in range(6)]
+    jobs.insert(3, SimpleNamespace(source="/local/x.stl", index=99))
+
+    def fetch(job: SimpleNamespace) -> int:
+        time.sleep(0.05 if job.index % 2 else 0.0)  # finish out of order
+        if job.index == 4:
+            raise ValueError("unreadable")
+        return job.index
+
+    seen = []
+    for job, fetched in read_ahead(iter(jobs), fetch, depth=3):
+        try:
+            seen.append(fetched())
+            assert seen[-1] == job.index
+        except ValueError:
+            seen.append(-1)
+    assert seen == [0, 1, 2, 99, 3, -1, 5]
