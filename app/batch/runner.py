@@ -163,6 +163,18 @@ def _record(job: FileJob, result: Result, engine: str) -> Record:
     )
 
 
+def _locations(outdir: str | os.PathLike[str], manifest: str | os.PathLike[str] | None,
+               sources: list[Any], options: StorageOptions) -> tuple[Location, Location]:
+    """The output and manifest locations; the backends of the remote ones (and of the sources)
+    imported now, before the workers fork, so that they start with them imported."""
+    out = parse_location(outdir, options)
+    manifest_at = parse_location(manifest, options) if manifest else out.child(MANIFEST_NAME)
+    for where in (out, manifest_at, *(parse_location(p, options) for p in sources if is_url(p))):
+        if not where.local:
+            import_backend(where)
+    return out, manifest_at
+
+
 def _check(engine: str, jobs: int) -> None:
     if engine not in ("local", "ray"):
         raise BatchError(f"unknown engine {engine!r}: use local or ray")
@@ -242,17 +254,13 @@ def thumbnails(
     start = time.perf_counter()
     _check(engine, jobs)
     sources_given = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
-    out = parse_location(outdir, storage_options)
-    for where in (out, *(parse_location(p, storage_options) for p in sources_given if is_url(p))):
-        if not where.local:
-            import_backend(where)  # before the workers fork: they start with it imported
+    out, manifest_at = _locations(outdir, manifest, sources_given, storage_options)
     base = base_scene(scene, size, shading)
     scenes = {view: view_scene(base, view) for view in parse_views(views)}
     # local workers start now, and compile their programs while the folders are walked and hashed
     local = LocalEngine(scenes, jobs, backend, max_triangles, timeout) if engine == "local" else None
     try:
         sources = discover(sources_given, include, exclude, skip=out, options=storage_options)
-        manifest_at = parse_location(manifest, storage_options) if manifest else out.child(MANIFEST_NAME)
         summary = Summary(manifest=manifest_at.url, engine=engine)
         with _prepared(out):
             todo, current = plan(sources, scenes, out, read_records(manifest_at))
