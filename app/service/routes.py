@@ -199,6 +199,9 @@ async def mesh_info(request: Request) -> JSONResponse:
         if key in (item["name"], digest):
             return JSONResponse({**item, "hash": digest, "format": "ply", "parts": [], "notes": []})
     upload = service.uploads.get(key) if HASH_RE.fullmatch(key) else None
+    if upload is None and service.store is not None and HASH_RE.fullmatch(key):  # uploaded elsewhere
+        await service.run(request, ParseWork(), service.resolve(key))  # read, verified, parsed, cached
+        upload = service.uploads.get(key)
     if upload is None:
         raise FacetError(
             f"unknown mesh {json.dumps(key[:64])}: not a built-in nor an uploaded hash", 404, "mesh"

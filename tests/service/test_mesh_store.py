@@ -72,6 +72,10 @@ def test_replicas_share_one_store(backend: str, s3: S3Server, tmp_path: Path) ->
             assert here.headers["etag"] == there.headers["etag"] and there.headers["x-mesh-hash"] == digest
             assert _colours(there.content) >= {(255, 0, 0), (0, 0, 255)}  # the MTL came along
             assert here.content == there.content
+            described = two.get(f"/v1/meshes/{digest}")  # parsed there from the store
+            assert described.status_code == 200 and described.json()["hash"] == digest
+            assert described.json()["bytes"] == len(OBJ) and len(described.json()["parts"]) == 2
+            assert two.get(f"/v1/meshes/{'1' * 64}").status_code == 404
             unknown = two.post("/v1/render", json={"mesh": "0" * 64, "scene": FLAT})
             assert unknown.status_code == 404 and unknown.json()["field"] == "mesh"
 
