@@ -32,6 +32,8 @@ from app.batch.ray_engine import run_ray
 from app.batch.stages import Result
 from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
+from app.storage import Location, StorageOptions, is_url, parse_location
+from app.storage.objects import import_backend
 
 __all__ = ["BatchError", "Failure", "Summary", "thumbnails"]
 
@@ -95,6 +97,20 @@ def base_scene(
 
 
 @contextmanager
+def _prepared(out: Location) -> Iterator[None]:
+    """A local output folder: made, locked (``_locked``), its stale temps removed. An object store
+    prefix has no lock and no temps (a PUT leaves none): two runs must not share one prefix."""
+    if not out.local:
+        yield
+        return
+    folder = Path(out.url)
+    folder.mkdir(parents=True, exist_ok=True)
+    with _locked(folder):
+        remove_stale_temps(folder)
+        yield
+
+
+@contextmanager
 def _locked(folder: Path) -> Iterator[None]:
     """An exclusive flock on the output folder itself; released by the kernel if we are killed."""
     try:
@@ -149,6 +165,18 @@ def _record(job: FileJob, result: Result, engine: str) -> Record:
     )
 
 
+def _locations(outdir: str | os.PathLike[str], manifest: str | os.PathLike[str] | None,
+               sources: list[Any], options: StorageOptions) -> tuple[Location, Location]:
+    """The output and manifest locations; the backends of the remote ones (and of the sources)
+    imported now, before the workers fork, so that they start with them imported."""
+    out = parse_location(outdir, options)
+    manifest_at = parse_location(manifest, options) if manifest else out.child(MANIFEST_NAME)
+    for where in (out, manifest_at, *(parse_location(p, options) for p in sources if is_url(p))):
+        if not where.local:
+            import_backend(where)
+    return out, manifest_at
+
+
 def _check(engine: str, jobs: int) -> None:
     if engine not in ("local", "ray"):
         raise BatchError(f"unknown engine {engine!r}: use local or ray")
@@ -157,7 +185,7 @@ def _check(engine: str, jobs: int) -> None:
 
 
 def _run_recorded(
-    manifest_path: Path, outdir: Path, count: int, progress: bool | None, summary: Summary,
+    manifest_path: Location, outdir: Location, count: int, progress: bool | None, summary: Summary,
     render: Callable[[Callable[[FileJob, list[Result]], None]], None],
 ) -> None:
     """Run ``render``, recording each finished file in the manifest and on the progress bar (the
@@ -214,30 +242,30 @@ def thumbnails(
     backend: str | None = None,
     gpus_per_actor: float = 0.0,
     chunk_files: int = 8,
+    storage_options: StorageOptions = (),
 ) -> Summary:
     """Render a thumbnail per view of every mesh file under ``paths`` into ``outdir``.
 
     Resumable: outputs whose manifest record matches (source sha256, scene digest, view) and
     whose PNG is complete are skipped. Failures are recorded and counted, never raised; user
     errors (bad view, missing source, colliding names) raise BatchError before anything runs.
-    ``progress``: None shows a bar only when stderr is a terminal.
+    ``progress``: None shows a bar only when stderr is a terminal. Sources, ``outdir`` and
+    ``manifest`` may be local paths or URLs (app/storage); ``storage_options`` go to the remote
+    backends (``(("anon", True),)``, ``(("endpoint_url", "http://..."),)``).
     """
     start = time.perf_counter()
     _check(engine, jobs)
     sources_given = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
-    out = Path(outdir).absolute()
+    out, manifest_at = _locations(outdir, manifest, sources_given, storage_options)
     base = base_scene(scene, size, shading)
     scenes = {view: view_scene(base, view) for view in parse_views(views)}
     # local workers start now, and compile their programs while the folders are walked and hashed
     local = LocalEngine(scenes, jobs, backend, max_triangles, timeout) if engine == "local" else None
     try:
-        sources = discover(sources_given, include, exclude, skip=out.resolve())
-        manifest_path = Path(manifest).absolute() if manifest else out / MANIFEST_NAME
-        summary = Summary(manifest=str(manifest_path), engine=engine)
-        out.mkdir(parents=True, exist_ok=True)
-        with _locked(out):
-            remove_stale_temps(out)
-            todo, current = plan(sources, scenes, out, read_records(manifest_path))
+        sources = discover(sources_given, include, exclude, skip=out, options=storage_options)
+        summary = Summary(manifest=manifest_at.url, engine=engine)
+        with _prepared(out):
+            todo, current = plan(sources, scenes, out, read_records(manifest_at))
             summary.files, summary.skipped = len(sources), len(current)
 
             def render(on_result: Callable[[FileJob, list[Result]], None]) -> None:
@@ -247,7 +275,7 @@ def thumbnails(
                     run_ray(todo, scenes, on_result, jobs, address, backend, max_triangles, timeout,
                             gpus_per_actor, chunk_files)
 
-            _run_recorded(manifest_path, out, len(todo), progress, summary, render)
+            _run_recorded(manifest_at, out, len(todo), progress, summary, render)
     finally:
         if local is not None:
             local.stop()

@@ -14,12 +14,10 @@ Result with its reason; only the death of the process itself is left to the supe
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import os
 import queue
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -29,15 +27,20 @@ from typing import Any
 
 from app import pipeline
 from app.batch.plan import FileJob, Thumbnail
+from app.batch.remote_io import WriteBehind, read_ahead
+from app.common.confine import die_with_parent
 from app.common.errors import MeshError
-from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
+from app.common.files import DEFAULT_MODE, UnsafeOutput
 from app.gpu import GLRenderer, GLUnavailable
-from app.mesh import content_digest, gather, mesh_from_arrays
+from app.mesh import content_digest, mesh_from_arrays
 from app.mesh.isolate import load_isolated
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
+from app.storage import Location
+from app.storage.io import gather_source, write_output
 
 _END = object()
+STORAGE_ENV_PREFIXES = ("AWS_", "GOOGLE_", "GCE_", "AZURE_", "FSSPEC_")  # each backend's standard chain
 # the warm-up mesh: a closed octahedron from arrays (a built-in would be a PLY, whose reader
 # imports trimesh: 150 ms the first file may not need)
 _OCTAHEDRON = (
@@ -84,11 +87,15 @@ Source = tuple[bytes, dict[str, bytes]]  # a mesh file's bytes and the files bes
 
 
 def read_source(job: FileJob) -> Source:
-    """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py), each a
-    regular file within its size limit opened with ``O_NOFOLLOW | O_NONBLOCK``, whose real path
-    stays inside the folder the job was found in (MeshError otherwise: the job fails, never hangs)."""
-    data, siblings, _warnings = gather(job.source, job.root)  # what is left out becomes a note of the mesh
+    """The file and the siblings it names, read under the local or remote rules of
+    app/storage/io.py (MeshError otherwise: the job fails, never hangs)."""
+    data, siblings, _warnings = gather_source(job.location, job.root, listed_size=job.listed_size)
     return data, siblings
+
+
+def write_failed(result: Result, exc: BaseException) -> Result:
+    """The result of an output whose write raised (app/batch/remote_io.py)."""
+    return Result(result.output, "failed", _describe(exc), result.source_sha256, timings=result.timings)
 
 
 def file_mode() -> int:
@@ -96,10 +103,10 @@ def file_mode() -> int:
 
 
 def write_png(output: Thumbnail, data: bytes, mode: int | None = None) -> None:
-    """Atomically, under the output folder and through no symbolic link (UnsafeOutput otherwise,
-    app/common/files.py), with the usual permissions (0666 less the umask), not yet durable: the
-    manifest makes a group of PNGs durable at once before it records them (app/batch/manifest.py)."""
-    write_atomic_under(output.outdir, output.rel, data, file_mode() if mode is None else mode, durable=False)
+    """Whole (app/storage/io.py): on a file system by a rename under the output folder through no
+    link, 0666 less the umask, made durable by the manifest's group sync; remotely one PUT."""
+    write_output(Location(output.outdir, output.options), output.rel, data,
+                 file_mode() if mode is None else mode)
 
 
 @dataclass
@@ -128,11 +135,11 @@ class _Stages:
     def load(self, jobs: Iterable[FileJob]) -> None:
         """Loader thread: read, hash once, parse."""
         try:
-            for job in jobs:
+            for job, fetched in read_ahead(jobs, self.fetch):
                 t0 = time.perf_counter()
                 digest = None
                 try:
-                    data, siblings = self.fetch(job)
+                    data, siblings = fetched()
                     digest = content_digest(data, siblings)  # the one hash of the file (and siblings)
                     t1 = time.perf_counter()
                     mesh, _parse = load_isolated(  # in a confined child (app/mesh/isolate.py)
@@ -231,15 +238,6 @@ def run_pipeline(
 # --------------------------------------------------------------------- the local worker process
 
 
-def _die_with_parent() -> None:
-    """Linux: get SIGKILL when the parent dies, so a killed batch leaves no orphan writing files."""
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-
-
 def warm_up(renderer: GLRenderer, scenes: dict[str, Scene]) -> None:
     """Compile the programs and allocate the targets of the batch's scenes on a small closed mesh
     (most thumbnail files are closed), while the parent is still planning."""
@@ -258,10 +256,17 @@ def worker_main(
     backend: str | None,
     max_triangles: int,
     parent_pid: int,
+    storage_env: dict[str, str] | None = None,
 ) -> None:
     """Entry point of one pool process: messages out are ("ready", pid), ("fatal", text),
-    ("done", job index, results)."""
-    _die_with_parent()
+    ("done", job index, results). ``storage_env``: the parent's storage credentials and endpoints
+    (``STORAGE_ENV_PREFIXES``) now; a fork server's child would otherwise have the server's, from
+    whenever it started."""
+    die_with_parent()  # a killed batch leaves no orphan writing files
+    if storage_env is not None:
+        for name in [n for n in os.environ if n.startswith(STORAGE_ENV_PREFIXES)]:
+            os.environ.pop(name)
+        os.environ.update(storage_env)
     if parent_pid and os.getppid() != parent_pid:  # the parent died before prctl took effect
         return
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
@@ -284,16 +289,12 @@ def worker_main(
             yield job
 
     mode = file_mode()
-
-    def store(output: Thumbnail, png: bytes) -> None:
-        write_png(output, png, mode)
-
-    def finish(job: FileJob, results: list[Result]) -> None:
-        result_conn.send(("done", job.index, results))
-
+    writes = WriteBehind(lambda output, png: write_png(output, png, mode),
+                         lambda job, results: result_conn.send(("done", job.index, results)), write_failed)
     try:
-        run_pipeline(incoming(), read_source, renderer, scenes, store, finish, max_triangles)
+        run_pipeline(incoming(), read_source, renderer, scenes, writes.store, writes.finish, max_triangles)
     except (BrokenPipeError, EOFError):  # the parent is gone
         pass
     finally:
+        writes.close()
         renderer.release()

@@ -32,7 +32,8 @@ from app.mesh import sandbox
 from app.mesh.checked import checked_mesh, numpy_globals
 from app.mesh.load import load_mesh
 from app.mesh.model import Mesh, mesh_from_arrays
-from app.settings import MAX_TRIANGLES
+from app.mesh.samples import sample_bytes
+from app.settings import FORMATS, MAX_TRIANGLES
 
 log = logging.getLogger("facet.sandbox")
 SHARED_LIBRARIES = ("/usr/lib", "/lib", "/usr/lib64", "/lib64", "/usr/local/lib", "/etc/ld.so.cache")
@@ -147,9 +148,25 @@ def _died(wait_status: int) -> MeshError:
     return MeshError(f"the mesh parser died ({how}); the file cannot be read", 422)
 
 
+@functools.cache
+def preload_readers() -> None:
+    """Load every format's sample file here, once per process, before the first fork. A fork copies
+    only the forking thread: a module another thread was importing at that moment stays locked in
+    the child for ever (CPython's per-module import locks), so the child must find every module a
+    parse needs already imported (seen: a batch worker's child stuck importing trimesh's PLY
+    reader while another thread of the worker imported numpy.lib.recfunctions)."""
+    for kind in FORMATS:
+        try:
+            data, siblings = sample_bytes(kind)
+            load_mesh(data, kind, f"sample.{kind}", siblings=siblings)
+        except (FacetError, OSError) as exc:  # a sample that does not load leaves its reader cold
+            log.warning("preloading the %s reader failed: %s", kind, exc)
+
+
 def run_isolated(work: Callable[[], Mesh], max_triangles: int = MAX_TRIANGLES) -> tuple[Mesh, Parse]:
     """Run ``work`` (a parse) in a confined child: its Mesh (checked) and what the child did; its
     FacetError is raised here as a ParseFailed. A child that dies without answering is a MeshError."""
+    preload_readers()
     read_fd, write_fd = os.pipe()
     parent = os.getpid()
     pid = os.fork()

@@ -127,33 +127,38 @@ def mtl_note(name: str, reason: str) -> str:
     return f"the material file {name[:80]!r} is not read: {reason}"
 
 
-def _gather_files(folder: Path, names: list[str], limit: int, note: Callable[[str, str], str],
+SiblingReader = Callable[[str, int], bytes]  # a sibling's bytes by the name the mesh uses, at most limit
+
+
+def _gather_files(names: list[str], limit: int, note: Callable[[str, str], str], read: SiblingReader,
                   found: dict[str, bytes], skipped: dict[str, str]) -> None:
-    """The files ``names`` beside the mesh into ``found``; those not read into ``skipped`` as
-    ``note(name, reason)``."""
+    """The files ``names`` beside the mesh into ``found`` (each name judged by the sibling rules
+    before ``read`` is asked for it); those not read into ``skipped`` as ``note(name, reason)``."""
     for name in dict.fromkeys(names):
         reason = references.problem(name)
         try:
             if reason is not None:
                 raise Unreadable(reason)
-            found[name] = read_beside(folder, name, limit)
+            found[name] = read(name, limit)
         except Unreadable as exc:
             skipped[name] = note(name, str(exc))
 
 
-def _gather_mtl(folder: Path, data: bytes) -> tuple[dict[str, bytes], dict[str, str]]:
+def _gather_mtl(
+    data: bytes, read: SiblingReader, exists: Callable[[str], bool]
+) -> tuple[dict[str, bytes], dict[str, str]]:
     """The MTL files and the ``map_Kd`` images they name."""
     found: dict[str, bytes] = {}
     skipped: dict[str, str] = {}
-    exists = lambda name: references.problem(name) is None and (folder / name).is_file()  # noqa: E731
-    _gather_files(folder, references.mtllib_names(data, exists), MAX_MTL_BYTES, mtl_note, found, skipped)
+    named = references.mtllib_names(data, lambda name: references.problem(name) is None and exists(name))
+    _gather_files(named, MAX_MTL_BYTES, mtl_note, read, found, skipped)
     maps = [entry.diffuse_map.name for blob in list(found.values())
             for entry in parse_mtl(references.decode_text(blob))[0].values() if entry.diffuse_map is not None]
-    _gather_files(folder, maps, MAX_TEXTURE_BYTES, texture_note, found, skipped)
+    _gather_files(maps, MAX_TEXTURE_BYTES, texture_note, read, found, skipped)
     return found, skipped
 
 
-def _gather_gltf(folder: Path, data: bytes, binary: bool) -> tuple[dict[str, bytes], dict[str, str]]:
+def _gather_gltf(data: bytes, binary: bool, read: SiblingReader) -> tuple[dict[str, bytes], dict[str, str]]:
     """The buffers (each one a MeshError if it cannot be read) and the image files."""
     document = gltf_document(glb_json(data) if binary else data, binary)
     found: dict[str, bytes] = {}
@@ -164,13 +169,28 @@ def _gather_gltf(folder: Path, data: bytes, binary: bool) -> tuple[dict[str, byt
         try:
             if reason is not None:
                 raise Unreadable(reason)
-            found[uri] = read_beside(folder, references.uri_name(uri), MAX_BUFFER_BYTES)
+            found[uri] = read(references.uri_name(uri), MAX_BUFFER_BYTES)
         except Unreadable as exc:
             raise MeshError(f"glTF buffer {i} refers to an external file ({shown}) that is not read: "
                             f"{exc}") from None
     images = [references.uri_name(uri) for uri in image_uris(document)]
-    _gather_files(folder, images, MAX_TEXTURE_BYTES, texture_note, found, skipped)
+    _gather_files(images, MAX_TEXTURE_BYTES, texture_note, read, found, skipped)
     return found, skipped
+
+
+def siblings_of(
+    data: bytes, ftype: str, read: SiblingReader, exists: Callable[[str], bool]
+) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The files a mesh of type ``ftype`` names beside itself (an OBJ's MTLs and their ``map_Kd``
+    images, a glTF's buffers and images), each name judged by the sibling rules
+    (app/mesh/references.py: no '..', no absolute names, no schemes) before ``read`` (Unreadable if
+    it cannot be) is asked for it; and the files left out, with why. A folder on disk and a prefix
+    of an object store (app/storage) share this."""
+    if ftype == "obj":
+        return _gather_mtl(data, read, exists)
+    if ftype in ("gltf", "glb") and data:
+        return _gather_gltf(data, ftype == "glb", read)
+    return {}, {}
 
 
 def _mesh_unreadable(path: str | os.PathLike[str], exc: Unreadable) -> MeshError:
@@ -219,12 +239,11 @@ def gather_explained(
     """``gather`` with the warnings keyed by the name they are about (for the loader's notes)."""
     real, data = read_mesh_file(path, root)  # read it ourselves: the parsers get bytes, never the folder
     folder = Path(real).parent  # a link's siblings are the ones beside the file it names
-    if ftype == "obj":
-        found, skipped = _gather_mtl(folder, data)
-        return data, found, skipped
-    if ftype in ("gltf", "glb") and data:
-        return (data, *_gather_gltf(folder, data, ftype == "glb"))
-    return data, {}, {}
+    found, skipped = siblings_of(
+        data, ftype, lambda name, limit: read_beside(folder, name, limit),
+        lambda name: (folder / name).is_file(),
+    )
+    return data, found, skipped
 
 
 def gather(
