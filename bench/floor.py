@@ -5,13 +5,20 @@ normals -> per-pixel Phong (one directional light, local viewer, Ka/Kd/Ks/m of F
 material) at 4x MSAA -> RGB8 read back -> PNG (Pillow, compress_level 1). What it leaves out is
 what the floor need not do: validation, float framebuffers and tone mapping, caches.
 
-    python bench/floor.py warm|thumb|batch ...      the peer protocol (bench/peers/_common.py)
+    python bench/floor.py [--validate] warm|thumb|batch ...   the peer protocol (bench/peers/_common.py)
     python bench/floor.py stages --mesh F --sizes 256,1024 [--repeat N] [--facet]
 
 ``stages`` times parse, prepare (merge + normals), upload, draw + finish, readback and encode
 (median of N after one untimed pass; context creation and shader compile once), and with
 ``--facet`` runs Facet's stages on the same files in a separate process (bench/peers/facet_peer.py)
 and prints both side by side.
+
+``--validate`` makes it the validating floor (DESIGN §6): before each file is drawn, its scene
+(JSON, ``--scene F`` or the document ``facet render --size N`` builds) is parsed into
+bench/floor_scene.py's pydantic model, the size of Facet's scene, and the picture's size,
+material and light are taken from the validated model. A scene that does not validate stops the
+floor with pydantic's message (exit status 2). The validating floor is
+bench/floor_validate.py, imported only with ``--validate``.
 """
 
 from __future__ import annotations
@@ -90,6 +97,9 @@ def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 
 class Floor:
+    material = (common.KA, common.KD, common.KS, common.SHININESS, common.DIFFUSE)
+    light = tuple(common.LIGHT_TOWARDS)
+
     def __init__(self, size: int):
         self.ctx = moderngl.create_standalone_context(
             require=330, backend="egl", libegl="libEGL.so.1", libgl="libGL.so.1"
@@ -136,12 +146,13 @@ class Floor:
         mvp = common.perspective(cam["fov_y"], 1.0, cam["near"], cam["far"]) @ common.look_at(
             cam["eye"], cam["target"], cam["up"])
         self.program["u_mvp"].write(mvp.T.astype("f4").tobytes())
-        self.program["u_light"].value = tuple(common.LIGHT_TOWARDS)
+        ka, kd, ks, shininess, diffuse = self.material
+        self.program["u_light"].value = self.light
         self.program["u_eye"].value = tuple(cam["eye"])
-        self.program["u_ambient"].value = tuple(common.KA * c for c in common.DIFFUSE)
-        self.program["u_diffuse"].value = tuple(common.KD * c for c in common.DIFFUSE)
-        self.program["u_ks"].value = common.KS
-        self.program["u_m"].value = common.SHININESS
+        self.program["u_ambient"].value = tuple(ka * c for c in diffuse)
+        self.program["u_diffuse"].value = tuple(kd * c for c in diffuse)
+        self.program["u_ks"].value = ks
+        self.program["u_m"].value = shininess
 
     def draw(self) -> None:
         self.fbo.use()
@@ -252,6 +263,11 @@ def stage_table(result: dict) -> str:
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] != "stages":
+        if "--validate" in argv:  # imported here: the plain floor must not pay for pydantic
+            sys.path.insert(0, str(Path(__file__).resolve().parent))
+            import floor_validate
+
+            sys.exit(floor_validate.main(argv))
         common.run(Floor, argv)
         return
     p = argparse.ArgumentParser(prog="floor.py stages")

@@ -1,5 +1,7 @@
-"""``facet bench peers``: Facet against pyrender, VTK, f3d and stl-thumb, and the moderngl floor,
-side by side in one run (see docs/performance.md).
+"""``facet bench peers``: Facet against pyrender, VTK, f3d and stl-thumb, and the moderngl floors
+(plain, and validating its scene with a pydantic model of the size of Facet's: ``floor-validate``,
+the floor issue 21's acceptance ratios are computed against), side by side in one run (see
+docs/performance.md).
 
 The peers live in the source tree's ``bench/peers/`` and run in the bench venv
 (``bench/.venv``: ``python3 -m venv bench/.venv && bench/.venv/bin/pip install -r
@@ -20,7 +22,7 @@ from typing import Any
 from app.common.errors import UsageError
 
 PEERS_DIR = Path(__file__).resolve().parents[2] / "bench" / "peers"
-DEFAULT_PEERS = "facet,floor,pyrender,vtk,f3d,stl-thumb"
+DEFAULT_PEERS = "facet,floor,floor-validate,pyrender,vtk,f3d,stl-thumb"
 
 
 def load_runner(folder: Path = PEERS_DIR) -> ModuleType:
@@ -47,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
         plan.batch_files = args.batch_files
     if args.warm_rounds:
         plan.warm_rounds = args.warm_rounds
+    if args.cold_repeat:
+        plan.cold_repeat = args.cold_repeat
     if args.parts:
         plan.parts = args.parts.split(",")
     names = [n.strip() for n in args.peers.split(",") if n.strip()]
@@ -68,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     for name in document["skipped"]:
         print(f"skipped: {name}")
     print(document["table"])
+    print(document["acceptance_text"])
     if "table_patched" in document:
         print("with bench/patches applied:")
         print(document["table_patched"])
@@ -95,6 +100,8 @@ def register(kinds: Any) -> None:
     parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
     parser.add_argument("--warm-rounds", type=int,
                         help="warm frames: rounds of every runner in turn, the median kept (default 3)")
+    parser.add_argument("--cold-repeat", type=int, help="cold thumbnails per runner and row, the median kept "
+                        "(default 5)")
     parser.add_argument("--parts", help="comma-separated subset of warm,cold,batch,stages (default all)")
     parser.add_argument("--bench-python", help="the peers' interpreter (default bench/.venv/bin/python)")
     parser.add_argument(

@@ -35,10 +35,13 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 sys.path.insert(0, str(HERE))
 import _common as common  # noqa: E402
+import acceptance  # noqa: E402
 
-RUNNERS = ("facet", "facet-patched", "floor", "pyrender", "vtk", "f3d", "stl-thumb")
+RUNNERS = ("facet", "facet-patched", "floor", "floor-validate", "pyrender", "vtk", "f3d", "stl-thumb")
 PARTS = ("warm", "cold", "batch", "stages")
-LEADS = ("facet", "facet-patched")  # the rows each table compares with the others
+LEADS = ("facet", "facet-patched")
+VALIDATING_FLOOR = "floor-validate"  # bench/floor.py --validate: the floor the acceptance ratios use
+FLOORS = ("floor", VALIDATING_FLOOR)  # the rows each table compares with the others
 SCRIPT_PEERS = {"pyrender": "pyrender_peer.py", "vtk": "vtk_peer.py", "f3d": "f3d_peer.py"}
 IMPORTS = {"pyrender": "import pyrender, trimesh", "vtk": "import vtkmodules.vtkRenderingOpenGL2",
            "f3d": "import f3d"}
@@ -213,18 +216,19 @@ class Runner:
         self.name, self.python, self.env = name, python, env
         self.facet_cli, self.binary = facet_cli, binary
         self.kind = "facet" if name in LEADS else name
+        self.flags = ["--validate"] if name == VALIDATING_FLOOR else []  # after the script
 
     def script(self) -> str:
         if self.kind == "facet":
             return str(HERE / "facet_peer.py")
-        if self.name == "floor":
+        if self.name in FLOORS:
             return str(REPO / "bench" / "floor.py")
         return str(HERE / SCRIPT_PEERS[self.name])
 
     def warm_cmd(self, meshes: list[str], sizes: list[int], frames: int) -> list[str] | None:
         if self.name == "stl-thumb":
             return None  # a command-line tool: no in-process frame to time
-        return [self.python, self.script(), "warm", "--sizes", ",".join(map(str, sizes)),
+        return [self.python, self.script(), *self.flags, "warm", "--sizes", ",".join(map(str, sizes)),
                 "--frames", str(frames), *[a for m in meshes for a in ("--mesh", m)]]
 
     def thumb_cmd(self, mesh: str, size: int, out: str) -> list[str]:
@@ -235,7 +239,7 @@ class Runner:
         if self.name == "stl-thumb":
             assert self.binary is not None
             return [self.binary, "-s", str(size), mesh, out]
-        return [self.python, self.script(), "thumb", "--mesh", mesh, "--size", str(size), "--out", out]
+        return [self.python, self.script(), *self.flags, "thumb", "--mesh", mesh, "--size", str(size), "--out", out]
 
     def batch(self, files: list[str], folder: str, size: int, jobs: int, outdir: Path,
               timeout: float) -> dict[str, Any]:
@@ -276,7 +280,7 @@ class Runner:
             for k in range(jobs):
                 listing = outdir / f".list{k}"
                 listing.write_text("\n".join(files[k::jobs]) + "\n")
-                lists.append([self.python, self.script(), "batch", "--list", str(listing),
+                lists.append([self.python, self.script(), *self.flags, "batch", "--list", str(listing),
                               "--size", str(size), "--outdir", str(outdir)])
             runs = run_parallel(lists, timeout, self.env)
         wall = time.perf_counter() - start
@@ -303,7 +307,7 @@ def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]
     facet_cli = [str(facet_bin)] if facet_bin.exists() else [sys.executable, "-m", "app.cli"]
     found: dict[str, Runner] = {}
     for name in names:
-        if name in ("facet", "floor"):
+        if name in ("facet", *FLOORS):
             found[name] = Runner(name, sys.executable, env, facet_cli=facet_cli)
         elif name == "facet-patched":
             if not patched_tree:
@@ -519,7 +523,9 @@ def run_all(plan: Plan, names: list[str], out_dir: Path, bench_python: str,
     document["machine"]["load_average_end"] = list(os.getloadavg())
     out_dir.mkdir(parents=True, exist_ok=True)
     document["table"] = table(document)
-    text = document["table"] + "\n"
+    document["acceptance"] = acceptance.ratios(document)
+    document["acceptance_text"] = acceptance.report(document["acceptance"])
+    text = document["table"] + "\n\n" + document["acceptance_text"] + "\n"
     if "facet-patched" in runners:
         document["table_patched"] = table(document, "facet-patched")
         text += "\nwith bench/patches applied:\n" + document["table_patched"] + "\n"
@@ -541,5 +547,6 @@ if __name__ == "__main__":
     doc = run_all(Plan.quick() if a.quick else Plan(), a.peers.split(","), Path(a.out), a.bench_python,
                   patched_tree=a.patched_tree)
     print(doc["table"])
+    print(doc["acceptance_text"])
     if "table_patched" in doc:
         print(doc["table_patched"])

@@ -27,7 +27,7 @@ def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str, str]:
     capture.setattr(sys, "stderr", stderr)
     try:
         status = main(["bench", "peers", "--quick", "--out", str(out),
-                       "--peers", "facet,floor,pyrender,vtk,f3d",
+                       "--peers", "facet,floor,floor-validate,pyrender,vtk,f3d",
                        "--bench-python", str(out / "no-venv" / "bin" / "python")])
     finally:
         capture.undo()
@@ -37,12 +37,12 @@ def quick(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str, str]:
 
 def test_only_facet_and_floor_rows_when_no_peer_is_installed(quick: tuple[dict, str, str]) -> None:
     document, stdout, stderr = quick
-    assert document["runners"] == ["facet", "floor"]
+    assert document["runners"] == ["facet", "floor", "floor-validate"]
     assert document["skipped"] == ["pyrender", "vtk", "f3d"]
     for name in ("pyrender", "vtk", "f3d"):
         assert f"skipped {name}: no bench venv" in stderr
         assert f"skipped: {name}" in stdout
-    assert {r["runner"] for r in document["rows"]} == {"facet", "floor"}
+    assert {r["runner"] for r in document["rows"]} == {"facet", "floor", "floor-validate"}
 
 
 def test_every_metric_for_both_runners(quick: tuple[dict, str, str]) -> None:
@@ -50,7 +50,7 @@ def test_every_metric_for_both_runners(quick: tuple[dict, str, str]) -> None:
     plan = runner.Plan.quick()
     metrics = {"warm_ms", "cold_ms", "cold_cpu_ms", "cold_rss_mb",
                *[f"batch_j{j}_per_s" for j in plan.batch_jobs]}
-    for name in ("facet", "floor"):
+    for name in ("facet", "floor", "floor-validate"):
         got = {r["metric"] for r in document["rows"] if r["runner"] == name}
         assert got == metrics, name
     for row in document["rows"]:
@@ -64,14 +64,43 @@ def test_every_metric_for_both_runners(quick: tuple[dict, str, str]) -> None:
 def test_table_has_a_ratio_column_per_peer(quick: tuple[dict, str, str]) -> None:
     document, stdout, _ = quick
     lines = document["table"].splitlines()
-    assert lines[0].split() == ["metric", "mesh", "size", "facet", "floor", "facet/floor"]
+    assert lines[0].split() == ["metric", "mesh", "size", "facet", "floor", "floor-validate", "facet/floor",
+                                "facet/floor-validate"]
     assert len(lines) == 2 + 5 + 1  # header, rule, 5 rows, the legend
     assert document["table"] in stdout
     by_key = {(r["metric"], r["runner"]): r["value"] for r in document["rows"]}
     cold = next(line for line in lines if line.startswith("cold thumb ms"))
-    ratio = float(cold.split()[-1])
+    ratio, ratio_validating = float(cold.split()[-2]), float(cold.split()[-1])
     assert ratio == pytest.approx(by_key[("cold_ms", "facet")] / by_key[("cold_ms", "floor")], abs=0.006)
+    assert ratio_validating == pytest.approx(
+        by_key[("cold_ms", "facet")] / by_key[("cold_ms", "floor-validate")], abs=0.006)
     assert Path(document["plan"]["meshes"][0]).name == "ico300"
+
+
+def test_acceptance_is_against_the_validating_floor(quick: tuple[dict, str, str]) -> None:
+    document, stdout, _ = quick
+    by_key = {(r["metric"], r["runner"]): r["value"] for r in document["rows"]}
+    entries = {e["metric"]: e for e in document["acceptance"]}
+    assert set(entries) == {"cold_ms", "cold_rss_mb", "warm_ms", "batch_j1_per_s"}
+    for metric, entry in entries.items():
+        assert entry["ratio"] == pytest.approx(by_key[(metric, "facet")] / by_key[(metric, "floor-validate")])
+        assert entry["holds"] == (entry["ratio"] <= entry["bound"] if entry["sense"] == "max"
+                                  else entry["ratio"] >= entry["bound"])
+    assert document["acceptance_text"] in stdout
+    assert document["acceptance_text"].startswith("acceptance (facet/floor-validate, small meshes):")
+
+
+def test_acceptance_bounds_and_big_rows() -> None:
+    acceptance = sys.modules["acceptance"]
+    rows = [{"metric": "cold_ms", "runner": "facet", "mesh": m, "size": 256, "value": 115.0} for m in "sb"]
+    rows += [{"metric": "cold_ms", "runner": "floor-validate", "mesh": m, "size": 256, "value": 100.0}
+             for m in "sb"]
+    rows += [{"metric": "batch_j1_per_s", "runner": r, "mesh": "mixed", "size": 256, "value": v}
+             for r, v in (("facet", 8.0), ("floor-validate", 10.0))]
+    doc = {"rows": rows, "meshes": {"s": 1000, "b": 1_310_720}}
+    got = {(e["metric"], e["mesh"]): e["holds"] for e in acceptance.ratios(doc)}
+    assert got == {("cold_ms", "s"): True, ("batch_j1_per_s", "mixed"): False}  # 1.15 holds, 0.8 < 0.9
+    assert "1 of 2 hold" in acceptance.report(acceptance.ratios(doc))
 
 
 def test_stages_compare_the_floor_with_facet(quick: tuple[dict, str, str]) -> None:
