@@ -239,7 +239,8 @@ class Runner:
         if self.name == "stl-thumb":
             assert self.binary is not None
             return [self.binary, "-s", str(size), mesh, out]
-        return [self.python, self.script(), *self.flags, "thumb", "--mesh", mesh, "--size", str(size), "--out", out]
+        return [self.python, self.script(), *self.flags, "thumb", "--mesh", mesh, "--size", str(size),
+                "--out", out]
 
     def batch(self, files: list[str], folder: str, size: int, jobs: int, outdir: Path,
               timeout: float) -> dict[str, Any]:
