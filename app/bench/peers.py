@@ -49,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
         plan.batch_files = args.batch_files
     if args.warm_rounds:
         plan.warm_rounds = args.warm_rounds
+    if args.warm_frames:
+        plan.warm_frames = args.warm_frames
     if args.cold_repeat:
         plan.cold_repeat = args.cold_repeat
     if args.parts:
@@ -100,6 +102,7 @@ def register(kinds: Any) -> None:
     parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
     parser.add_argument("--warm-rounds", type=int,
                         help="warm frames: rounds of every runner in turn, the median kept (default 3)")
+    parser.add_argument("--warm-frames", type=int, help="warm frames per runner, mesh and size (default 20)")
     parser.add_argument("--cold-repeat", type=int, help="cold thumbnails per runner and row, the median kept "
                         "(default 5)")
     parser.add_argument("--parts", help="comma-separated subset of warm,cold,batch,stages (default all)")
