@@ -9,7 +9,7 @@ the machine's drift hits all. Variants: ``base`` (as the product runs), ``gc-fre
 (``gc.freeze()`` after warm-up and the collector off during the timed frames), ``lp1``/``lp2``
 (``LP_NUM_THREADS=1``/``2``: llvmpipe's rasteriser threads), ``gc-lp1`` (both). Prints per
 (runner, variant): median, p10, p90, IQR and max in ms over every frame of every round, and
-facet/floor of the medians and p90s.
+facet/floor of the medians and p90s, for wall time and for the process's CPU time (all threads).
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ VARIANTS = {"base": ({}, False), "gc-freeze": ({}, True), "lp1": ({"LP_NUM_THREA
             "lp2": ({"LP_NUM_THREADS": "2"}, False), "gc-lp1": ({"LP_NUM_THREADS": "1"}, True)}
 
 
-def child(which: str, mesh: str, size: int, frames: int, freeze: bool) -> list[float]:
-    """Seconds of each timed frame, in this process."""
+def child(which: str, mesh: str, size: int, frames: int, freeze: bool) -> dict[str, list[float]]:
+    """Wall and CPU seconds (every thread of this process: llvmpipe's rasterisers included) of
+    each timed frame."""
     if which == "facet":
         import facet_peer
 
@@ -51,12 +52,13 @@ def child(which: str, mesh: str, size: int, frames: int, freeze: bool) -> list[f
         gc.collect()
         gc.freeze()
         gc.disable()
-    samples = []
+    wall, cpu = [], []
     for _ in range(frames):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         peer.frame()
-        samples.append(time.perf_counter() - t)
-    return samples
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return {"wall": wall, "cpu": cpu}
 
 
 def quantile(values: list[float], q: float) -> float:
@@ -71,7 +73,8 @@ def summary(samples: list[float]) -> dict[str, float]:
 
 
 def measure(mesh: str, size: int, frames: int, rounds: int, variants: list[str]) -> dict:
-    taken: dict[str, list[float]] = {}
+    """{"runner variant": {"wall": summary, "cpu": summary}} over every frame of every round."""
+    taken: dict[str, dict[str, list[float]]] = {}
     for _ in range(rounds):
         for variant in variants:
             env_extra, freeze = VARIANTS[variant]
@@ -82,20 +85,23 @@ def measure(mesh: str, size: int, frames: int, rounds: int, variants: list[str])
                 result = run.result()
                 if run.rc != 0 or result is None:
                     raise SystemExit(f"{which} {variant}: {run.error()}")
-                taken.setdefault(f"{which} {variant}", []).extend(result)
-    return {key: summary(samples) for key, samples in taken.items()}
+                into = taken.setdefault(f"{which} {variant}", {"wall": [], "cpu": []})
+                for clock in into:
+                    into[clock].extend(result[clock])
+    return {key: {clock: summary(s) for clock, s in clocks.items()} for key, clocks in taken.items()}
 
 
-def table(result: dict, variants: list[str]) -> str:
-    lines = [f"{'runner variant':20s} {'median':>7s} {'p10':>7s} {'p90':>7s} {'IQR':>6s} {'max':>7s}"
+def table(result: dict, variants: list[str], clock: str) -> str:
+    """One clock's distributions (ms), facet/floor on the floor's line."""
+    lines = [f"{clock + ' ms':20s} {'median':>7s} {'p10':>7s} {'p90':>7s} {'IQR':>6s} {'max':>7s}"
              f" {'frames':>6s}  facet/floor median, p90"]
     for variant in variants:
         for which in ("facet", "floor"):
-            r = result[f"{which} {variant}"]
+            r = result[f"{which} {variant}"][clock]
             line = (f"{which + ' ' + variant:20s} {r['median']:7.2f} {r['p10']:7.2f} {r['p90']:7.2f} "
                     f"{r['iqr']:6.2f} {r['max']:7.2f} {r['frames']:6d}")
             if which == "floor":
-                f = result[f"facet {variant}"]
+                f = result[f"facet {variant}"][clock]
                 line += f"  {f['median'] / r['median']:.2f}, {f['p90'] / r['p90']:.2f}"
             lines.append(line)
     return "\n".join(lines)
@@ -125,7 +131,8 @@ def main(argv: list[str]) -> int:
     result = measure(mesh, a.size, a.frames, a.rounds, variants)
     print(f"{Path(mesh).stem} {a.size}²: {a.frames} frames x {a.rounds} rounds; load average "
           f"{start_load[0]:.1f} at start, {os.getloadavg()[0]:.1f} at end")
-    print(table(result, variants))
+    print(table(result, variants, "wall"))
+    print(table(result, variants, "cpu"))
     if a.json:
         Path(a.json).write_text(json.dumps({"mesh": mesh, "size": a.size, "result": result,
                                             "load": [start_load, os.getloadavg()]}, indent=1))

@@ -53,6 +53,12 @@ def run(args: argparse.Namespace) -> int:
         plan.warm_frames = args.warm_frames
     if args.cold_repeat:
         plan.cold_repeat = args.cold_repeat
+    if args.heavy_size:
+        plan.heavy_size = args.heavy_size
+    if args.heavy_repeat:
+        plan.heavy_repeat = args.heavy_repeat
+    if args.no_heavy_warm:
+        plan.heavy_warm = False
     if args.parts:
         plan.parts = args.parts.split(",")
     names = [n.strip() for n in args.peers.split(",") if n.strip()]
@@ -105,6 +111,10 @@ def register(kinds: Any) -> None:
     parser.add_argument("--warm-frames", type=int, help="warm frames per runner, mesh and size (default 20)")
     parser.add_argument("--cold-repeat", type=int, help="cold thumbnails per runner and row, the median kept "
                         "(default 5)")
+    parser.add_argument("--heavy-size", type=int, help="cold size of the meshes above 1 M triangles "
+                        "(default: the first of --sizes; issue 21's targets: 512)")
+    parser.add_argument("--heavy-repeat", type=int, help="cold runs per big-mesh row (default --cold-repeat)")
+    parser.add_argument("--no-heavy-warm", action="store_true", help="no warm frames of the big meshes")
     parser.add_argument("--parts", help="comma-separated subset of warm,cold,batch,stages (default all)")
     parser.add_argument("--bench-python", help="the peers' interpreter (default bench/.venv/bin/python)")
     parser.add_argument(

@@ -61,7 +61,10 @@ class Plan:
     batch_jobs: list[int] = field(default_factory=lambda: [1, os.cpu_count() or 1])
     stage_repeat: int = 5
     timeout: float = 600.0  # seconds per process
-    heavy_triangles: int = 1_000_000  # meshes above: cold thumbnails at the first size only
+    heavy_triangles: int = 1_000_000  # meshes above: cold thumbnails at heavy_size only
+    heavy_size: int | None = None  # the big meshes' cold size (None: the first of sizes; issue 21: 512)
+    heavy_repeat: int | None = None  # cold runs per big-mesh row (None: cold_repeat)
+    heavy_warm: bool = True  # False: no warm rows for the big meshes (cold only, as issue 21's targets)
     parts: list[str] = field(default_factory=lambda: list(PARTS))
 
     @classmethod
@@ -352,7 +355,9 @@ def _warm_rows(plan: Plan, runners: dict[str, Runner], meshes: dict[str, dict[st
     failed: set[str] = set()
     for round_ in range(plan.warm_rounds):
         for name, runner in runners.items():
-            cmd = runner.warm_cmd([m["path"] for m in meshes.values()], plan.sizes, plan.warm_frames)
+            warm = [m["path"] for m in meshes.values() if plan.heavy_warm
+                    or m["triangles"] <= plan.heavy_triangles]
+            cmd = runner.warm_cmd(warm, plan.sizes, plan.warm_frames) if warm else None
             if cmd is None or name in failed:
                 continue
             log(f"warm: {name} (round {round_ + 1} of {plan.warm_rounds})")
@@ -391,12 +396,14 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
         rows.extend(_warm_rows(plan, runners, meshes, log, note))
     for mesh_name, mesh in meshes.items() if "cold" in plan.parts else []:  # cold: a process each
         heavy = mesh["triangles"] > plan.heavy_triangles
-        for size in plan.sizes[:1] if heavy else plan.sizes:
+        sizes = [plan.heavy_size or plan.sizes[0]] if heavy else plan.sizes
+        repeat = (plan.heavy_repeat or plan.cold_repeat) if heavy else plan.cold_repeat
+        for size in sizes:
             for name, runner in runners.items():
                 log(f"cold: {name} {mesh_name} {size}")
                 out = str(workdir / f"cold-{name}-{mesh_name}-{size}.png")
                 runs = []
-                for _ in range(plan.cold_repeat):
+                for _ in range(repeat):
                     Path(out).unlink(missing_ok=True)
                     cmd = runner.thumb_cmd(mesh["path"], size, out)
                     runs.append(run_process(cmd, plan.timeout, runner.env))
