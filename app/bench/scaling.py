@@ -29,6 +29,7 @@ from app.bench._common import (
     time_frames,
     write_results,
 )
+from app.bench.scaling_peers import add_peer_args, run_peers
 from app.gpu import GLRenderer
 from app.mesh import Mesh, load_builtin, mesh_from_arrays
 from app.scene import DirectionalLight, Output, Scene
@@ -157,6 +158,8 @@ def fits(rows: list[dict]) -> list[dict]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.peers:
+        return run_peers(args)
     quick = args.quick
     frames = frames_for(args)
     budget = args.budget or (8.0 if quick else 180.0)
@@ -237,4 +240,5 @@ def register(kinds: Any) -> None:
     add_common_args(parser)
     parser.add_argument("--max-triangles", type=int, help="largest mesh (default 1e7; quick 1e5)")
     parser.add_argument("--budget", type=float, help="seconds per variable (default 180; quick 8)")
+    add_peer_args(parser)
     parser.set_defaults(func=run)
