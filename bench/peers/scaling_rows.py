@@ -23,10 +23,15 @@ POINTS = (10_000, 100_000, 300_000, 1_300_000, 4_900_000)  # asked for; the tori
 MAJOR, MINOR = 1.0, 0.35  # radii of the torus
 
 
+def tube_segments(triangles: int) -> int:
+    """m of the torus nearest ``triangles`` (it has 4 m² of them)."""
+    return max(3, round(math.sqrt(triangles / 4)))
+
+
 def torus(triangles: int) -> tuple[np.ndarray, np.ndarray]:
-    """A torus of 4 m² triangles, m = round(sqrt(triangles / 4)): 2m segments around the axis, m
+    """A torus of 4 m² triangles, m = ``tube_segments(triangles)``: 2m segments around the axis, m
     around the tube, each quad split in two (vertices (2m * m, 3), faces (4m², 3))."""
-    m = max(3, round(math.sqrt(triangles / 4)))
+    m = tube_segments(triangles)
     n = 2 * m
     u = np.linspace(0.0, 2 * math.pi, n, endpoint=False)[:, None]
     v = np.linspace(0.0, 2 * math.pi, m, endpoint=False)[None, :]
