@@ -41,7 +41,8 @@ def test_table_has_a_row_per_count_and_ratios_per_peer() -> None:
             {"runner": "vtk", "triangles": 10_000, "wall_s": 2.0, "rss_mb": 400.0},
             {"runner": "facet", "triangles": 99_856, "wall_s": 3.0, "rss_mb": 300.0}]
     lines = scaling_rows.table(rows).splitlines()
-    assert lines[0].split() == ["triangles", "facet", "s", "/", "MB", "vtk", "s", "/", "MB", "facet/vtk", "s,", "MB"]
+    assert lines[0].split() == ["triangles", "facet", "s", "/", "MB", "vtk", "s", "/", "MB",
+                                "facet/vtk", "s,", "MB"]
     assert len(lines) == 2 + 2
     assert lines[2].split() == ["10,000", "1.00", "/", "100", "2.00", "/", "400", "0.50,", "0.25"]
     assert lines[3].split() == ["99,856", "3.00", "/", "300", "-", "-"]
