@@ -16,6 +16,7 @@ TARGETS: dict[str, tuple[float, str]] = {  # metric -> (bound, "max" | "min")
     "cold_ms": (1.15, "max"),
     "cold_rss_mb": (1.10, "max"),
     "warm_ms": (1.20, "max"),
+    "warm_cpu_ms": (1.20, "max"),  # not issue 21's wording: the CPU behind the wall time, steadier
     "batch_j1_per_s": (0.90, "min"),
     "batch_j2_per_s": (0.90, "min"),
 }

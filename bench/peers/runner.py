@@ -349,8 +349,9 @@ def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]
 
 def _warm_rows(plan: Plan, runners: dict[str, Runner], meshes: dict[str, dict[str, Any]],
                log: Callable[[str], None], note: Callable[[str], None]) -> list[dict[str, Any]]:
-    """Warm frames: a process per runner and round, the runners in turn; a row's value is the
-    median of its rounds' medians (each round's median is kept in ``rounds``)."""
+    """Warm frames: a process per runner and round, the runners in turn; a row's value is the median
+    of its rounds' medians (each round's median is kept in ``rounds``): wall time as ``warm_ms``, the
+    process's CPU time per frame (llvmpipe's threads included) as ``warm_cpu_ms``."""
     taken: dict[tuple[str, str, int], list[dict[str, Any]]] = {}
     failed: set[str] = set()
     for round_ in range(plan.warm_rounds):
@@ -377,6 +378,10 @@ def _warm_rows(plan: Plan, runners: dict[str, Runner], meshes: dict[str, dict[st
         rows.append({"metric": "warm_ms", "runner": name, "mesh": mesh, "size": size,
                      "value": statistics.median(values), "p90": middle["ms_p90"],
                      "frames": middle["frames"], "rounds": [r["ms"] for r in results], **extra})
+        cpu = [r["cpu_ms"] for r in results if "cpu_ms" in r]
+        if cpu:  # the process's CPU time per frame, llvmpipe's threads included: steady on a busy machine
+            rows.append({"metric": "warm_cpu_ms", "runner": name, "mesh": mesh, "size": size,
+                         "value": statistics.median(cpu), "frames": middle["frames"], "rounds": cpu})
     return rows
 
 
@@ -471,7 +476,8 @@ def machine(facet_cli: list[str], env: dict[str, str]) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------- output
 
-LABELS = {"warm_ms": "warm frame ms", "cold_ms": "cold thumb ms", "cold_cpu_ms": "cold thumb CPU ms",
+LABELS = {"warm_ms": "warm frame ms", "warm_cpu_ms": "warm frame CPU ms",
+          "cold_ms": "cold thumb ms", "cold_cpu_ms": "cold thumb CPU ms",
           "cold_rss_mb": "cold peak RSS MB"}
 
 

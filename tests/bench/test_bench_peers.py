@@ -48,7 +48,7 @@ def test_only_facet_and_floor_rows_when_no_peer_is_installed(quick: tuple[dict, 
 def test_every_metric_for_both_runners(quick: tuple[dict, str, str]) -> None:
     document, _, _ = quick
     plan = runner.Plan.quick()
-    metrics = {"warm_ms", "cold_ms", "cold_cpu_ms", "cold_rss_mb",
+    metrics = {"warm_ms", "warm_cpu_ms", "cold_ms", "cold_cpu_ms", "cold_rss_mb",
                *[f"batch_j{j}_per_s" for j in plan.batch_jobs]}
     for name in ("facet", "floor", "floor-validate"):
         got = {r["metric"] for r in document["rows"] if r["runner"] == name}
@@ -66,7 +66,7 @@ def test_table_has_a_ratio_column_per_peer(quick: tuple[dict, str, str]) -> None
     lines = document["table"].splitlines()
     assert lines[0].split() == ["metric", "mesh", "size", "facet", "floor", "floor-validate", "facet/floor",
                                 "facet/floor-validate"]
-    assert len(lines) == 2 + 5 + 1  # header, rule, 5 rows, the legend
+    assert len(lines) == 2 + 6 + 1  # header, rule, 6 rows, the legend
     assert document["table"] in stdout
     by_key = {(r["metric"], r["runner"]): r["value"] for r in document["rows"]}
     cold = next(line for line in lines if line.startswith("cold thumb ms"))
@@ -81,7 +81,7 @@ def test_acceptance_is_against_the_validating_floor(quick: tuple[dict, str, str]
     document, stdout, _ = quick
     by_key = {(r["metric"], r["runner"]): r["value"] for r in document["rows"]}
     entries = {e["metric"]: e for e in document["acceptance"]}
-    assert set(entries) == {"cold_ms", "cold_rss_mb", "warm_ms", "batch_j1_per_s"}
+    assert set(entries) == {"cold_ms", "cold_rss_mb", "warm_ms", "warm_cpu_ms", "batch_j1_per_s"}
     for metric, entry in entries.items():
         assert entry["ratio"] == pytest.approx(by_key[(metric, "facet")] / by_key[(metric, "floor-validate")])
         assert entry["holds"] == (entry["ratio"] <= entry["bound"] if entry["sense"] == "max"
