@@ -22,6 +22,7 @@ from typing import Any
 from app.common.errors import UsageError
 
 PEERS_DIR = Path(__file__).resolve().parents[2] / "bench" / "peers"
+COUNTS = ("batch_files", "warm_rounds", "warm_frames", "cold_repeat", "heavy_size", "heavy_repeat")
 DEFAULT_PEERS = "facet,floor,floor-validate,pyrender,vtk,f3d,stl-thumb"
 
 
@@ -45,18 +46,9 @@ def run(args: argparse.Namespace) -> int:
         plan.sizes = [int(s) for s in args.sizes.split(",")]
     if args.meshes:
         plan.meshes = args.meshes.split(",")
-    if args.batch_files:
-        plan.batch_files = args.batch_files
-    if args.warm_rounds:
-        plan.warm_rounds = args.warm_rounds
-    if args.warm_frames:
-        plan.warm_frames = args.warm_frames
-    if args.cold_repeat:
-        plan.cold_repeat = args.cold_repeat
-    if args.heavy_size:
-        plan.heavy_size = args.heavy_size
-    if args.heavy_repeat:
-        plan.heavy_repeat = args.heavy_repeat
+    for name in COUNTS:  # the plan's integers the command line sets
+        if getattr(args, name):
+            setattr(plan, name, getattr(args, name))
     if args.no_heavy_warm:
         plan.heavy_warm = False
     if args.parts:
