@@ -81,20 +81,20 @@ def measure(runners: dict[str, Any], tori: dict[int, str], size: int, repeat: in
 
 
 def table(rows: list[dict]) -> str:
-    """Triangles down, runners across: ``wall s / peak RSS MB``; then Facet over each peer."""
+    """Triangles down, runners across: ``wall s / CPU s / peak RSS MB``; then Facet over each peer
+    (CPU, RSS: on a shared machine the wall time follows its load, the CPU time much less)."""
     names = list(dict.fromkeys(r["runner"] for r in rows))
     counts = sorted({r["triangles"] for r in rows})
     at = {(r["runner"], r["triangles"]): r for r in rows}
     peers = [n for n in names if n != "facet"]
-    header = ["triangles", *[f"{n} s / MB" for n in names], *[f"facet/{p} s, MB" for p in peers]]
+    header = ["triangles", *[f"{n} s / CPU / MB" for n in names], *[f"facet/{p} CPU, MB" for p in peers]]
     cells = [header]
     for count in counts:
         line = [f"{count:,}"]
-        line += [f"{at[n, count]['wall_s']:.2f} / {at[n, count]['rss_mb']:.0f}" if (n, count) in at else "-"
-                 for n in names]
+        line += [_cell(at[n, count]) if (n, count) in at else "-" for n in names]
         for p in peers:
             mine, theirs = at.get(("facet", count)), at.get((p, count))
-            line.append(f"{mine['wall_s'] / theirs['wall_s']:.2f}, {mine['rss_mb'] / theirs['rss_mb']:.2f}"
+            line.append(f"{mine['cpu_s'] / theirs['cpu_s']:.2f}, {mine['rss_mb'] / theirs['rss_mb']:.2f}"
                         if mine and theirs else "-")
         cells.append(line)
     widths = [max(len(c[i]) for c in cells) for i in range(len(header))]
@@ -103,26 +103,32 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def _cell(row: dict) -> str:
+    return f"{row['wall_s']:.2f} / {row['cpu_s']:.2f} / {row['rss_mb']:.0f}"
+
+
 def plot(rows: list[dict], path: Path, title: str) -> None:
-    """Two log-log panels, wall time and peak RSS against triangles, a line per runner (PNG)."""
+    """Three log-log panels, wall time, CPU time and peak RSS against triangles, a line per
+    runner (PNG)."""
     import matplotlib  # the bench extra; only the plot needs it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    panels = (("wall_s", "cold thumbnail, wall s"), ("cpu_s", "cold thumbnail, CPU s (user + sys)"),
+              ("rss_mb", "peak RSS, MB"))
     for name in dict.fromkeys(r["runner"] for r in rows):
         mine = sorted((r for r in rows if r["runner"] == name), key=lambda r: r["triangles"])
-        xs = [r["triangles"] for r in mine]
-        left.plot(xs, [r["wall_s"] for r in mine], marker="o", label=name)
-        right.plot(xs, [r["rss_mb"] for r in mine], marker="o", label=name)
-    for axis, label in ((left, "cold thumbnail, wall s"), (right, "peak RSS, MB")):
+        for axis, (key, _) in zip(axes, panels, strict=True):
+            axis.plot([r["triangles"] for r in mine], [r[key] for r in mine], marker="o", label=name)
+    for axis, (_, label) in zip(axes, panels, strict=True):
         axis.set_xscale("log")
         axis.set_yscale("log")
         axis.set_xlabel("triangles")
         axis.set_ylabel(label)
         axis.grid(True, which="both", alpha=0.3)
-    left.legend()
+    axes[0].legend()
     fig.suptitle(title, fontsize=9)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)

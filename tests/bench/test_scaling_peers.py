@@ -37,15 +37,16 @@ def test_tori_are_closed_meshes_of_the_asked_size() -> None:
 
 
 def test_table_has_a_row_per_count_and_ratios_per_peer() -> None:
-    rows = [{"runner": "facet", "triangles": 10_000, "wall_s": 1.0, "rss_mb": 100.0},
-            {"runner": "vtk", "triangles": 10_000, "wall_s": 2.0, "rss_mb": 400.0},
-            {"runner": "facet", "triangles": 99_856, "wall_s": 3.0, "rss_mb": 300.0}]
+    rows = [{"runner": "facet", "triangles": 10_000, "wall_s": 1.0, "cpu_s": 0.8, "rss_mb": 100.0},
+            {"runner": "vtk", "triangles": 10_000, "wall_s": 2.0, "cpu_s": 1.6, "rss_mb": 400.0},
+            {"runner": "facet", "triangles": 99_856, "wall_s": 3.0, "cpu_s": 2.5, "rss_mb": 300.0}]
     lines = scaling_rows.table(rows).splitlines()
-    assert lines[0].split() == ["triangles", "facet", "s", "/", "MB", "vtk", "s", "/", "MB",
-                                "facet/vtk", "s,", "MB"]
+    assert lines[0].split() == ["triangles", "facet", "s", "/", "CPU", "/", "MB", "vtk", "s", "/", "CPU", "/",
+                                "MB", "facet/vtk", "CPU,", "MB"]
     assert len(lines) == 2 + 2
-    assert lines[2].split() == ["10,000", "1.00", "/", "100", "2.00", "/", "400", "0.50,", "0.25"]
-    assert lines[3].split() == ["99,856", "3.00", "/", "300", "-", "-"]
+    assert lines[2].split() == ["10,000", "1.00", "/", "0.80", "/", "100", "2.00", "/", "1.60", "/", "400",
+                                "0.50,", "0.25"]
+    assert lines[3].split() == ["99,856", "3.00", "/", "2.50", "/", "300", "-", "-"]
 
 
 def test_measure_keeps_the_runs_and_notes_a_failing_runner(tmp_path: Path) -> None:
@@ -90,7 +91,7 @@ def test_quick_run_has_a_row_per_runner_and_point(tmp_path: Path, monkeypatch: p
 
 def test_plot_writes_a_png(tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
-    rows = [{"runner": n, "triangles": t, "wall_s": t / 1e4, "rss_mb": 100 + t / 1e3}
+    rows = [{"runner": n, "triangles": t, "wall_s": t / 1e4, "cpu_s": t / 2e4, "rss_mb": 100 + t / 1e3}
             for n in ("facet", "floor") for t in (10_000, 100_000)]
     scaling_rows.plot(rows, tmp_path / "p.png", "test")
     assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
