@@ -1,6 +1,6 @@
 """Issue 21's acceptance ratios of one ``facet bench peers`` run, against the validating floor.
 
-Each target is (metric, bound, sense): Facet's value over the validating floor's
+Each target is (metric, bound, sense, sizes): Facet's value over the validating floor's
 (``bench/floor.py --validate``, DESIGN §6) on the same mesh and size, at most ``bound`` for times
 and memory, at least ``bound`` for batch rates. Small meshes only (the big ones have their own
 targets against f3d and VTK, read from the table). Only the standard library here.
@@ -12,13 +12,13 @@ from typing import Any
 
 FLOOR = "floor-validate"
 SMALL_TRIANGLES = 1_000_000  # rows with more triangles are the big-mesh rows
-TARGETS: dict[str, tuple[float, str]] = {  # metric -> (bound, "max" | "min")
-    "cold_ms": (1.15, "max"),
-    "cold_rss_mb": (1.10, "max"),
-    "warm_ms": (1.20, "max"),
-    "warm_cpu_ms": (1.20, "max"),  # not issue 21's wording: the CPU behind the wall time, steadier
-    "batch_j1_per_s": (0.90, "min"),
-    "batch_j2_per_s": (0.90, "min"),
+TARGETS: dict[str, tuple[float, str, tuple[int, ...] | None]] = {  # metric -> (bound, sense, sizes)
+    "cold_ms": (1.15, "max", None),  # None: every size
+    "cold_rss_mb": (1.10, "max", None),
+    "warm_ms": (1.20, "max", (256,)),  # issue 21: warm 256² frames
+    "warm_cpu_ms": (1.20, "max", (256,)),  # not the issue's wording: the CPU behind the wall time
+    "batch_j1_per_s": (0.90, "min", None),
+    "batch_j2_per_s": (0.90, "min", None),
 }
 
 
@@ -33,7 +33,9 @@ def ratios(document: dict[str, Any], lead: str = "facet", floor: str = FLOOR) ->
         theirs = value.get((metric, mesh, size, floor))
         if not theirs:
             continue
-        bound, sense = TARGETS[metric]
+        bound, sense, sizes = TARGETS[metric]
+        if sizes is not None and size not in sizes:
+            continue
         ratio = mine / theirs
         out.append({"metric": metric, "mesh": mesh, "size": size, "ratio": ratio, "bound": bound,
                     "sense": sense, "holds": ratio <= bound if sense == "max" else ratio >= bound})

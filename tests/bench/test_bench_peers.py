@@ -81,7 +81,7 @@ def test_acceptance_is_against_the_validating_floor(quick: tuple[dict, str, str]
     document, stdout, _ = quick
     by_key = {(r["metric"], r["runner"]): r["value"] for r in document["rows"]}
     entries = {e["metric"]: e for e in document["acceptance"]}
-    assert set(entries) == {"cold_ms", "cold_rss_mb", "warm_ms", "warm_cpu_ms", "batch_j1_per_s"}
+    assert set(entries) == {"cold_ms", "cold_rss_mb", "batch_j1_per_s"}  # warm targets: 256² only
     for metric, entry in entries.items():
         assert entry["ratio"] == pytest.approx(by_key[(metric, "facet")] / by_key[(metric, "floor-validate")])
         assert entry["holds"] == (entry["ratio"] <= entry["bound"] if entry["sense"] == "max"
@@ -97,10 +97,13 @@ def test_acceptance_bounds_and_big_rows() -> None:
              for m in "sb"]
     rows += [{"metric": "batch_j1_per_s", "runner": r, "mesh": "mixed", "size": 256, "value": v}
              for r, v in (("facet", 8.0), ("floor-validate", 10.0))]
+    rows += [{"metric": "warm_ms", "runner": r, "mesh": "s", "size": size, "value": v}
+             for size in (256, 1024) for r, v in (("facet", 1.3), ("floor-validate", 1.0))]
     doc = {"rows": rows, "meshes": {"s": 1000, "b": 1_310_720}}
-    got = {(e["metric"], e["mesh"]): e["holds"] for e in acceptance.ratios(doc)}
-    assert got == {("cold_ms", "s"): True, ("batch_j1_per_s", "mixed"): False}  # 1.15 holds, 0.8 < 0.9
-    assert "1 of 2 hold" in acceptance.report(acceptance.ratios(doc))
+    got = {(e["metric"], e["mesh"], e["size"]): e["holds"] for e in acceptance.ratios(doc)}
+    assert got == {("cold_ms", "s", 256): True, ("batch_j1_per_s", "mixed", 256): False,
+                   ("warm_ms", "s", 256): False}  # 1.15 ok, 0.8 < 0.9, 1.3 > 1.2; no 1024² warm, no big row
+    assert "1 of 3 hold" in acceptance.report(acceptance.ratios(doc))
 
 
 def test_stages_compare_the_floor_with_facet(quick: tuple[dict, str, str]) -> None:
