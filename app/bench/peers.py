@@ -1,5 +1,7 @@
-"""``facet bench peers``: Facet against pyrender, VTK, f3d and stl-thumb, and the moderngl floor,
-side by side in one run (see docs/performance.md).
+"""``facet bench peers``: Facet against pyrender, VTK, f3d and stl-thumb, and the moderngl floors
+(plain, and validating its scene with a pydantic model of the size of Facet's: ``floor-validate``,
+the floor issue 21's acceptance ratios are computed against), side by side in one run (see
+docs/performance.md).
 
 The peers live in the source tree's ``bench/peers/`` and run in the bench venv
 (``bench/.venv``: ``python3 -m venv bench/.venv && bench/.venv/bin/pip install -r
@@ -20,7 +22,8 @@ from typing import Any
 from app.common.errors import UsageError
 
 PEERS_DIR = Path(__file__).resolve().parents[2] / "bench" / "peers"
-DEFAULT_PEERS = "facet,floor,pyrender,vtk,f3d,stl-thumb"
+COUNTS = ("batch_files", "warm_rounds", "warm_frames", "cold_repeat", "heavy_size", "heavy_repeat")
+DEFAULT_PEERS = "facet,floor,floor-validate,pyrender,vtk,f3d,stl-thumb"
 
 
 def load_runner(folder: Path = PEERS_DIR) -> ModuleType:
@@ -43,10 +46,11 @@ def run(args: argparse.Namespace) -> int:
         plan.sizes = [int(s) for s in args.sizes.split(",")]
     if args.meshes:
         plan.meshes = args.meshes.split(",")
-    if args.batch_files:
-        plan.batch_files = args.batch_files
-    if args.warm_rounds:
-        plan.warm_rounds = args.warm_rounds
+    for name in COUNTS:  # the plan's integers the command line sets
+        if getattr(args, name):
+            setattr(plan, name, getattr(args, name))
+    if args.no_heavy_warm:
+        plan.heavy_warm = False
     if args.parts:
         plan.parts = args.parts.split(",")
     names = [n.strip() for n in args.peers.split(",") if n.strip()]
@@ -68,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     for name in document["skipped"]:
         print(f"skipped: {name}")
     print(document["table"])
+    print(document["acceptance_text"])
     if "table_patched" in document:
         print("with bench/patches applied:")
         print(document["table_patched"])
@@ -95,6 +100,13 @@ def register(kinds: Any) -> None:
     parser.add_argument("--batch-files", type=int, help="files in the batch (default 200)")
     parser.add_argument("--warm-rounds", type=int,
                         help="warm frames: rounds of every runner in turn, the median kept (default 3)")
+    parser.add_argument("--warm-frames", type=int, help="warm frames per runner, mesh and size (default 20)")
+    parser.add_argument("--cold-repeat", type=int, help="cold thumbnails per runner and row, the median kept "
+                        "(default 5)")
+    parser.add_argument("--heavy-size", type=int, help="cold size of the meshes above 1 M triangles "
+                        "(default: the first of --sizes; issue 21's targets: 512)")
+    parser.add_argument("--heavy-repeat", type=int, help="cold runs per big-mesh row (default --cold-repeat)")
+    parser.add_argument("--no-heavy-warm", action="store_true", help="no warm frames of the big meshes")
     parser.add_argument("--parts", help="comma-separated subset of warm,cold,batch,stages (default all)")
     parser.add_argument("--bench-python", help="the peers' interpreter (default bench/.venv/bin/python)")
     parser.add_argument(

@@ -35,10 +35,13 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 sys.path.insert(0, str(HERE))
 import _common as common  # noqa: E402
+import acceptance  # noqa: E402
 
-RUNNERS = ("facet", "facet-patched", "floor", "pyrender", "vtk", "f3d", "stl-thumb")
+RUNNERS = ("facet", "facet-patched", "floor", "floor-validate", "pyrender", "vtk", "f3d", "stl-thumb")
 PARTS = ("warm", "cold", "batch", "stages")
-LEADS = ("facet", "facet-patched")  # the rows each table compares with the others
+LEADS = ("facet", "facet-patched")
+VALIDATING_FLOOR = "floor-validate"  # bench/floor.py --validate: the floor the acceptance ratios use
+FLOORS = ("floor", VALIDATING_FLOOR)  # the rows each table compares with the others
 SCRIPT_PEERS = {"pyrender": "pyrender_peer.py", "vtk": "vtk_peer.py", "f3d": "f3d_peer.py"}
 IMPORTS = {"pyrender": "import pyrender, trimesh", "vtk": "import vtkmodules.vtkRenderingOpenGL2",
            "f3d": "import f3d"}
@@ -58,7 +61,10 @@ class Plan:
     batch_jobs: list[int] = field(default_factory=lambda: [1, os.cpu_count() or 1])
     stage_repeat: int = 5
     timeout: float = 600.0  # seconds per process
-    heavy_triangles: int = 1_000_000  # meshes above: cold thumbnails at the first size only
+    heavy_triangles: int = 1_000_000  # meshes above: cold thumbnails at heavy_size only
+    heavy_size: int | None = None  # the big meshes' cold size (None: the first of sizes; issue 21: 512)
+    heavy_repeat: int | None = None  # cold runs per big-mesh row (None: cold_repeat)
+    heavy_warm: bool = True  # False: no warm rows for the big meshes (cold only, as issue 21's targets)
     parts: list[str] = field(default_factory=lambda: list(PARTS))
 
     @classmethod
@@ -213,18 +219,19 @@ class Runner:
         self.name, self.python, self.env = name, python, env
         self.facet_cli, self.binary = facet_cli, binary
         self.kind = "facet" if name in LEADS else name
+        self.flags = ["--validate"] if name == VALIDATING_FLOOR else []  # after the script
 
     def script(self) -> str:
         if self.kind == "facet":
             return str(HERE / "facet_peer.py")
-        if self.name == "floor":
+        if self.name in FLOORS:
             return str(REPO / "bench" / "floor.py")
         return str(HERE / SCRIPT_PEERS[self.name])
 
     def warm_cmd(self, meshes: list[str], sizes: list[int], frames: int) -> list[str] | None:
         if self.name == "stl-thumb":
             return None  # a command-line tool: no in-process frame to time
-        return [self.python, self.script(), "warm", "--sizes", ",".join(map(str, sizes)),
+        return [self.python, self.script(), *self.flags, "warm", "--sizes", ",".join(map(str, sizes)),
                 "--frames", str(frames), *[a for m in meshes for a in ("--mesh", m)]]
 
     def thumb_cmd(self, mesh: str, size: int, out: str) -> list[str]:
@@ -235,7 +242,8 @@ class Runner:
         if self.name == "stl-thumb":
             assert self.binary is not None
             return [self.binary, "-s", str(size), mesh, out]
-        return [self.python, self.script(), "thumb", "--mesh", mesh, "--size", str(size), "--out", out]
+        return [self.python, self.script(), *self.flags, "thumb", "--mesh", mesh, "--size", str(size),
+                "--out", out]
 
     def batch(self, files: list[str], folder: str, size: int, jobs: int, outdir: Path,
               timeout: float) -> dict[str, Any]:
@@ -276,7 +284,7 @@ class Runner:
             for k in range(jobs):
                 listing = outdir / f".list{k}"
                 listing.write_text("\n".join(files[k::jobs]) + "\n")
-                lists.append([self.python, self.script(), "batch", "--list", str(listing),
+                lists.append([self.python, self.script(), *self.flags, "batch", "--list", str(listing),
                               "--size", str(size), "--outdir", str(outdir)])
             runs = run_parallel(lists, timeout, self.env)
         wall = time.perf_counter() - start
@@ -303,7 +311,7 @@ def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]
     facet_cli = [str(facet_bin)] if facet_bin.exists() else [sys.executable, "-m", "app.cli"]
     found: dict[str, Runner] = {}
     for name in names:
-        if name in ("facet", "floor"):
+        if name in ("facet", *FLOORS):
             found[name] = Runner(name, sys.executable, env, facet_cli=facet_cli)
         elif name == "facet-patched":
             if not patched_tree:
@@ -341,13 +349,16 @@ def find_runners(names: list[str], bench_python: str, log: Callable[[str], None]
 
 def _warm_rows(plan: Plan, runners: dict[str, Runner], meshes: dict[str, dict[str, Any]],
                log: Callable[[str], None], note: Callable[[str], None]) -> list[dict[str, Any]]:
-    """Warm frames: a process per runner and round, the runners in turn; a row's value is the
-    median of its rounds' medians (each round's median is kept in ``rounds``)."""
+    """Warm frames: a process per runner and round, the runners in turn; a row's value is the median
+    of its rounds' medians (each round's median is kept in ``rounds``): wall time as ``warm_ms``, the
+    process's CPU time per frame (llvmpipe's threads included) as ``warm_cpu_ms``."""
     taken: dict[tuple[str, str, int], list[dict[str, Any]]] = {}
     failed: set[str] = set()
     for round_ in range(plan.warm_rounds):
         for name, runner in runners.items():
-            cmd = runner.warm_cmd([m["path"] for m in meshes.values()], plan.sizes, plan.warm_frames)
+            warm = [m["path"] for m in meshes.values() if plan.heavy_warm
+                    or m["triangles"] <= plan.heavy_triangles]
+            cmd = runner.warm_cmd(warm, plan.sizes, plan.warm_frames) if warm else None
             if cmd is None or name in failed:
                 continue
             log(f"warm: {name} (round {round_ + 1} of {plan.warm_rounds})")
@@ -367,6 +378,10 @@ def _warm_rows(plan: Plan, runners: dict[str, Runner], meshes: dict[str, dict[st
         rows.append({"metric": "warm_ms", "runner": name, "mesh": mesh, "size": size,
                      "value": statistics.median(values), "p90": middle["ms_p90"],
                      "frames": middle["frames"], "rounds": [r["ms"] for r in results], **extra})
+        cpu = [r["cpu_ms"] for r in results if "cpu_ms" in r]
+        if cpu:  # the process's CPU time per frame, llvmpipe's threads included: steady on a busy machine
+            rows.append({"metric": "warm_cpu_ms", "runner": name, "mesh": mesh, "size": size,
+                         "value": statistics.median(cpu), "frames": middle["frames"], "rounds": cpu})
     return rows
 
 
@@ -386,12 +401,14 @@ def measure(plan: Plan, runners: dict[str, Runner], workdir: Path,
         rows.extend(_warm_rows(plan, runners, meshes, log, note))
     for mesh_name, mesh in meshes.items() if "cold" in plan.parts else []:  # cold: a process each
         heavy = mesh["triangles"] > plan.heavy_triangles
-        for size in plan.sizes[:1] if heavy else plan.sizes:
+        sizes = [plan.heavy_size or plan.sizes[0]] if heavy else plan.sizes
+        repeat = (plan.heavy_repeat or plan.cold_repeat) if heavy else plan.cold_repeat
+        for size in sizes:
             for name, runner in runners.items():
                 log(f"cold: {name} {mesh_name} {size}")
                 out = str(workdir / f"cold-{name}-{mesh_name}-{size}.png")
                 runs = []
-                for _ in range(plan.cold_repeat):
+                for _ in range(repeat):
                     Path(out).unlink(missing_ok=True)
                     cmd = runner.thumb_cmd(mesh["path"], size, out)
                     runs.append(run_process(cmd, plan.timeout, runner.env))
@@ -459,7 +476,8 @@ def machine(facet_cli: list[str], env: dict[str, str]) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------- output
 
-LABELS = {"warm_ms": "warm frame ms", "cold_ms": "cold thumb ms", "cold_cpu_ms": "cold thumb CPU ms",
+LABELS = {"warm_ms": "warm frame ms", "warm_cpu_ms": "warm frame CPU ms",
+          "cold_ms": "cold thumb ms", "cold_cpu_ms": "cold thumb CPU ms",
           "cold_rss_mb": "cold peak RSS MB"}
 
 
@@ -519,7 +537,9 @@ def run_all(plan: Plan, names: list[str], out_dir: Path, bench_python: str,
     document["machine"]["load_average_end"] = list(os.getloadavg())
     out_dir.mkdir(parents=True, exist_ok=True)
     document["table"] = table(document)
-    text = document["table"] + "\n"
+    document["acceptance"] = acceptance.ratios(document)
+    document["acceptance_text"] = acceptance.report(document["acceptance"])
+    text = document["table"] + "\n\n" + document["acceptance_text"] + "\n"
     if "facet-patched" in runners:
         document["table_patched"] = table(document, "facet-patched")
         text += "\nwith bench/patches applied:\n" + document["table_patched"] + "\n"
@@ -541,5 +561,6 @@ if __name__ == "__main__":
     doc = run_all(Plan.quick() if a.quick else Plan(), a.peers.split(","), Path(a.out), a.bench_python,
                   patched_tree=a.patched_tree)
     print(doc["table"])
+    print(doc["acceptance_text"])
     if "table_patched" in doc:
         print(doc["table_patched"])
