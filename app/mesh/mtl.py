@@ -11,13 +11,19 @@ The rule (``file_material``), per material; colours are linear floats taken as w
   Blender's Ka 1 1 1 on a coloured Kd) the ambient term takes Kd's hue, with a note, since the model
   has one object colour Od for the ambient and diffuse terms.
 - Os = Ks / max(Ks), ks = max(Ks): Ks·Os is exactly the file's Ks.
-- m = Ns (clipped to [0, 1e9]).
+- m = Ns (clipped to [0, 1e9]). **Ns below 1 with Ks > 0 has no highlight** (ks = 0, noted): with
+  m < 1 the lecture's cos^m is near 1 over the whole lit side, one highlight as wide as the surface
+  (MeshLab writes ``Ns 0`` with ``Ks 1``; Blender's importer maps Ns 0 to roughness 1, no visible
+  highlight either).
 - ``illum 0`` and ``illum 1`` have no specular term: ks = 0 (illum 0, "colour without lighting",
   is drawn lit like 1). Other illum values are drawn as 2 (Phong highlights).
 - ``map_Kd`` is Od's texture (``TextureMap``: its file name, spaces kept, after the options;
   ``-o`` and ``-s`` move and scale the coordinates, ``-clamp on`` clamps them, every other option
   is skipped with its arguments, never taken as part of the name).
-- Not read: ``d``/``Tr`` (dissolve: there is no transparency; documented, not noted), ``Ke``
+- ``d``/``Tr``: drawn opaque (there is no transparency). The opacity is ``d`` where given, else
+  ``Tr`` is read as opaque when it is 0 (the MTL spec's transparency) or 1 (MeshLab writes
+  ``Tr 1`` for opaque: its Tr is the colour's alpha); a partial opacity is noted "drawn opaque".
+- Not read: ``Ke``
   (emission), ``Ni``, ``Tf``, ``sharpness``; the other texture maps (``map_Ka``, ``map_Ks``,
   ``bump``, ``disp``, ``decal``, ``refl`` ...) are not sampled: noted "textures are not sampled"
   and never read.
@@ -104,6 +110,8 @@ class _Entry:
     name: str
     colors: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     ns: float | None = None
+    dissolve: float | None = None  # d (opacity, 1 = opaque)
+    transparency: float | None = None  # Tr (spec: 1 - d; MeshLab: the alpha)
     illum: int | None = None
     maps: bool = False  # other texture maps than map_Kd (not sampled)
     diffuse_map: TextureMap | None = None  # map_Kd
@@ -140,6 +148,8 @@ def _line(entry: _Entry, key: str, words: list[str], notes: list[str], raw: str 
             entry.colors[key] = color
     elif key == "ns":
         entry.ns = _number(words)
+    elif key in ("d", "tr"):
+        setattr(entry, "dissolve" if key == "d" else "transparency", _number(words))
     elif key == "illum":
         value = _number(words)
         entry.illum = int(value) if value is not None else None
@@ -183,9 +193,30 @@ def parse_mtl(text: str) -> tuple[dict[str, _Entry], list[str]]:
     return entries, notes
 
 
+def is_opaque(entry: _Entry) -> bool:
+    """Whether the material means to be opaque: ``d`` 1 where given, else ``Tr`` 0 or 1 (the spec's
+    transparency 0, or MeshLab's alpha 1), or neither written."""
+    if entry.dissolve is not None:
+        return entry.dissolve >= 1.0
+    return entry.transparency is None or entry.transparency <= 0.0 or entry.transparency >= 1.0
+
+
+def _specular(entry: _Entry, notes: list[str]) -> tuple[float | None, tuple[float, float, float] | None]:
+    """ks and Os: none for ``illum`` 0/1, and none for Ns < 1 with Ks > 0 (noted)."""
+    ks_rgb = entry.colors.get("ks")
+    ks, os_ = split_color(ks_rgb) if ks_rgb is not None else (None, None)
+    if entry.illum in (0, 1):
+        return 0.0, None
+    if entry.ns is not None and entry.ns < 1.0 and ks is not None and ks > 0.0:
+        notes.append(f"material {entry.name[:60]!r} has Ns {entry.ns:g} below 1 with Ks > 0 (the whole lit "
+                     "side would be one highlight): drawn without a highlight")
+        return 0.0, None
+    return ks, os_
+
+
 def file_material(entry: _Entry, notes: list[str]) -> FileMaterial:
     """One MTL material as the model's fields, by the rule in the module docstring."""
-    ka_rgb, kd_rgb, ks_rgb = (entry.colors.get(k) for k in _COLOR_KEYS)
+    ka_rgb, kd_rgb = entry.colors.get("ka"), entry.colors.get("kd")
     kd, od = split_color(kd_rgb) if kd_rgb is not None else (None, None)
     if od is None and ka_rgb is not None:
         _, od = split_color(ka_rgb)
@@ -200,8 +231,9 @@ def file_material(entry: _Entry, notes: list[str]) -> FileMaterial:
             if not np.allclose(ka * o, a, rtol=0.0, atol=1e-6):
                 notes.append(f"the ambient colour Ka of material {entry.name[:60]!r} is not a multiple of "
                              "its Kd: the ambient term takes Kd's hue")
-    ks, os_ = split_color(ks_rgb) if ks_rgb is not None else (None, None)
-    if entry.illum in (0, 1):
-        ks, os_ = 0.0, None
+    ks, os_ = _specular(entry, notes)
+    if not is_opaque(entry):
+        notes.append(f"material {entry.name[:60]!r} is partly transparent (d {entry.dissolve}, Tr "
+                     f"{entry.transparency}): drawn opaque")
     m = None if entry.ns is None else min(max(entry.ns, 0.0), MAX_EXPONENT)
     return FileMaterial(entry.name, diffuse_color=od, specular_color=os_, ka=ka, kd=kd, ks=ks, m=m)

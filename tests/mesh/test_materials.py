@@ -64,7 +64,7 @@ def test_obj_mtl_two_parts_red_and_blue(tmp_path):
     # Kd·Od, Ka·Od, Ks·Os are the file's: Od = Kd/max(Kd), kd = max(Kd), Os = Ks/max(Ks), ks = max(Ks)
     assert red == FileMaterial("red", (1.0, 0.0, 0.0), (1.0, 0.5, 1.0), ka=0.2, kd=0.8, ks=0.5, m=100.0)
     assert blue == FileMaterial("blue", (0.0, 0.0, 1.0), None, ka=None, kd=1.0, ks=0.0, m=10.0)  # illum 1
-    assert mesh.notes == ()  # d is ignored without a note (documented)
+    assert mesh.notes == ("material 'blue' is partly transparent (d 0.5, Tr None): drawn opaque",)
     data = TWO_OBJ.encode()
     assert mesh.content_hash == content_digest(data, {"two.mtl": TWO_MTL.encode()})
     assert mesh.content_hash != content_digest(data)
