@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 
 from app.plan.surfaces import SurfaceTable, one_row
+from app.plan.tone_bound import directional_peak
 from app.plan.view import View
 from app.scene import Scene
 
@@ -130,22 +131,42 @@ def resolve_lighting(
     )
 
 
-def intensity_bound(lighting: Lighting) -> np.ndarray:
+def viewer_cone(lighting: Lighting) -> tuple[np.ndarray, float]:
+    """V at every point of the mesh's bounding sphere (radius 1 about the origin): within the
+    returned angle (radians) of the returned unit vector; an infinite viewer's V is one vector."""
+    if not lighting.viewer_local:
+        return lighting.view_dir, 0.0
+    distance = float(np.linalg.norm(lighting.eye))
+    if distance <= 1.0:
+        return lighting.view_dir, float(np.pi)  # the eye inside the sphere: V can be anything
+    return lighting.eye / distance, float(np.arcsin(1.0 / distance))
+
+
+def intensity_bound(lighting: Lighting, tight: bool = True) -> np.ndarray:
     """(3,) per channel, the largest intensity the scene can produce anywhere on the mesh's
-    bounding sphere: Ia·Ka·Od + E + Σ max f_att·Ip·(Kd·Od + Ks·Os), the largest over the parts (with
-    each part's brightest corner colour multiplying its Od; a texel is at most 1). Point lights
-    attenuate least at the sphere's nearest point to them."""
+    bounding sphere, the largest over the parts: Ia·Ka·Od + E + the directional lights' most over
+    unit normals (app/plan/tone_bound.py) + Σ max f_att·Ip·(Kd·Od + Ks·Os) of the point lights.
+    Od is multiplied by each part's brightest corner colour and brightest texel (linear; a filtered
+    texel is an average of texels). Point lights attenuate least at the sphere's nearest point to
+    them. Never above the plain bound, every light at normal incidence (``tight=False``: that one)."""
     table = lighting.table
-    tint = table.brightest_tints()  # (P, 3): corner colours darken Od, by at least this much
+    tint = table.brightest_tints() * table.brightest_texels()  # (P, 3): what Od is at most multiplied by
     ambient = table.ambient * tint + table.emissions()  # E is added unlit: at most itself
-    diffuse, specular = table.diffuse * tint, table.specular
-    reflect = diffuse + (specular if lighting.specular else 0.0)  # (P, 3)
+    diffuse = table.diffuse * tint
+    specular = table.specular if lighting.specular else np.zeros_like(table.specular)
     nearest = np.maximum(np.linalg.norm(lighting.positions, axis=1) - 1.0, 0.0) * lighting.distance_scale
     c = lighting.attenuations
     denom = c[:, 0] + nearest * (c[:, 1] + nearest * c[:, 2])
     f_att = np.where(denom <= 1.0, 1.0, 1.0 / np.maximum(denom, 1.0))
-    light = lighting.directional_colors.sum(axis=0) + (lighting.point_colors * f_att[:, None]).sum(axis=0)
-    return np.asarray((ambient + reflect * light[None, :]).max(axis=0), dtype=np.float64)
+    points = (lighting.point_colors * f_att[:, None]).sum(axis=0)
+    plain = (diffuse + specular) * (lighting.directional_colors.sum(axis=0) + points)[None, :]
+    if not tight:
+        return np.asarray((ambient + plain).max(axis=0), dtype=np.float64)
+    view, cone = viewer_cone(lighting)
+    directional = directional_peak(lighting.directions, lighting.directional_colors, view, cone,
+                                   lighting.specular_model, diffuse, specular, table.m)
+    tight = directional + (diffuse + specular) * points[None, :]
+    return np.asarray((ambient + np.minimum(plain, tight)).max(axis=0), dtype=np.float64)
 
 
 def fit_to_one(lighting: Lighting) -> Lighting:

@@ -23,12 +23,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.common.lru import ByteLRU
 from app.mesh import FileMaterial, Mesh
+from app.mesh.colors import srgb_to_linear
 from app.mesh.texture import Sampler, decoded_texels, reduction
 from app.scene import Material, Output, PartMaterial, Scene
 
 FIELDS = ("ka", "kd", "ks", "m", "diffuse_color", "specular_color")
 MIN_UV_EXTENT = 1.0 / 16.0  # a part using less of its texture is decoded as if it used this much
+_brightest: ByteLRU[tuple[float, float, float]] = ByteLRU(1 << 20, max_entries=4096)  # by texels' key
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,6 +43,7 @@ class PartTexture:
     sampler: Sampler
     alpha_cutoff: float | None = None  # alphaMode MASK: not drawn where opacity × texel alpha < this
     opacity: float = 1.0
+    brightest: tuple[float, float, float] = (1.0, 1.0, 1.0)  # the largest texel per channel, linear
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,14 @@ class SurfaceTable:
             tints[:] = 0.0
             np.maximum.at(tints, self.face_parts, self.corner_colors.max(axis=1).astype(np.float64))
         return tints
+
+    def brightest_texels(self) -> np.ndarray:
+        """(P, 3) per part, its texture's largest texel per channel, linear (1 without a texture)."""
+        texels = np.ones((len(self.names), 3))
+        for row, texture in enumerate(self.textures):
+            if texture is not None:
+                texels[row] = texture.brightest
+        return texels
 
     def corner_surfaces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Per triangle corner (F, 3, ...): ambient, diffuse, specular colours and m (for the oracle)."""
@@ -177,6 +189,17 @@ def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
     )
 
 
+def brightest_texel(key: tuple[str, int], texels: np.ndarray) -> tuple[float, float, float]:
+    """The largest texel per channel of ``texels`` (sRGB bytes) in linear light, cached by the
+    texels' ``key`` (content hash, reduction) as the texels are: a tone ``fit`` bound's Od."""
+
+    def make() -> tuple[float, float, float]:
+        top = srgb_to_linear(texels[..., :3].reshape(-1, 3).max(axis=0) / 255.0)
+        return float(top[0]), float(top[1]), float(top[2])
+
+    return _brightest.get_or_make(key, make, lambda _: 64)
+
+
 def texture_side(out: Output, uvs: np.ndarray) -> int:
     """The texels a part's texture needs along its longer side (the rule in the module docstring);
     ``uvs`` (n, 2): the part's texture coordinates."""
@@ -197,6 +220,8 @@ def part_textures(out: Output, mesh: Mesh) -> tuple[PartTexture | None, ...]:
         side = texture_side(out, files.corner_uvs[files.face_parts == index].reshape(-1, 2))
         key = (texture.digest, reduction(texture, side))
         part = files.parts[index]
-        textures.append(PartTexture(decoded_texels(texture, side), key, texture.sampler, part.alpha_cutoff,
-                                    1.0 if part.opacity is None else part.opacity))
+        texels = decoded_texels(texture, side)
+        textures.append(PartTexture(texels, key, texture.sampler, part.alpha_cutoff,
+                                    1.0 if part.opacity is None else part.opacity,
+                                    brightest_texel(key, texels)))
     return tuple(textures)
