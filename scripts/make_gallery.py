@@ -6,6 +6,7 @@ docs/gallery/<name>.json (the POST /v1/render body that makes the same picture) 
 
     .venv/bin/python scripts/make_gallery.py            # everything
     .venv/bin/python scripts/make_gallery.py --md-only  # only docs/gallery.md (no GL needed)
+    .venv/bin/python scripts/make_gallery.py --md-only --models DIR  # + the textured section's pictures
 
 The PNGs are encoded at the service's default compression level, so on the same GL driver
 ``curl --data-binary @docs/gallery/<name>.json .../v1/render`` returns the very same bytes.
@@ -27,6 +28,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
 from gallery_meshes import write_all as write_meshes  # noqa: E402
+from textured_gallery import render as render_textured  # noqa: E402
+from textured_gallery import section as textured_section  # noqa: E402
 
 from app.common.files import write_atomic  # noqa: E402
 from app.image.encode import Encoding, encode_image  # noqa: E402
@@ -424,6 +427,7 @@ def markdown() -> str:
                 "</details>",
                 "",
             ]
+    parts += textured_section()
     parts.append(QUICK_START)
     labels = ["m = 11", "flat, 80 triangles", "Phong, 80 triangles", "coloured lights", "depth cue"]
     shots = [GUIDE[0][2][2], GUIDE[2][2][0], GUIDE[2][2][2], GUIDE[4][2][0], GUIDE[6][2][1]]
@@ -460,6 +464,8 @@ def render_all() -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--md-only", action="store_true", help="only rewrite docs/gallery.md")
+    parser.add_argument("--models", type=Path, help="trimesh's models folder: (re)make the textured section's "
+                        "pictures (scripts/textured_gallery.py)")
     args = parser.parse_args(argv)
     names = [s.name for _, _, shots in GUIDE for s in shots]
     if len(set(names)) != len(names):
@@ -469,6 +475,8 @@ def main(argv: list[str] | None = None) -> int:
             Scene.model_validate(shot.scene)  # fail before rendering anything
     if not args.md_only:
         render_all()
+    if args.models is not None:
+        render_textured(args.models)
     write_atomic(MD, markdown().encode())
     print(f"wrote {MD.relative_to(ROOT)}")
     return 0
