@@ -464,8 +464,8 @@ def render_all() -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--md-only", action="store_true", help="only rewrite docs/gallery.md")
-    parser.add_argument("--models", type=Path, help="trimesh's models folder: (re)make the textured section's "
-                        "pictures (scripts/textured_gallery.py)")
+    parser.add_argument("--models", type=Path, help="trimesh's models folder: (re)make the textured "
+                        "section's pictures (scripts/textured_gallery.py)")
     args = parser.parse_args(argv)
     names = [s.name for _, _, shots in GUIDE for s in shots]
     if len(set(names)) != len(names):

@@ -93,7 +93,7 @@ def _parse(data: bytes, ftype: str, max_triangles: int, checked: GltfParts | Non
     if ftype == "obj":
         return read_obj(payload, max_triangles, siblings, explained)
     if ftype == "ply":
-        return read_ply(payload)
+        return read_ply(payload, siblings, explained)
     if ftype == "off":
         return read_off(payload)
     if ftype == "3mf":

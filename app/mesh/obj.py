@@ -92,9 +92,10 @@ def _materials(payload: bytes, siblings: Mapping[str, bytes] | None, explained: 
     return found
 
 
-def _texture(entry: TextureMap, siblings: Mapping[str, bytes] | None, explained: Mapping[str, str],
+def map_texture(entry: TextureMap, siblings: Mapping[str, bytes] | None, explained: Mapping[str, str],
              notes: list[str]) -> Texture | None:
-    """The image a ``map_Kd`` names, opened, or None with a note saying why not."""
+    """The image a ``map_Kd`` (or a PLY ``comment TextureFile``) names, opened, or None with a note
+    saying why not."""
     if entry.name in explained:  # the gatherer said why it did not read it
         notes.append(explained[entry.name])
         return None
@@ -151,7 +152,7 @@ def read_obj(payload: bytes, max_triangles: int, siblings: Mapping[str, bytes] |
         texture, piece_uvs = None, None
         if name is not None and name in maps:
             if name not in textures:
-                textures[name] = _texture(maps[name], siblings, explained or {}, notes)
+                textures[name] = map_texture(maps[name], siblings, explained or {}, notes)
             piece_uvs = _piece_uvs(piece.geometry, maps[name]) if textures[name] is not None else None
             texture = textures[name] if piece_uvs is not None else None
             if textures[name] is not None and piece_uvs is None:

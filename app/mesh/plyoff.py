@@ -1,9 +1,13 @@
 """PLY and OFF with their colours (app/mesh/colors.py: sRGB, integers / 255, floats as they are).
 
-PLY (trimesh's PLY reader, from bytes; vertices are not split by texture coordinates): ``red``,
-``green``, ``blue`` per vertex give corner colours; per face, the face's colour on its three
-corners. With both, the vertex colours are used. Alpha and PLY ``material`` elements are not read;
-a ``comment TextureFile`` is noted ("textures are not sampled"), never read.
+PLY (trimesh's PLY reader, from bytes): ``red``, ``green``, ``blue`` per vertex give corner
+colours; per face, the face's colour on its three corners. With both, the vertex colours are used.
+Alpha and PLY ``material`` elements are not read. A ``comment TextureFile NAME`` in the header
+(MeshLab's and VCG's convention; the name is the rest of the line, inner spaces kept) is the base-
+colour texture of every face, read like an MTL's ``map_Kd`` (a sibling file, REPEAT), with texture
+coordinates per corner from the face list ``texcoord`` (MeshLab; triangles only) or per vertex from
+``s t``, ``u v`` or ``texture_u texture_v``; their origin is the image's bottom-left, as OBJ's (v is
+flipped into glTF's top-left). Without coordinates, or with a polygon ``texcoord``, it is noted.
 
 OFF (read here as trimesh reads it, plus colours): a ``C`` in the header keyword (COFF, CNOFF)
 means an RGBA after each vertex's coordinates (and normal, with ``N``); a face line may end with a
@@ -18,16 +22,22 @@ from __future__ import annotations
 
 import io
 import re
+from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
 from app.common.errors import MeshError
+from app.mesh import references
 from app.mesh.colors import color_parts, srgb_to_linear, unit_colors
-from app.mesh.mtl import TEXTURE_NOTE
-from app.mesh.parsed import ParsedMesh
+from app.mesh.mtl import TextureMap
+from app.mesh.obj import map_texture
+from app.mesh.parsed import FileMaterial, ParsedMesh
 from app.mesh.scenes import parser_errors
+from app.mesh.texture import Texture
 
 _NOT_INTEGER = re.compile(r"[.eEnN]")
+_VERTEX_UV = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"))
 
 
 def triangulated(faces: object) -> tuple[np.ndarray, np.ndarray]:
@@ -72,8 +82,57 @@ def _ply_lists(kwargs: dict[str, object]) -> object:
     return None
 
 
-def read_ply(payload: bytes) -> ParsedMesh:
-    """A PLY's triangles, stored normals and colours."""
+def _field(table: object, name: str) -> np.ndarray | None:
+    """One property of a raw PLY element (trimesh: a dict of arrays, or a structured array)."""
+    if isinstance(table, dict):
+        return np.asarray(table[name]) if name in table else None
+    if isinstance(table, np.ndarray) and table.dtype.names and name in table.dtype.names:
+        return np.asarray(table[name])
+    return None
+
+
+def _ply_uvs(kwargs: dict[str, object], tri: np.ndarray, polygons: int) -> np.ndarray | None:
+    """(F, 3, 2) texture coordinates per corner in the file's convention (origin bottom-left)."""
+    raw = kwargs.get("metadata", {}).get("_ply_raw", {})  # type: ignore[attr-defined]
+    texcoord = _field(raw.get("face", {}).get("data"), "texcoord")
+    if texcoord is not None and texcoord.dtype.names:  # binary: (count, values)
+        texcoord = np.asarray(texcoord["f1"])
+    if texcoord is not None and texcoord.dtype != object and texcoord.shape == (polygons, 6) == (len(tri), 6):
+        return texcoord.astype(np.float64).reshape(-1, 3, 2)
+    vertex = raw.get("vertex", {}).get("data")
+    for u_name, v_name in _VERTEX_UV:
+        u, v = _field(vertex, u_name), _field(vertex, v_name)
+        if u is not None and v is not None:
+            uv = np.stack([u.reshape(-1), v.reshape(-1)], axis=1).astype(np.float64)
+            return uv[tri] if len(tri) == 0 or tri.max() < len(uv) else None
+    return None
+
+
+def _ply_texture(mesh: ParsedMesh, payload: bytes, kwargs: dict[str, object], polygons: int,
+                 siblings: Mapping[str, bytes] | None, explained: Mapping[str, str]) -> None:
+    """The header's TextureFile as every part's texture, with its coordinates (or a note)."""
+    names = references.ply_texture_names(payload)
+    if not names:
+        return
+    uvs = _ply_uvs(kwargs, mesh.faces, polygons)
+    if uvs is None or not np.isfinite(uvs).all():
+        mesh.notes.append(f"the PLY texture {names[0][:80]!r} is not used: the faces have no texture "
+                          "coordinates read here (a texcoord list per triangle, or s t / u v per vertex)")
+        return
+    texture: Texture | None = map_texture(TextureMap(names[0]), siblings, explained, mesh.notes)
+    if texture is None:
+        return
+    if not mesh.parts:
+        mesh.parts, mesh.face_parts = (FileMaterial("texture"),), np.zeros(len(mesh.faces), np.int32)
+    mesh.parts = tuple(replace(part, texture=texture.name) for part in mesh.parts)
+    mesh.textures = tuple(texture for _ in mesh.parts)
+    uvs[..., 1] = 1.0 - uvs[..., 1]  # bottom-left origin -> glTF's top-left
+    mesh.corner_uvs = uvs.astype(np.float32)
+
+
+def read_ply(payload: bytes, siblings: Mapping[str, bytes] | None = None,
+             explained: Mapping[str, str] | None = None) -> ParsedMesh:
+    """A PLY's triangles, stored normals, colours and its TextureFile (from ``siblings``)."""
     from trimesh.exchange.ply import load_ply
 
     with parser_errors("ply"):
@@ -91,8 +150,7 @@ def read_ply(payload: bytes) -> ParsedMesh:
         as_linear = (lambda c: None if c is None or np.ndim(c) != 2 or np.shape(c)[1] < 3  # noqa: E731
                      else srgb_to_linear(unit_colors(np.asarray(c)[:, :3])))
         _apply_colors(mesh, as_linear(vertex), as_linear(face), source)
-    if b"texturefile" in payload[: max(payload.find(b"end_header"), 0)].lower():
-        mesh.notes.append(TEXTURE_NOTE)
+        _ply_texture(mesh, payload, kwargs, len(faces), siblings, explained or {})
     return mesh
 
 

@@ -22,6 +22,7 @@ _SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.\-]*:")
 # C0 (tab included), DEL, C1 (NEL among them) and the Unicode line/paragraph separators: every
 # character that str.splitlines (trimesh's MTL reader) or a terminal treats as more than a letter
 CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+_TEXTURE_FILE = re.compile(rb"^comment[ \t]+TextureFile[ \t]+(.+?)[ \t]*\r?$", re.IGNORECASE | re.MULTILINE)
 CONTROL_IN_LINE = re.compile("[\x00-\x08\x0a-\x1f\x7f-\x9f\u2028\u2029]")  # a tab separates words
 
 
@@ -122,3 +123,9 @@ def buffer_uris(document: Mapping[str, object]) -> list[tuple[int, str]]:
         if isinstance(uri, str) and not is_data_uri(uri):
             out.append((i, uri))
     return out
+
+
+def ply_texture_names(payload: bytes) -> list[str]:
+    """The names of the header's ``comment TextureFile`` lines (latin-1, as the header is read)."""
+    header = payload[: max(payload.find(b"end_header"), 0)]
+    return [m.group(1).decode("latin-1") for m in _TEXTURE_FILE.finditer(header)]

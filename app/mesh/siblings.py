@@ -224,7 +224,12 @@ def gather_explained(
         return data, found, skipped
     if ftype in ("gltf", "glb") and data:
         return (data, *_gather_gltf(folder, data, ftype == "glb"))
-    return data, {}, {}
+    images: dict[str, bytes] = {}
+    unread: dict[str, str] = {}
+    if ftype == "ply":  # its header's comment TextureFile
+        names = references.ply_texture_names(data)
+        _gather_files(folder, names, MAX_TEXTURE_BYTES, texture_note, images, unread)
+    return data, images, unread
 
 
 def gather(
