@@ -34,6 +34,7 @@ MODELS = (
     Model("CesiumMilkTruck.glb", "CesiumMilkTruck.glb (4 parts, a 2048² PNG)"),
     Model("BoxTextured.glb", "BoxTextured.glb"),
     Model("fuze.obj", "fuze.obj + fuze.obj.mtl + 'fuze uv.jpg' (MeshLab's Ns 0, Ks 1: no highlight)"),
+    Model("fuze.ply", "fuze.ply (comment TextureFile, per-corner texcoord; f3d 4.0 reads no texture)"),
 )
 
 
