@@ -23,8 +23,10 @@ The rule (``file_material``), per material; colours are linear floats taken as w
 - ``d``/``Tr``: drawn opaque (there is no transparency). The opacity is ``d`` where given, else
   ``Tr`` is read as opaque when it is 0 (the MTL spec's transparency) or 1 (MeshLab writes
   ``Tr 1`` for opaque: its Tr is the colour's alpha); a partial opacity is noted "drawn opaque".
+- ``map_Ka``: Ka follows Od's texture (the model has one Od for the ambient and diffuse terms), so
+  a ``map_Ka`` naming ``map_Kd``'s file is drawn as meant; one naming another file is noted.
 - Not read: ``Ke``
-  (emission), ``Ni``, ``Tf``, ``sharpness``; the other texture maps (``map_Ka``, ``map_Ks``,
+  (emission), ``Ni``, ``Tf``, ``sharpness``; the other texture maps (``map_Ks``,
   ``bump``, ``disp``, ``decal``, ``refl`` ...) are not sampled: noted "textures are not sampled"
   and never read.
 
@@ -113,8 +115,17 @@ class _Entry:
     dissolve: float | None = None  # d (opacity, 1 = opaque)
     transparency: float | None = None  # Tr (spec: 1 - d; MeshLab: the alpha)
     illum: int | None = None
-    maps: bool = False  # other texture maps than map_Kd (not sampled)
+    maps: bool = False  # other texture maps than map_Kd and map_Ka (not sampled)
     diffuse_map: TextureMap | None = None  # map_Kd
+    ambient_map: TextureMap | None = None  # map_Ka: Ka follows Od's texture (map_Kd)
+
+    @property
+    def unsampled_maps(self) -> bool:
+        """Whether a map is not sampled: one other than map_Kd/map_Ka, or a map_Ka of another file
+        than map_Kd's (Ka·Od takes map_Kd's texels, as Kd·Od does)."""
+        own_ambient = self.ambient_map is not None and (
+            self.diffuse_map is None or self.ambient_map.name != self.diffuse_map.name)
+        return self.maps or own_ambient
 
 
 def _color(words: list[str]) -> tuple[float, float, float] | None:
@@ -157,6 +168,8 @@ def _line(entry: _Entry, key: str, words: list[str], notes: list[str], raw: str 
         entry.diffuse_map = parse_map(raw.strip()[len(key):])
         if entry.diffuse_map is None:
             notes.append(f"the map_Kd of material {entry.name[:60]!r} names no file")
+    elif key == "map_ka":
+        entry.ambient_map = parse_map(raw.strip()[len(key):])
     elif key.startswith(_MAPS):
         entry.maps = True
 

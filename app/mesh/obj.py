@@ -85,7 +85,7 @@ def _materials(payload: bytes, siblings: Mapping[str, bytes] | None, explained: 
             for key, entry in entries.items():
                 if key not in found:
                     found[key] = file_material(entry, notes)
-                    if entry.maps:
+                    if entry.unsampled_maps:
                         notes.append(TEXTURE_NOTE)
                     if entry.diffuse_map is not None:
                         maps[key] = entry.diffuse_map

@@ -61,3 +61,15 @@ def test_dissolve_and_transparency_decide_the_opaque_note(lines: str, opaque: bo
     assert is_opaque(entry) is opaque
     assert sum("drawn opaque" in note for note in notes) == (0 if opaque else 1)
     assert material.ks == 1.0  # transparency changes nothing of the model
+
+
+@pytest.mark.parametrize(("lines", "noted"), [
+    ("map_Kd wood grain.png\nmap_Ka wood grain.png", False),  # Ka follows Od's texture: as meant
+    ("map_Ka -s 2 2 1 wood grain.png\nmap_Kd wood grain.png", False),  # options skipped, either order
+    ("map_Kd wood.png\nmap_Ka dirt.png", True),  # an ambient texture of its own: not sampled
+    ("map_Ka dirt.png", True),
+    ("map_Kd wood.png\nmap_Ks shine.png", True),
+])
+def test_map_ka_follows_map_kd_and_other_maps_are_noted(lines: str, noted: bool) -> None:
+    entries, _ = parse_mtl(f"newmtl wood\nKd 1 1 1\n{lines}\n")
+    assert entries["wood"].unsampled_maps is noted
