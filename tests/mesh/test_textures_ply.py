@@ -74,3 +74,14 @@ def test_a_path_reads_the_texture_beside_it(tmp_path) -> None:
     mesh = load_mesh(tmp_path / "quad.ply")
     assert mesh.materials is not None and mesh.materials.textured
     assert mesh.content_hash != load_mesh(ply_face_texcoords(), "ply").content_hash  # the texels count
+
+
+@pytest.mark.parametrize("name", ["../my tex.png", "/etc/passwd", "sub\\my tex.png"])
+def test_a_texture_name_out_of_the_folder_is_never_opened(tmp_path, name: str) -> None:
+    inner = tmp_path / "inner"
+    inner.mkdir()
+    (inner / "quad.ply").write_bytes(ply_face_texcoords(name))
+    (tmp_path / "my tex.png").write_bytes(PNG)  # where "../my tex.png" would lead
+    mesh = load_mesh(inner / "quad.ply")
+    assert mesh.materials is None
+    assert any(note.startswith("the texture ") and "is not used" in note for note in mesh.notes)
