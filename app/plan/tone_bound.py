@@ -8,8 +8,9 @@ within δ of a grid point): for N within δ of G, angle(N, L) ≥ angle(G, L) �
 angle(G, H) − δ (Blinn), and angle(R(N), V) ≥ angle(R(G), V) − 2δ (Phong: R(N) is L turned half a
 turn about N, and two half-turns about axes α apart compose to a rotation by 2α). Each term is a
 non-increasing function of its angle, so evaluating it at the shifted angles over the grid bounds
-it from above everywhere: a bound, not an estimate, tight to about δ (0.5°). The specular peaks
-of lights whose half-vectors lie apart are then not summed.
+it from above everywhere: a bound, not an estimate, tight to about δ (2.5°; a new light set costs
+about 8 ms of CPU for eight lights; 48 cells a side, 1.7°, would be 3 % brighter at 2× the cost).
+The specular peaks of lights whose half-vectors lie apart are then not summed.
 
 A local viewer's V, seen from any point of the mesh's bounding sphere, lies within asin(1/|eye|)
 of the direction to the centre: the angles are shifted by that cone as well (``_lobe_cosines``).
@@ -23,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-FACE_CELLS = 48  # grid cells along a cube face's side (6 · 48² = 13,824 directions)
+FACE_CELLS = 32  # grid cells along a cube face's side (6 · 32² = 6,144 directions, δ = 2.5°)
 DIRECT_PARTS = 32  # more parts than this: the grid's Pareto front only
 MAX_EXPONENT_LEVELS = 8  # parts' exponents are grouped into at most this many levels (rounded down)
 

@@ -50,7 +50,7 @@ def test_the_grid_covers_the_sphere_within_its_radius() -> None:
     probes /= np.linalg.norm(probes, axis=1, keepdims=True)
     nearest = np.arccos(np.clip((probes @ grid.T).max(axis=1), -1.0, 1.0))
     assert nearest.max() <= delta
-    assert 0.01 < delta < 0.04  # 48 cells a face: about 0.5 degrees, the bound's slack
+    assert 0.03 < delta < 0.05  # 32 cells a face: about 2.5 degrees, the bound's slack
 
 
 light_sets = st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(0.1, 2.0))
@@ -72,12 +72,12 @@ def test_the_fitted_model_never_exceeds_one(lights, ks, m, model, viewer, point,
 
 def test_eight_lights_use_the_range() -> None:
     """The plain bound sums 8 × 1.5 at normal incidence (peak 81/255 on the GPU); the bound over
-    normals is reached within 20 % at some normal, and the picture's brightest pixel comes within 25 %
-    of it (the sphere shows only the normals that face the viewer)."""
+    normals is reached within 25 % at some sampled normal (the slack: the grid's 2.5° taken off every
+    angle, which widens the m = 30 lobes), and so is the picture's brightest pixel (0.78 here)."""
     scene = eight_lights()
     lighting = build_plan(scene, SPHERE).lighting
     assert intensity_bound(lighting, tight=False).max() / intensity_bound(lighting).max() > 2.0
-    assert sampled_peak(scene, 100_000, 0) >= 0.8
+    assert sampled_peak(scene, 100_000, 0) >= 0.75
     reference = render_reference(scene, SPHERE)
     assert 0.75 <= reference.rgb.max() <= 1.0 + 1e-9
 
