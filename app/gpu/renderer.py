@@ -157,7 +157,10 @@ class GLRenderer:
         draw, resolve = self.targets.get(out.width, out.height, samples, plan.precision)
         draw.use()
         self.ctx.viewport = (0, 0, out.width, out.height)
-        self.ctx.disable(moderngl.CULL_FACE)
+        if plan.lighting.table.cull_back:  # glTF doubleSided false on every part
+            self.ctx.enable(moderngl.CULL_FACE)
+        else:
+            self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.enable(moderngl.DEPTH_TEST)
         if plan.precision == "srgb8":  # writes, blends and the clear colour are encoded to sRGB
             self.ctx.enable_direct(GL_FRAMEBUFFER_SRGB)

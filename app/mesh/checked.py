@@ -83,13 +83,13 @@ def _optional_text(value: object) -> str | None:
 def _part(value: object) -> FileMaterial:
     if type(value) is not FileMaterial or not isinstance(value.name, str):
         raise MeshError("a part of the parser is not a material")
-    if value.unlit is not None and not isinstance(value.unlit, bool):
+    if any(flag is not None and not isinstance(flag, bool) for flag in (value.unlit, value.double_sided)):
         raise MeshError("a material flag of the parser is malformed")
     return FileMaterial(
         value.name, _color(value.diffuse_color), _color(value.specular_color),
         _number(value.ka), _number(value.kd), _number(value.ks), _number(value.m),
         _optional_text(value.texture), _number(value.alpha_cutoff), _number(value.opacity),
-        value.unlit, _color(value.emission),
+        value.unlit, _color(value.emission), value.double_sided,
     )
 
 

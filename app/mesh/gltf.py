@@ -22,7 +22,7 @@ import numpy as np
 from app.common.errors import MeshError
 from app.mesh import references
 from app.mesh.gltf_check import GltfParts
-from app.mesh.gltf_materials import primitive_part, read_colors, texture_notes
+from app.mesh.gltf_materials import mixed_sides_note, primitive_part, read_colors, texture_notes
 from app.mesh.gltf_textures import TextureReader
 from app.mesh.parsed import FileMaterial, ParsedMesh
 from app.mesh.scenes import GivenFiles, Placed, join, load_scene, placed_geometry
@@ -88,6 +88,7 @@ def read_gltf(checked: GltfParts, binary: bool, siblings: Mapping[str, bytes] | 
     mesh = join(placed)
     mesh.notes = texture_notes(document)
     _attach(mesh, placed, document, buffers, TextureReader(document, buffers, siblings, mesh.notes))
+    mesh.notes.extend(mixed_sides_note(mesh.parts))
     return mesh
 
 

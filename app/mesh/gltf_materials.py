@@ -23,8 +23,10 @@ factor is absent: base colour 1, metallic 1, roughness 1); factors are linear, c
 - ``KHR_materials_unlit``: the part is Od alone (factor × texel × COLOR_0), unlit.
 - ``emissiveFactor``: an emission E added to I after the model's sum, unlit (DESIGN.md §2); the
   ``emissiveTexture`` is not sampled (noted), so E is the factor alone.
-- Not read: the other textures (noted), emission, COLOR_0's alpha, ``doubleSided``, the other
-  material extensions (noted).
+- ``doubleSided`` (default false): where every part of the mesh is single-sided, back faces are
+  not drawn (culled, as glTF viewers do); where the parts differ, every face is drawn double-sided
+  (noted; ``mixed_sides_note``), as Facet draws every other format.
+- Not read: the other textures (noted), COLOR_0's alpha, the other material extensions (noted).
 
 A primitive without a material takes the scene's (a part "scene"), or, with COLOR_0, white times its
 colours (a part "colors"). A file without materials and colours has none (None).
@@ -83,8 +85,19 @@ def pbr_material(name: str, material: Any, notes: list[str]) -> FileMaterial:
     if isinstance(emissive, list) and len(emissive) == 3 and any(_unit(c, 0.0) > 0.0 for c in emissive):
         emission = (_unit(emissive[0], 0.0), _unit(emissive[1], 0.0), _unit(emissive[2], 0.0))
     opacity = None if cutoff is None else _unit(factor[3], 1.0)
+    double_sided = isinstance(material, dict) and material.get("doubleSided") is True  # default: false
     return FileMaterial(name, diffuse_color=od, specular_color=os_, ks=ks, m=max(m, 0.0), alpha_cutoff=cutoff,
-                        opacity=opacity, unlit=unlit, emission=emission)
+                        opacity=opacity, unlit=unlit, emission=emission, double_sided=double_sided)
+
+
+def mixed_sides_note(parts: tuple[FileMaterial, ...]) -> list[str]:
+    """A note where some parts are single-sided (doubleSided false) and others are not: then every
+    face is drawn double-sided (back faces are culled only where every part says so)."""
+    single = [part.name for part in parts if part.double_sided is False]
+    if not single or len(single) == len(parts):
+        return []
+    return [f"{len(single)} of {len(parts)} parts are single-sided (glTF doubleSided false, e.g. "
+            f"{single[0][:60]!r}) and the others are not: every face is drawn double-sided"]
 
 
 def texture_notes(document: dict[str, Any]) -> list[str]:

@@ -41,6 +41,7 @@ class FileMaterial:
     opacity: float | None = None  # glTF baseColorFactor's alpha (with alpha_cutoff)
     unlit: bool | None = None  # KHR_materials_unlit: I = Od alone (no light, no ambient weight)
     emission: Color | None = None  # glTF emissiveFactor (linear): added to I, unlit
+    double_sided: bool | None = None  # glTF doubleSided (False: its back faces are not drawn)
 
 
 @dataclass

@@ -108,6 +108,8 @@ def rasterize_chunks(win: np.ndarray, attrs: np.ndarray, width: int, height: int
         if keep is not None:
             kept = keep(tri + start, values)
             tri, pixel, z, values = tri[kept], pixel[kept], z[kept], values[kept]
+        if len(tri) == 0:  # nothing of this chunk is drawn
+            continue
         part, part_depth, part_winner = _resolve_depth(tri, pixel, z, values, width, height, k - 1)
         closer = part_depth < depth
         image[closer], depth[closer], winner[closer] = (

@@ -181,6 +181,9 @@ def reference_image(plan: FramePlan, mesh: Mesh) -> ReferenceImage:
     keep = None
     if table is not None and table.alpha_mask:  # alphaMode MASK: a discard before the depth test
         keep = lambda tri, values: drawn(table, tri, _uv(plan, values))  # noqa: E731
+    if plan.lighting.table.cull_back:  # back faces are not drawn (glTF doubleSided false)
+        masked = keep
+        keep = lambda tri, values: front[tri] & (True if masked is None else masked(tri, values))  # noqa: E731
     image, depth, winner = rasterize_chunks(win, attrs, width, height, keep)
     covered = winner >= 0
     I = _shade_fragments(plan, mesh, image[covered], winner[covered], sign)

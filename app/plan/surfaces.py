@@ -19,7 +19,7 @@ mipmaps it from there.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -60,6 +60,7 @@ class SurfaceTable:
     emission: np.ndarray | None = None  # (P, 3) emission added unlit (glTF emissiveFactor), None: 0
     textures: tuple[PartTexture | None, ...] = ()  # per row (empty: no part is textured)
     corner_uvs: np.ndarray | None = None  # (F, 3, 2) texture coordinates, with ``textures``
+    cull_back: bool = False  # every part single-sided (glTF doubleSided false): back faces not drawn
 
     @property
     def textured(self) -> bool:
@@ -166,7 +167,15 @@ def _table(names: tuple[str, ...], materials: list[Material], ia: np.ndarray, fa
 
 
 def resolve_surfaces(scene: Scene, mesh: Mesh) -> SurfaceTable:
-    """The per-part table of ``mesh`` under ``scene``: one row where one material covers the mesh."""
+    """The per-part table of ``mesh`` under ``scene``: one row where one material covers the mesh;
+    back faces culled where the file's parts are all single-sided (with ``material.source: "file"``)."""
+    table = _resolved(scene, mesh)
+    files = mesh.materials
+    single = files is not None and all(part.double_sided is False for part in files.parts)
+    return replace(table, cull_back=True) if single and scene.material.source == "file" else table
+
+
+def _resolved(scene: Scene, mesh: Mesh) -> SurfaceTable:
     files = mesh.materials
     from_file = files is not None and scene.material.source == "file"
     if files is None or (not from_file and not scene.parts):
