@@ -190,7 +190,12 @@ def siblings_of(
         return _gather_mtl(data, read, exists)
     if ftype in ("gltf", "glb") and data:
         return _gather_gltf(data, ftype == "glb", read)
-    return {}, {}
+    found: dict[str, bytes] = {}
+    skipped: dict[str, str] = {}
+    if ftype == "ply":  # its header's comment TextureFile
+        names = references.ply_texture_names(data)
+        _gather_files(names, MAX_TEXTURE_BYTES, texture_note, read, found, skipped)
+    return found, skipped
 
 
 def _mesh_unreadable(path: str | os.PathLike[str], exc: Unreadable) -> MeshError:
