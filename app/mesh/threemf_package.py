@@ -1,16 +1,11 @@
 """The untrusted half of reading a 3MF file (app/mesh/threemf.py): the OPC package (a ZIP), its XML
 and the values in it.
 
-ZIP: judged from its central directory before anything is inflated, never extracted to disk (the
-entry names are never used as paths). Refused: not a ZIP or a damaged one, more than
-``MAX_ENTRIES`` entries, encrypted entries, compression other than stored/deflate (OPC allows only
-those), two parts whose names differ only in case, declared sizes over ``MAX_TOTAL_BYTES`` in all or
-over ``model_cap(max_triangles)`` for the model part, and an entry over ``RATIO_FLOOR`` bytes that
-claims to inflate more than ``MAX_RATIO`` times (a zip bomb). A header that lies about the size
-changes nothing: a part is read in chunks with a cap (zipfile also stops at the declared size and
-then fails the CRC check), so at most the cap is ever inflated, and never all at once. Only the
-model part and _rels/.rels are ever inflated, so entries sharing compressed data (overlapping-entry
-bombs) multiply nothing.
+ZIP: read by Facet's one safe ZIP reader (app/mesh/archive.py: entry count, names, symbolic links,
+nested archives, encryption, compression method, declared and inflated sizes, the ratio), never
+extracted to disk. On top of it, the model part must fit ``model_cap(max_triangles)`` (declared and
+inflated), and _rels/.rels ``MAX_RELS_BYTES``. Only the model part and _rels/.rels are ever
+inflated.
 
 XML: defusedxml's ``DefusedXMLParser(forbid_dtd=True)`` supplies the expat parser with its refusing
 handlers: a ``<!DOCTYPE`` stops the parse where it starts, before any entity can be declared (billion
@@ -26,11 +21,8 @@ twelve finite numbers, colours #RRGGBB[AA] (converted from sRGB to linear).
 from __future__ import annotations
 
 import re
-import struct
 import zipfile
-import zlib
 from collections.abc import Callable, Iterator
-from io import BytesIO
 from typing import Any
 from urllib.parse import unquote
 from xml.parsers import expat
@@ -40,15 +32,12 @@ from defusedxml import DefusedXmlException, DTDForbidden
 from defusedxml.ElementTree import DefusedXMLParser
 
 from app.common.errors import MeshError
+from app.mesh.archive import SafeZip
+from app.settings import ARCHIVE_MAX_TOTAL_BYTES
 
-MAX_ENTRIES = 4096  # parts in a package (a 3MF has a handful: model, rels, thumbnails, textures)
-MAX_TOTAL_BYTES = 1 << 30  # declared uncompressed bytes of all entries together
 MODEL_SLACK_BYTES = 16 << 20  # model part: this much XML for resources, metadata and the like ...
 MODEL_BYTES_PER_TRIANGLE = 512  # ... plus this much per allowed triangle (its share of vertices included)
-MAX_RATIO = 200  # inflated / compressed size; XML meshes deflate 4-10x, a run of zeros about 1000x
-RATIO_FLOOR = 1 << 20  # entries smaller than this may have any ratio
 MAX_RELS_BYTES = 1 << 20
-CHUNK_BYTES = 1 << 20
 
 COLOR = re.compile(r"#([0-9a-fA-F]{6})([0-9a-fA-F]{2})?")
 MODEL_RELATIONSHIP = "http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"
@@ -58,7 +47,7 @@ DEFAULT_MODEL_PART = "3d/3dmodel.model"
 
 def model_cap(max_triangles: int) -> int:
     """The most XML bytes a model part may hold for a given triangle limit."""
-    return min(MAX_TOTAL_BYTES, MODEL_SLACK_BYTES + MODEL_BYTES_PER_TRIANGLE * max(0, max_triangles))
+    return min(ARCHIVE_MAX_TOTAL_BYTES, MODEL_SLACK_BYTES + MODEL_BYTES_PER_TRIANGLE * max(0, max_triangles))
 
 
 def part_name(name: str) -> str:
@@ -66,39 +55,10 @@ def part_name(name: str) -> str:
     return unquote(name).strip().lstrip("/").lower()
 
 
-def open_package(data: bytes, max_triangles: int) -> tuple[zipfile.ZipFile, zipfile.ZipInfo]:
+def open_package(data: bytes, max_triangles: int) -> tuple[SafeZip, zipfile.ZipInfo]:
     """The package and its root model part, after checking everything its directory claims."""
-    if not data.startswith(b"PK"):
-        raise MeshError("not a 3MF file: a 3MF is a ZIP package, and this does not start like one")
-    try:
-        package = zipfile.ZipFile(BytesIO(data))
-        entries = package.infolist()
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError, struct.error,
-            NotImplementedError) as exc:
-        raise MeshError(f"not a valid 3MF file: the ZIP package is truncated or damaged ({exc})") from exc
-    if len(entries) > MAX_ENTRIES:
-        raise MeshError(f"the 3MF package has {len(entries)} entries, more than the limit of {MAX_ENTRIES}",
-                        413)
-    parts: dict[str, zipfile.ZipInfo] = {}
-    for info in entries:
-        key = part_name(info.filename)
-        if info.flag_bits & 0x1:
-            raise MeshError(f"the 3MF package entry {info.filename[:80]!r} is encrypted")
-        if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
-            raise MeshError(f"the 3MF package entry {info.filename[:80]!r} uses ZIP compression method "
-                            f"{info.compress_type}; a 3MF uses only stored or deflate")
-        if info.file_size > RATIO_FLOOR and info.file_size > MAX_RATIO * max(1, info.compress_size):
-            raise MeshError(f"the 3MF package entry {info.filename[:80]!r} claims to inflate "
-                            f"{info.file_size // max(1, info.compress_size)} times (a zip bomb?); the limit "
-                            f"is {MAX_RATIO}", 413)
-        if key in parts and not info.is_dir():
-            raise MeshError(f"the 3MF package has two parts named {info.filename[:80]!r}")
-        parts[key] = info
-    total = sum(info.file_size for info in entries)
-    if total > MAX_TOTAL_BYTES:
-        raise MeshError(f"the 3MF package claims {total} uncompressed bytes, more than the limit of "
-                        f"{MAX_TOTAL_BYTES}", 413)
-    model = _root_model(package, parts)
+    package = SafeZip(data, "the 3MF package")
+    model = _root_model(package)
     cap = model_cap(max_triangles)
     if model.file_size > cap:
         raise MeshError(f"the 3MF model part claims {model.file_size} bytes of XML, more than {cap} "
@@ -106,9 +66,10 @@ def open_package(data: bytes, max_triangles: int) -> tuple[zipfile.ZipFile, zipf
     return package, model
 
 
-def _root_model(package: zipfile.ZipFile, parts: dict[str, zipfile.ZipInfo]) -> zipfile.ZipInfo:
+def _root_model(package: SafeZip) -> zipfile.ZipInfo:
     """The StartPart named by _rels/.rels (its 3dmodel relationship), else 3D/3dmodel.model."""
     target = DEFAULT_MODEL_PART
+    parts = {part_name(info.filename): info for info in package.files()}
     rels = parts.get("_rels/.rels")
     if rels is not None:
         targets: list[str] = []
@@ -127,23 +88,9 @@ def _root_model(package: zipfile.ZipFile, parts: dict[str, zipfile.ZipInfo]) -> 
     return parts[target]
 
 
-def read_part(package: zipfile.ZipFile, info: zipfile.ZipInfo, cap: int) -> Iterator[bytes]:
+def read_part(package: SafeZip, info: zipfile.ZipInfo, cap: int) -> Iterator[bytes]:
     """The part's bytes in chunks, refusing (413) past ``cap`` whatever its header said."""
-    read = 0
-    try:
-        with package.open(info) as stream:
-            while chunk := stream.read(min(CHUNK_BYTES, cap + 1 - read)):
-                read += len(chunk)
-                if read > cap:
-                    raise MeshError(f"the 3MF part {info.filename[:80]!r} inflates past {cap} bytes, "
-                                    "the limit", 413)
-                yield chunk
-    except MeshError:
-        raise
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, NotImplementedError,
-            struct.error) as exc:
-        reason = str(exc)[:100] or type(exc).__name__
-        raise MeshError(f"the 3MF part {info.filename[:80]!r} is damaged ({reason})") from exc
+    return package.read(info, cap)
 
 
 def parse_xml(chunks: Iterator[bytes], what: str, bind: Callable[[Any], None]) -> None:

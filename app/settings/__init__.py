@@ -41,6 +41,16 @@ MAX_JSON_DEPTH = 32  # nesting of arrays and objects in query-string JSON (a sce
 MAX_QUERY_JSON_BYTES = 8 * KiB  # one query parameter's JSON (?scene=...); uvicorn admits 16 KiB heads
 MAX_SHEET_TILES = 256  # tiles of one contact sheet whatever the settings (vary.values, variations)
 
+# -- ZIP archives (app/mesh/archive.py): 3MF packages and .zip archives read like a folder, one reader
+ARCHIVE_FORMATS = ("zip",)  # archive types read like a folder (by extension or sniffed)
+ARCHIVE_MAX_ENTRIES = 4096  # entries of one archive (a model's zip or a 3MF has a handful)
+ARCHIVE_MAX_TOTAL_BYTES = 1 << 30  # uncompressed bytes of one archive: declared, and inflated over all reads
+ARCHIVE_UPLOAD_MAX_TOTAL_BYTES = 256 * MiB  # the same for an HTTP upload (inflated in the server process)
+ARCHIVE_MAX_RATIO = 200  # inflated / compressed size; meshes deflate 3-10x, a run of zeros about 1000x
+ARCHIVE_RATIO_FLOOR = 1 * MiB  # entries smaller than this may have any ratio
+ARCHIVE_CHUNK_BYTES = 1 * MiB  # inflated per read step
+NESTED_ARCHIVE_SUFFIXES = (".zip", ".3mf", ".jar", ".7z", ".rar", ".tar", ".gz", ".tgz", ".bz2", ".xz", ".zst")
+
 # -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md
 DEFAULT_CREASE_ANGLE = 43.0
 

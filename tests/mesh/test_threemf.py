@@ -20,7 +20,8 @@ from app.mesh import threemf_package
 from app.mesh.parsed import FileMaterial
 from app.mesh.sandbox import guard
 from app.mesh.threemf import read_3mf
-from app.mesh.threemf_package import MAX_ENTRIES
+from app.mesh.archive import SafeZip
+from app.settings import ARCHIVE_MAX_ENTRIES as MAX_ENTRIES
 from app.mesh.threemf_reader import MAX_DEPTH, MAX_OTHER_ELEMENTS
 
 CORE = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
@@ -405,9 +406,9 @@ def test_lying_zip_headers_are_refused():
 
 def test_a_part_is_read_with_a_cap_whatever_its_header_says():
     data = package(model(mesh_object(1), '<item objectid="1"/>'))
-    archive = zipfile.ZipFile(io.BytesIO(data))
-    info = archive.getinfo("3D/3dmodel.model")
-    assert b"".join(threemf_package.read_part(archive, info, info.file_size)) == archive.read(info)
+    archive = SafeZip(data, "the 3MF package")
+    info = archive.zip.getinfo("3D/3dmodel.model")
+    assert b"".join(threemf_package.read_part(archive, info, info.file_size)) == archive.zip.read(info)
     with pytest.raises(MeshError) as caught:
         for _ in threemf_package.read_part(archive, info, 500):
             pass
