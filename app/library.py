@@ -36,16 +36,17 @@ from app.settings import DEFAULT_COMPRESS_LEVEL
 __all__ = ["RenderResult", "Renderer", "as_mesh", "render"]
 
 
-def as_mesh(mesh: Any, file_type: str | None = None) -> Mesh:
-    """Any accepted mesh input as a validated ``Mesh`` (raises MeshError or UsageError)."""
+def as_mesh(mesh: Any, file_type: str | None = None, entry: str | None = None) -> Mesh:
+    """Any accepted mesh input as a validated ``Mesh`` (raises MeshError or UsageError);
+    ``entry``: which mesh of a ``.zip`` (path or bytes; default its only one)."""
     if isinstance(mesh, Mesh):
         return mesh
     if isinstance(mesh, (bytes, bytearray, memoryview)):
-        return load_mesh(bytes(mesh), file_type)
+        return load_mesh(bytes(mesh), file_type, entry=entry)
     if isinstance(mesh, str) and mesh in builtin_names() and not Path(mesh).exists():
         return load_builtin(mesh)
     if isinstance(mesh, (str, os.PathLike)):
-        return load_mesh(mesh, file_type)
+        return load_mesh(mesh, file_type, entry=entry)
     if hasattr(mesh, "graph") and hasattr(mesh, "geometry"):  # a trimesh.Scene: transforms applied
         vertices, faces, normals = scene_arrays(mesh)
         return mesh_from_arrays(vertices, faces, name="scene", normals=normals)
@@ -100,11 +101,14 @@ class Renderer:
         self,
         mesh: Any,
         scene: Scene | Mapping[str, Any] | None = None,
+        *,
+        entry: str | None = None,
         **overrides: Any,
     ) -> RenderResult:
-        """One image of ``mesh`` (see ``as_mesh``) under ``scene`` with ``overrides`` applied."""
+        """One image of ``mesh`` (see ``as_mesh``; ``entry``: which mesh of a .zip) under ``scene``
+        with ``overrides`` applied."""
         renderer = self._renderer()
-        return render_png(renderer, as_scene(scene, overrides), as_mesh(mesh), self.compress_level)
+        return render_png(renderer, as_scene(scene, overrides), as_mesh(mesh, entry=entry), self.compress_level)
 
     def info(self) -> dict[str, Any]:
         """GL backend, renderer string, version, limits and cache statistics."""
@@ -126,10 +130,12 @@ class Renderer:
 _per_thread = threading.local()
 
 
-def render(mesh: Any, scene: Scene | Mapping[str, Any] | None = None, **overrides: Any) -> RenderResult:
-    """Render ``mesh`` (a path, bytes, a built-in name, a trimesh.Trimesh, or arrays) under
-    ``scene`` with ``overrides`` (the CLI's short names). Keeps a warm Renderer per thread."""
+def render(mesh: Any, scene: Scene | Mapping[str, Any] | None = None, *, entry: str | None = None,
+           **overrides: Any) -> RenderResult:
+    """Render ``mesh`` (a path, bytes, a .zip, a built-in name, a trimesh.Trimesh, or arrays) under
+    ``scene`` with ``overrides`` (the CLI's short names); ``entry``: which mesh of a .zip (default
+    its only one). Keeps a warm Renderer per thread."""
     renderer: Renderer | None = getattr(_per_thread, "renderer", None)
     if renderer is None:
         renderer = _per_thread.renderer = Renderer()
-    return renderer.render(mesh, scene, **overrides)
+    return renderer.render(mesh, scene, entry=entry, **overrides)

@@ -83,10 +83,10 @@ def _crease(text: str) -> float | None:
         raise UsageError(f"--crease: expected an angle in degrees or none, got {text!r}") from None
 
 
-def mesh_from_arg(name: str) -> Mesh:
-    """A built-in by name, else a mesh file."""
-    if name in builtin_names():
+def mesh_from_arg(name: str, entry: str | None = None) -> Mesh:
+    """A built-in by name, else a mesh file (``entry``: which mesh of a .zip)."""
+    if name in builtin_names() and entry is None:
         return load_builtin(name)
     if not Path(name).exists():
         raise UsageError(f"{name}: no such file and not a built-in mesh ({', '.join(builtin_names())})")
-    return load_mesh(name)
+    return load_mesh(name, entry=entry)

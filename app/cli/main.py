@@ -27,6 +27,7 @@ from app.scene import Scene, build_scene
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILURE = 1
+ENTRY_HELP = "which mesh of a .zip archive (its name in the archive; default: its only mesh)"
 
 
 def _fail(message: str, status: int = EXIT_BAD_INPUT) -> int:
@@ -49,7 +50,7 @@ def with_format_of_path(scene: Scene, path: str) -> Scene:
 
 def cmd_render(args: argparse.Namespace) -> int:
     scene = with_format_of_path(scene_from_args(args), args.output)
-    mesh = mesh_from_arg(args.mesh)
+    mesh = mesh_from_arg(args.mesh, args.entry)
     renderer = GLRenderer(backend=args.backend)
     result = render_png(renderer, scene, mesh)
     write_atomic(args.output, result.data)
@@ -63,7 +64,7 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def _print_mesh(args: argparse.Namespace) -> int:
-    info = mesh_from_arg(args.mesh).describe()
+    info = mesh_from_arg(args.mesh, args.entry).describe()
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
@@ -117,7 +118,8 @@ def make_parser(extensions: bool | str = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="facet", description="Headless Phong-model mesh renderer")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("render", help="render a mesh file or built-in to a PNG (or WebP, AVIF, JPEG)")
-    p.add_argument("mesh", help="mesh file (STL/OBJ/PLY/OFF/GLB/glTF) or built-in name")
+    p.add_argument("mesh", help="mesh file (STL/OBJ/PLY/OFF/GLB/glTF/3MF), a .zip holding one, or built-in name")
+    p.add_argument("--entry", help=ENTRY_HELP)
     p.add_argument("-o", "--output", required=True,
                    help="output path, written atomically; .png (default), .webp, .avif, .jpg pick the format")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -125,6 +127,7 @@ def make_parser(extensions: bool | str = True) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_render)
     p = sub.add_parser("info", help="GL backend, renderer, version and limits; or a mesh file's parts")
     p.add_argument("mesh", nargs="?", help="a mesh file or built-in: its counts, parts and materials")
+    p.add_argument("--entry", help=ENTRY_HELP)
     p.add_argument("--backend", choices=list(BACKENDS))
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_info)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from app.common.errors import MeshError
+from app.mesh.archive_folder import archive_mesh
 from app.mesh.content_hash import content_digest
 from app.mesh.gltf import read_gltf
 from app.mesh.gltf_check import GltfParts
@@ -34,10 +35,10 @@ from app.mesh.precheck import binary_stl_count, precheck
 from app.mesh.scenes import NoExternalFiles, internals_report, join, load_scene, placed_geometry
 from app.mesh.scenes import scene_arrays as scene_arrays
 from app.mesh.scenes import stored_vertex_normals as stored_vertex_normals
-from app.mesh.siblings import gather_explained
+from app.mesh.siblings import gather_explained, read_mesh_file
 from app.mesh.stl import read_binary_stl
 from app.mesh.threemf import read_3mf
-from app.settings import FORMATS, MAX_TRIANGLES, TEXT_FORMATS
+from app.settings import ARCHIVE_FORMATS, FORMATS, MAX_TRIANGLES, TEXT_FORMATS
 
 __all__ = ["internals_report", "load_bytes", "load_mesh", "scene_arrays", "stored_vertex_normals"]
 
@@ -46,7 +47,7 @@ log = logging.getLogger(__name__)
 
 def _file_type(value: str) -> str:
     t = str(value).strip().lower().lstrip(".")
-    if t not in FORMATS:
+    if t not in FORMATS and t not in ARCHIVE_FORMATS:
         shown = t[:20] or "(none)"
         raise MeshError(f"unsupported mesh format '{shown}'; supported: {', '.join(FORMATS)}", 415)
     return t
@@ -58,7 +59,7 @@ def _sniff(data: bytes) -> str:
     if data[:4] == b"PK\x03\x04":
         if b"3dmodel" in (data[:1 << 16] + data[-(1 << 16):]).lower():
             return "3mf"
-        raise MeshError("a ZIP archive that is not a 3MF package (it names no 3D model part)", 415)
+        return "zip"  # an archive, read like a folder (app/mesh/archive_folder.py)
     if binary_stl_count(data) is not None:
         return "stl"
     head = data[:1024].lstrip(b"\xef\xbb\xbf \t\r\n")
@@ -149,6 +150,14 @@ def load_bytes(
     return _load(data, ftype, name, max_triangles, content_hash, siblings, {})
 
 
+def _from_archive(data: bytes, entry: str | None, name: str | None, max_triangles: int,
+                  content_hash: str | None) -> Mesh:
+    """A .zip read like a folder: its mesh ``entry`` (default: the only one) with its siblings."""
+    found = archive_mesh(data, entry)
+    return _load(found.data, found.file_type, name or found.stem, max_triangles, content_hash,
+                 found.siblings, found.notes)
+
+
 def load_mesh(
     source: bytes | str | os.PathLike[str],
     file_type: str | None = None,
@@ -157,6 +166,7 @@ def load_mesh(
     *,
     content_hash: str | None = None,
     siblings: Mapping[str, bytes] | None = None,
+    entry: str | None = None,
 ) -> Mesh:
     """Load a mesh from a path (type from the extension unless given) or from bytes (type given
     or sniffed); any failure raises MeshError.
@@ -165,19 +175,27 @@ def load_mesh(
     relative names only (app/mesh/siblings.py); an MTL that cannot be read is left out with a note
     in ``Mesh.notes`` (and a logged warning), a buffer that cannot is a MeshError. Bytes get those
     files as ``siblings`` (the names the mesh uses -> bytes); without, they must be self-contained.
-    ``content_hash``: ``content_digest(data, siblings)`` (app/mesh/content_hash.py), when the
-    caller has it already."""
+    A ``.zip`` (path or bytes) is read like a folder: its mesh ``entry`` (default: its only mesh)
+    and the files that mesh names (app/mesh/archive_folder.py). ``content_hash``:
+    ``content_digest(data, siblings)`` (app/mesh/content_hash.py), when the caller has it already."""
     if isinstance(source, (bytes, bytearray, memoryview)):
         data = bytes(source)
         if not data:
             raise MeshError("the mesh file is empty")
         ftype = _file_type(file_type) if file_type else _sniff(data)
+    elif isinstance(source, (str, os.PathLike)):
+        ftype = _file_type(file_type if file_type else Path(source).suffix)
+    else:
+        raise MeshError("a mesh source must be bytes or a file path")
+    if entry is not None and ftype not in ARCHIVE_FORMATS:
+        raise MeshError("entry: only an archive (.zip) has entries", 422, "entry")
+    if ftype in ARCHIVE_FORMATS:
+        archive = data if isinstance(source, (bytes, bytearray, memoryview)) else read_mesh_file(source)[1]
+        return _from_archive(archive, entry, name, max_triangles, content_hash)
+    if isinstance(source, (bytes, bytearray, memoryview)):
         return load_bytes(data, ftype, name or "mesh", max_triangles, content_hash, siblings=siblings)
-    if isinstance(source, (str, os.PathLike)):
-        path = Path(source)
-        ftype = _file_type(file_type if file_type else path.suffix)
-        data, found, explained = gather_explained(path, ftype)
-        for warning in explained.values():
-            log.warning("%s: %s", path.name, warning)
-        return _load(data, ftype, name or path.stem, max_triangles, content_hash, found, explained)
-    raise MeshError("a mesh source must be bytes or a file path")
+    path = Path(source)
+    data, found, explained = gather_explained(path, ftype)
+    for warning in explained.values():
+        log.warning("%s: %s", path.name, warning)
+    return _load(data, ftype, name or path.stem, max_triangles, content_hash, found, explained)

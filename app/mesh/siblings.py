@@ -20,6 +20,7 @@ from __future__ import annotations
 import os
 import stat
 from pathlib import Path
+from typing import Protocol
 
 from app.common.errors import MeshError
 from app.mesh import references
@@ -122,22 +123,45 @@ def mtl_note(name: str, reason: str) -> str:
     return f"the material file {name[:80]!r} is not read: {reason}"
 
 
-def _gather_mtl(folder: Path, data: bytes) -> tuple[dict[str, bytes], dict[str, str]]:
+class LocalFolder:
+    """A folder on disk as a source of siblings (``SiblingFolder``): ``read_beside``'s rules."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+
+    def has(self, name: str) -> bool:
+        return (self.folder / name).is_file()
+
+    def read(self, name: str, limit: int) -> bytes:
+        return read_beside(self.folder, name, limit)
+
+
+class SiblingFolder(Protocol):
+    """Where a mesh's siblings are read from, by the names the mesh uses (already judged by
+    ``references.problem``): a folder on disk, an archive's folder (app/mesh/archive_folder.py)
+    or an upload's parts. ``read`` raises Unreadable with the reason."""
+
+    def has(self, name: str) -> bool: ...
+
+    def read(self, name: str, limit: int) -> bytes: ...
+
+
+def _gather_mtl(folder: SiblingFolder, data: bytes) -> tuple[dict[str, bytes], dict[str, str]]:
     found: dict[str, bytes] = {}
     skipped: dict[str, str] = {}
-    exists = lambda name: references.problem(name) is None and (folder / name).is_file()  # noqa: E731
+    exists = lambda name: references.problem(name) is None and folder.has(name)  # noqa: E731
     for name in references.mtllib_names(data, exists):
         reason = references.problem(name)
         try:
             if reason is not None:
                 raise Unreadable(reason)
-            found[name] = read_beside(folder, name, MAX_MTL_BYTES)
+            found[name] = folder.read(name, MAX_MTL_BYTES)
         except Unreadable as exc:
             skipped[name] = mtl_note(name, str(exc))
     return found, skipped
 
 
-def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]:
+def _gather_buffers(folder: SiblingFolder, data: bytes, binary: bool) -> dict[str, bytes]:
     text = glb_json(data) if binary else data
     found: dict[str, bytes] = {}
     for i, uri in references.buffer_uris(gltf_document(text, binary)):
@@ -146,11 +170,21 @@ def _gather_buffers(folder: Path, data: bytes, binary: bool) -> dict[str, bytes]
         try:
             if reason is not None:
                 raise Unreadable(reason)
-            found[uri] = read_beside(folder, references.uri_name(uri), MAX_BUFFER_BYTES)
+            found[uri] = folder.read(references.uri_name(uri), MAX_BUFFER_BYTES)
         except Unreadable as exc:
             raise MeshError(f"glTF buffer {i} refers to an external file ({shown}) that is not read: "
                             f"{exc}") from None
     return found
+
+
+def gather_from(folder: SiblingFolder, data: bytes, ftype: str) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The files a mesh of type ``ftype`` names, read from ``folder`` by the names it uses, and
+    the notes of those left out (keyed by name). The one gatherer of every source."""
+    if ftype == "obj":
+        return _gather_mtl(folder, data)
+    if ftype in ("gltf", "glb") and data:
+        return _gather_buffers(folder, data, ftype == "glb"), {}
+    return {}, {}
 
 
 def _mesh_unreadable(path: str | os.PathLike[str], exc: Unreadable) -> MeshError:
@@ -198,13 +232,8 @@ def gather_explained(
 ) -> tuple[bytes, dict[str, bytes], dict[str, str]]:
     """``gather`` with the warnings keyed by the name they are about (for the loader's notes)."""
     real, data = read_mesh_file(path, root)  # read it ourselves: the parsers get bytes, never the folder
-    folder = Path(real).parent  # a link's siblings are the ones beside the file it names
-    if ftype == "obj":
-        found, skipped = _gather_mtl(folder, data)
-        return data, found, skipped
-    if ftype in ("gltf", "glb") and data:
-        return data, _gather_buffers(folder, data, ftype == "glb"), {}
-    return data, {}, {}
+    found, skipped = gather_from(LocalFolder(Path(real).parent), data, ftype)  # a link's siblings: its target's
+    return data, found, skipped
 
 
 def gather(
