@@ -107,8 +107,8 @@ class Renderer:
     ) -> RenderResult:
         """One image of ``mesh`` (see ``as_mesh``; ``entry``: which mesh of a .zip) under ``scene``
         with ``overrides`` applied."""
-        renderer = self._renderer()
-        return render_png(renderer, as_scene(scene, overrides), as_mesh(mesh, entry=entry), self.compress_level)
+        renderer, loaded = self._renderer(), as_mesh(mesh, entry=entry)
+        return render_png(renderer, as_scene(scene, overrides), loaded, self.compress_level)
 
     def info(self) -> dict[str, Any]:
         """GL backend, renderer string, version, limits and cache statistics."""

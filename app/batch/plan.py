@@ -8,6 +8,12 @@ line (a file given directly sits at the top of the output folder). With one view
 ``scene``, ``turn000``...). When two sources in one folder share a stem (``a.stl`` and ``a.obj``)
 both keep their extension in the name (``a.stl.png``, ``a.obj.png``); any collision left after
 that is an error, reported before anything is rendered.
+
+Archives: a ``.zip`` is read like a folder (app/mesh/archive_folder.py); each mesh entry is a
+source of its own, named ``archive.zip/entry`` (its path relative to the folder given, then the
+entry's name in the archive), so its thumbnail is ``OUT/archive.zip/entry-stem.png`` (the entry's
+folders kept, its extension dropped as for any source) and the manifest's ``output`` says so. An
+archive that cannot be read, or holds no mesh, is one source whose job fails with the reason.
 """
 
 from __future__ import annotations
@@ -24,13 +30,14 @@ from app.batch.manifest import Record, png_complete
 from app.common.errors import MeshError, UsageError
 from app.image.encode import image_suffix
 from app.mesh import content_digest, gather
+from app.mesh.archive_folder import mesh_entries, open_archive, read_entry
 from app.mesh.content_hash import mesh_file_digest
-from app.mesh.siblings import open_mesh_file
+from app.mesh.siblings import open_mesh_file, read_mesh_file
 from app.scene import Scene
 from app.scene.presets import ISO_AZIMUTH, ISO_ELEVATION
-from app.settings import FORMATS
+from app.settings import ARCHIVE_FORMATS, FORMATS
 
-MESH_SUFFIXES = tuple(f".{kind}" for kind in FORMATS)
+MESH_SUFFIXES = tuple(f".{kind}" for kind in (*FORMATS, *ARCHIVE_FORMATS))
 VIEW_ANGLES: dict[str, tuple[float, float]] = {  # (azimuth, elevation) in degrees
     "iso": (ISO_AZIMUTH, ISO_ELEVATION),
     "front": (0.0, 0.0),
@@ -63,13 +70,32 @@ class FileJob:
     source: str
     outputs: tuple[Thumbnail, ...]
     root: str | None = None  # the folder it was found in: its real path must stay inside
+    entry: str | None = None  # the mesh's name inside the archive ``source``, if it is one
+
+    @property
+    def mesh_path(self) -> PurePosixPath:
+        """The mesh file's name (an archive entry's name in the archive): its type and stem."""
+        return PurePosixPath(self.entry if self.entry is not None else Path(self.source).as_posix())
 
 
 @dataclass(frozen=True)
 class Source:
     path: Path
-    rel: PurePosixPath  # relative to the folder it was found in
+    rel: PurePosixPath  # relative to the folder it was found in (an archive entry: rel/entry)
     root: Path | None = None  # that folder (walked); None for a file named directly
+    entry: str | None = None  # the mesh's name inside the archive ``path``
+
+
+def archive_sources(source: Source) -> list[Source]:
+    """A ``.zip`` source as one source per mesh entry; unreadable or without meshes: itself
+    (its job then fails with the archive's reason)."""
+    if source.path.suffix.lower().lstrip(".") not in ARCHIVE_FORMATS:
+        return [source]
+    try:
+        names = mesh_entries(open_archive(read_mesh_file(source.path, source.root)[1]))
+    except MeshError:
+        return [source]
+    return [Source(source.path, source.rel / name, source.root, name) for name in names] or [source]
 
 
 def parse_views(spec: str | Sequence[str]) -> list[str]:
@@ -163,7 +189,7 @@ def discover(
                 if (include and not _matches(rel, include)) or _matches(rel, exclude):
                     continue
                 add(Path(root) / name, rel, top.absolute())
-    return found
+    return [entry for source in found for entry in archive_sources(source)]
 
 
 def name_outputs(
@@ -194,6 +220,9 @@ def source_digest(source: Source) -> str:
     names (an OBJ's MTL, a glTF's buffers), so editing an MTL re-renders its OBJ; "" if unreadable
     (or refused: read as the worker reads it, app/mesh/siblings.py)."""
     try:
+        if source.entry is not None:
+            found = read_entry(open_archive(read_mesh_file(source.path, source.root)[1]), source.entry)
+            return content_digest(found.data, found.siblings)
         if source.path.suffix.lower() in (".obj", ".gltf", ".glb"):
             data, siblings, _ = gather(source.path, source.root)
             return content_digest(data, siblings)
@@ -235,5 +264,5 @@ def plan(
             needed.append(Thumbnail(label, rel, str(outdir / rel), digests[view], str(outdir)))
         if needed:
             root = None if source.root is None else str(source.root)
-            jobs.append(FileJob(len(jobs), str(source.path), tuple(needed), root))
+            jobs.append(FileJob(len(jobs), str(source.path), tuple(needed), root, source.entry))
     return jobs, current

@@ -24,7 +24,6 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from app import pipeline
@@ -33,6 +32,8 @@ from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
 from app.gpu import GLRenderer, GLUnavailable
 from app.mesh import content_digest, gather, load_mesh, mesh_from_arrays
+from app.mesh.archive_folder import open_archive, read_entry
+from app.mesh.siblings import read_mesh_file
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
 
@@ -86,6 +87,9 @@ def read_source(job: FileJob) -> Source:
     """The file and its siblings (an OBJ's MTL, a glTF's buffers: app/mesh/siblings.py), each a
     regular file within its size limit opened with ``O_NOFOLLOW | O_NONBLOCK``, whose real path
     stays inside the folder the job was found in (MeshError otherwise: the job fails, never hangs)."""
+    if job.entry is not None:  # a mesh in an archive, read like a folder (app/mesh/archive_folder.py)
+        found = read_entry(open_archive(read_mesh_file(job.source, job.root)[1]), job.entry)
+        return found.data, found.siblings
     data, siblings, _warnings = gather(job.source, job.root)  # what is left out becomes a note of the mesh
     return data, siblings
 
@@ -134,7 +138,7 @@ class _Stages:
                     data, siblings = self.fetch(job)
                     digest = content_digest(data, siblings)  # the one hash of the file (and siblings)
                     t1 = time.perf_counter()
-                    mesh = load_mesh(data, file_type=Path(job.source).suffix, name=Path(job.source).stem,
+                    mesh = load_mesh(data, file_type=job.mesh_path.suffix, name=job.mesh_path.stem,
                                      max_triangles=self.max_triangles, content_hash=digest, siblings=siblings)
                     timings = {"read": t1 - t0, "parse": time.perf_counter() - t1}
                     self.parsed.put(_Loaded(job, digest, mesh, timings))

@@ -118,7 +118,7 @@ def make_parser(extensions: bool | str = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="facet", description="Headless Phong-model mesh renderer")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("render", help="render a mesh file or built-in to a PNG (or WebP, AVIF, JPEG)")
-    p.add_argument("mesh", help="mesh file (STL/OBJ/PLY/OFF/GLB/glTF/3MF), a .zip holding one, or built-in name")
+    p.add_argument("mesh", help="mesh file (STL/OBJ/PLY/OFF/GLB/glTF/3MF), a .zip of them, or built-in name")
     p.add_argument("--entry", help=ENTRY_HELP)
     p.add_argument("-o", "--output", required=True,
                    help="output path, written atomically; .png (default), .webp, .avif, .jpg pick the format")

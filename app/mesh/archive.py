@@ -66,6 +66,11 @@ def is_symlink(info: zipfile.ZipInfo) -> bool:
     return info.create_system == UNIX_SYSTEM and (info.external_attr >> 16) & S_IFMT == S_IFLNK
 
 
+def _bomb(inflated: int, compressed: int) -> bool:
+    """Whether ``inflated`` bytes from ``compressed`` pass the ratio bound (small entries never do)."""
+    return inflated > ARCHIVE_RATIO_FLOOR and inflated > ARCHIVE_MAX_RATIO * max(1, compressed)
+
+
 def shown(name: str) -> str:
     return repr(name[:80])
 
@@ -91,7 +96,8 @@ class SafeZip:
             self._check(info)
         total = sum(info.file_size for info in entries)
         if total > max_total:
-            raise MeshError(f"{what} claims {total} uncompressed bytes, more than the limit of {max_total}", 413)
+            raise MeshError(f"{what} claims {total} uncompressed bytes, more than the limit of {max_total}",
+                            413)
 
     def _check(self, info: zipfile.ZipInfo) -> None:
         name, entry = info.filename, f"{self.what} entry {shown(info.filename)}"
@@ -107,7 +113,7 @@ class SafeZip:
         if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
             raise MeshError(f"{entry} uses ZIP compression method {info.compress_type}; only stored and "
                             "deflate are read")
-        if info.file_size > ARCHIVE_RATIO_FLOOR and info.file_size > ARCHIVE_MAX_RATIO * max(1, info.compress_size):
+        if _bomb(info.file_size, info.compress_size):
             raise MeshError(f"{entry} claims to inflate {info.file_size // max(1, info.compress_size)} times "
                             f"(a zip bomb?); the limit is {ARCHIVE_MAX_RATIO}", 413)
         key = name.lower()
@@ -131,8 +137,8 @@ class SafeZip:
                     if done > cap:
                         raise MeshError(f"{entry} inflates past {cap} bytes, the limit", 413)
                     if self.inflated > self.max_total:
-                        raise MeshError(f"{self.what} inflates past {self.max_total} bytes in all, the limit", 413)
-                    if done > ARCHIVE_RATIO_FLOOR and done > ARCHIVE_MAX_RATIO * max(1, info.compress_size):
+                        raise MeshError(f"{self.what} inflates past {self.max_total} bytes in all", 413)
+                    if _bomb(done, info.compress_size):
                         raise MeshError(f"{entry} inflates more than {ARCHIVE_MAX_RATIO} times its "
                                         "compressed size (a zip bomb?)", 413)
                     yield chunk

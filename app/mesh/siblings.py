@@ -232,7 +232,8 @@ def gather_explained(
 ) -> tuple[bytes, dict[str, bytes], dict[str, str]]:
     """``gather`` with the warnings keyed by the name they are about (for the loader's notes)."""
     real, data = read_mesh_file(path, root)  # read it ourselves: the parsers get bytes, never the folder
-    found, skipped = gather_from(LocalFolder(Path(real).parent), data, ftype)  # a link's siblings: its target's
+    # a link's siblings are the ones beside the file it names
+    found, skipped = gather_from(LocalFolder(Path(real).parent), data, ftype)
     return data, found, skipped
 
 

@@ -49,7 +49,8 @@ ARCHIVE_UPLOAD_MAX_TOTAL_BYTES = 256 * MiB  # the same for an HTTP upload (infla
 ARCHIVE_MAX_RATIO = 200  # inflated / compressed size; meshes deflate 3-10x, a run of zeros about 1000x
 ARCHIVE_RATIO_FLOOR = 1 * MiB  # entries smaller than this may have any ratio
 ARCHIVE_CHUNK_BYTES = 1 * MiB  # inflated per read step
-NESTED_ARCHIVE_SUFFIXES = (".zip", ".3mf", ".jar", ".7z", ".rar", ".tar", ".gz", ".tgz", ".bz2", ".xz", ".zst")
+NESTED_ARCHIVE_SUFFIXES = (".zip", ".3mf", ".jar", ".7z", ".rar", ".tar", ".gz", ".tgz", ".bz2", ".xz",
+                           ".zst")  # entries refused as archives inside an archive
 
 # -- vertex normals: hard edges by default, the angle measured in docs/crease-angle.md
 DEFAULT_CREASE_ANGLE = 43.0
