@@ -66,6 +66,11 @@ def not_nested(archive: SafeZip, entry: str, data: bytes) -> bytes:
     return data
 
 
+def looks_like_archive(data: bytes) -> bool:
+    """A ZIP that is not a 3MF package (whose directory names its 3D model part)."""
+    return data.startswith(ZIP_MAGIC) and b"3dmodel" not in (data[:1 << 16] + data[-(1 << 16):]).lower()
+
+
 def mesh_entries(archive: SafeZip) -> list[str]:
     """The names of the archive's mesh files, in archive order."""
     names = []

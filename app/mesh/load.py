@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from app.common.errors import MeshError
-from app.mesh.archive_folder import archive_mesh
+from app.mesh.archive_folder import archive_mesh, looks_like_archive
 from app.mesh.content_hash import content_digest
 from app.mesh.gltf import read_gltf
 from app.mesh.gltf_check import GltfParts
@@ -53,13 +53,12 @@ def _file_type(value: str) -> str:
     return t
 
 
-def _sniff(data: bytes) -> str:
+def sniff_format(data: bytes) -> str:
+    """The type of mesh file bytes, from their content."""
     if data[:4] == b"glTF":
         return "glb"
-    if data[:4] == b"PK\x03\x04":
-        if b"3dmodel" in (data[:1 << 16] + data[-(1 << 16):]).lower():
-            return "3mf"
-        return "zip"  # an archive, read like a folder (app/mesh/archive_folder.py)
+    if data[:4] == b"PK\x03\x04":  # an archive is read like a folder (app/mesh/archive_folder.py)
+        return "zip" if looks_like_archive(data) else "3mf"
     if binary_stl_count(data) is not None:
         return "stl"
     head = data[:1024].lstrip(b"\xef\xbb\xbf \t\r\n")
@@ -182,7 +181,7 @@ def load_mesh(
         data = bytes(source)
         if not data:
             raise MeshError("the mesh file is empty")
-        ftype = _file_type(file_type) if file_type else _sniff(data)
+        ftype = _file_type(file_type) if file_type else sniff_format(data)
     elif isinstance(source, (str, os.PathLike)):
         ftype = _file_type(file_type if file_type else Path(source).suffix)
     else:

@@ -16,7 +16,6 @@ from fastapi import Request, Response
 from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
-from starlette.datastructures import UploadFile
 
 from app.common.errors import FacetError
 from app.image.encode import Encoding, encoder_label
@@ -30,6 +29,7 @@ from app.service.negotiate import VARY, negotiated
 from app.service.query import query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
 from app.service.state import HASH_RE, ResolvedMesh, Service, etag, if_none_match
+from app.service.uploads import uploaded_mesh
 from app.settings import FORMATS, MAX_SIBLINGS, VERSION
 
 
@@ -78,20 +78,6 @@ def _content_type(request: Request) -> str:
     return kind
 
 
-async def _uploaded_mesh(service: Service, form: Any, fields: set[str]) -> ResolvedMesh:
-    """The ``mesh`` file part and the extra file parts it names (an OBJ's MTL, a glTF's buffers:
-    each part named as the mesh refers to it); any other non-file field is an error."""
-    if "mesh" not in form:
-        raise FacetError("mesh: a mesh file part is required", 422, "mesh")
-    siblings: dict[str, bytes] = {}
-    for key in set(form.keys()) - fields - {"mesh"}:
-        if not isinstance(form[key], UploadFile):
-            raise FacetError(f"unknown form field '{key[:40]}'", 422, key[:40])
-        siblings[key] = await form[key].read()
-    fmt = form.get("format")
-    return await service.upload(form["mesh"], fmt if isinstance(fmt, str) else None, siblings)
-
-
 async def render_post(request: Request) -> Response:
     """Render one image: JSON {"mesh", "scene"} or multipart (``mesh`` file, ``scene`` JSON part)."""
     service: Service = request.app.state.service
@@ -103,7 +89,7 @@ async def render_post(request: Request) -> Response:
         scene, mesh = body.scene, service.resolve(body.mesh)
     else:
         form = await _form(request, service)
-        mesh = await _uploaded_mesh(service, form, {"scene", "format"})
+        mesh = await uploaded_mesh(request, service, form, {"scene", "format"})
         try:
             text = json_part(form.get("scene"), "scene", service.settings.max_json_bytes)
             scene = Scene.model_validate_json(text)
@@ -158,7 +144,7 @@ async def render_sheet(request: Request) -> Response:
         raw: str | bytes = await _body_json(request)
     else:
         form = await _form(request, service)
-        mesh = await _uploaded_mesh(service, form, {"sheet", "format"})
+        mesh = await uploaded_mesh(request, service, form, {"sheet", "format"})
         raw = json_part(form.get("sheet"), "sheet", service.settings.max_json_bytes)
     try:
         sheet = SheetRequest.model_validate_json(raw)
@@ -187,7 +173,7 @@ async def upload_mesh(request: Request) -> JSONResponse:
     if _content_type(request) != "multipart/form-data":
         raise FacetError("send the mesh as multipart/form-data (a 'mesh' file part)", 415, "content-type")
     form = await _form(request, service)
-    mesh = await _uploaded_mesh(service, form, {"format"})
+    mesh = await uploaded_mesh(request, service, form, {"format"})
     reply = await service.run(request, ParseWork(), mesh)
     info = asdict(reply.mesh) if reply.mesh is not None else {}
     return JSONResponse({**info, "format": mesh.ref.file_type, "bytes": len(mesh.data or b"")}, 201)
