@@ -24,6 +24,8 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+from tests.hostile.archives import ARCHIVES
+
 HERE = Path(__file__).resolve().parent
 TRIANGLE = [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)]
 OBJ_TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"
@@ -326,6 +328,7 @@ GENERATED: dict[str, tuple[Callable[[], bytes], int, str, str]] = {
         huge_polygon_obj_mtllib_words, 413, "limit", "a face line of 2e6 'mtllib' words (18 MB)"),
     "glb_flat_instances_1e6.glb": (flat_instances_gltf, 413, "JSON", "10^6 nodes instancing one triangle"),
     "3mf_zip_bomb.3mf": (threemf_zip_bomb, 413, "zip bomb", "3MF model part inflating ~1000 times (48 MiB)"),
+    **ARCHIVES,  # the .zip attacks (tests/hostile/archives.py)
 }
 
 
