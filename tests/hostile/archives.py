@@ -15,7 +15,10 @@ BOMB_BYTES = 48 << 20  # a run of zeros: deflates about 1000 times
 LIED_SIZE = 100_000  # what the lying header claims the bomb inflates to
 
 
-def archive(entries: list[tuple[str | zipfile.ZipInfo, bytes]], compression: int = zipfile.ZIP_DEFLATED) -> bytes:
+Entry = tuple[str | zipfile.ZipInfo, bytes]  # a name (or a ZipInfo) and the bytes
+
+
+def archive(entries: list[Entry], compression: int = zipfile.ZIP_DEFLATED) -> bytes:
     """A ZIP of ``entries`` with fixed timestamps."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression) as z:

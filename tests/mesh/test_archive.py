@@ -74,7 +74,8 @@ def test_several_meshes_need_an_entry():
         load_mesh(data)
     error = caught.value
     assert (error.status, error.field) == (422, "entry")
-    assert "2 meshes" in error.message and "'model/parts.obj'" in error.message and "'q/quad.gltf'" in error.message
+    assert "2 meshes" in error.message
+    assert "'model/parts.obj'" in error.message and "'q/quad.gltf'" in error.message
     assert load_mesh(data, entry="q/quad.gltf").describe()["name"] == "quad"
     assert len(load_mesh(data, entry="model/parts.obj").describe()["parts"]) == 2
     with pytest.raises(MeshError) as unknown:

@@ -17,12 +17,12 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from app.common.errors import MeshError
 from app.mesh import threemf_package
+from app.mesh.archive import SafeZip
 from app.mesh.parsed import FileMaterial
 from app.mesh.sandbox import guard
 from app.mesh.threemf import read_3mf
-from app.mesh.archive import SafeZip
-from app.settings import ARCHIVE_MAX_ENTRIES as MAX_ENTRIES
 from app.mesh.threemf_reader import MAX_DEPTH, MAX_OTHER_ELEMENTS
+from app.settings import ARCHIVE_MAX_ENTRIES as MAX_ENTRIES
 
 CORE = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"
 MAT = "http://schemas.microsoft.com/3dmanufacturing/material/2015/02"
