@@ -15,7 +15,7 @@ from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 
 from app.image.encode import MEDIA_TYPES
-from app.settings import FORMATS
+from app.settings import ARCHIVE_FORMATS, FORMATS
 
 Responses = dict[int | str, dict[str, Any]]
 
@@ -66,8 +66,12 @@ IMAGE_RESPONSES: Responses = {
           "content": _ERROR},
     **ERROR_RESPONSES,
 }
-MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF/3MF file"}
-MESH_FORMAT = {"type": "string", "enum": list(FORMATS), "description": "default: the file extension"}
+MESH_FILE = {"type": "string", "format": "binary",
+             "description": "STL/OBJ/PLY/OFF/GLB/glTF/3MF file, or a .zip holding the mesh and its files"}
+MESH_FORMAT = {"type": "string", "enum": [*FORMATS, *ARCHIVE_FORMATS],
+               "description": "default: the file extension"}
+MESH_ENTRY = {"type": "string",
+              "description": "which mesh of a .zip (its name in it; also ?entry=); default: the only one"}
 MESH_PARAMETER = {
     "name": "mesh",
     "in": "path",
@@ -78,8 +82,8 @@ MESH_PARAMETER = {
 SIBLING_FILES = {
     "type": "string",
     "format": "binary",
-    "description": "the files the mesh names (an OBJ's MTL, a glTF's buffers), each part named as the mesh "
-    "refers to it",
+    "description": "the files the mesh names (an OBJ's MTL, a glTF's buffers), each part's field name or "
+    "file name being the name the mesh refers to it by; a part it does not refer to is a 422",
 }
 
 

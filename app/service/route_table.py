@@ -10,6 +10,7 @@ from prometheus_client import CONTENT_TYPE_LATEST
 from app.service.openapi import (
     ERROR_RESPONSES,
     IMAGE_RESPONSES,
+    MESH_ENTRY,
     MESH_FILE,
     MESH_FORMAT,
     MESH_PARAMETER,
@@ -53,11 +54,11 @@ class Route(NamedTuple):
 
 
 _RENDER_BODY = request_body(
-    "RenderRequest", ["mesh"], mesh=MESH_FILE, scene=json_text("Scene"), format=MESH_FORMAT
+    "RenderRequest", ["mesh"], mesh=MESH_FILE, scene=json_text("Scene"), format=MESH_FORMAT, entry=MESH_ENTRY
 )
 _SHEET_BODY = request_body(
     "SheetRequest", ["mesh", "sheet"], mesh=MESH_FILE, sheet=json_text("SheetRequest, without mesh"),
-    format=MESH_FORMAT,
+    format=MESH_FORMAT, entry=MESH_ENTRY,
 )
 _READY = {
     **json_responses("Readiness"),
@@ -80,7 +81,7 @@ ROUTES: list[Route] = [
           {"parameters": [MESH_PARAMETER]}),
     Route("/v1/meshes", upload_mesh, "POST", "meshes", "upload_mesh", "Upload a mesh; answers its hash",
           json_responses("MeshInfo", 201, "stored: its hash and counts"),
-          request_body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT), status=201),
+          request_body(None, ["mesh"], mesh=MESH_FILE, format=MESH_FORMAT, entry=MESH_ENTRY), status=201),
     Route("/healthz", healthz, "GET", "ops", "health", "The process is alive (no auth)",
           json_responses("Health")),
     Route("/readyz", readyz, "GET", "ops", "ready",
