@@ -49,7 +49,8 @@ def _file_type(value: str) -> str:
     t = str(value).strip().lower().lstrip(".")
     if t not in FORMATS and t not in ARCHIVE_FORMATS:
         shown = t[:20] or "(none)"
-        raise MeshError(f"unsupported mesh format '{shown}'; supported: {', '.join(FORMATS)}", 415)
+        supported = ", ".join((*FORMATS, *ARCHIVE_FORMATS))
+        raise MeshError(f"unsupported mesh format '{shown}'; supported: {supported}", 415)
     return t
 
 
@@ -149,9 +150,11 @@ def load_bytes(
     return _load(data, ftype, name, max_triangles, content_hash, siblings, {})
 
 
-def _from_archive(data: bytes, entry: str | None, name: str | None, max_triangles: int,
+def _from_archive(data: bytes, ftype: str, entry: str | None, name: str | None, max_triangles: int,
                   content_hash: str | None) -> Mesh:
     """A .zip read like a folder: its mesh ``entry`` (default: the only one) with its siblings."""
+    if ftype not in ARCHIVE_FORMATS:
+        raise MeshError("entry: only an archive (.zip) has entries", 422, "entry")
     found = archive_mesh(data, entry)
     return _load(found.data, found.file_type, name or found.stem, max_triangles, content_hash,
                  found.siblings, found.notes)
@@ -182,19 +185,16 @@ def load_mesh(
         if not data:
             raise MeshError("the mesh file is empty")
         ftype = _file_type(file_type) if file_type else sniff_format(data)
-    elif isinstance(source, (str, os.PathLike)):
-        ftype = _file_type(file_type if file_type else Path(source).suffix)
-    else:
-        raise MeshError("a mesh source must be bytes or a file path")
-    if entry is not None and ftype not in ARCHIVE_FORMATS:
-        raise MeshError("entry: only an archive (.zip) has entries", 422, "entry")
-    if ftype in ARCHIVE_FORMATS:
-        archive = data if isinstance(source, (bytes, bytearray, memoryview)) else read_mesh_file(source)[1]
-        return _from_archive(archive, entry, name, max_triangles, content_hash)
-    if isinstance(source, (bytes, bytearray, memoryview)):
+        if ftype in ARCHIVE_FORMATS or entry is not None:
+            return _from_archive(data, ftype, entry, name, max_triangles, content_hash)
         return load_bytes(data, ftype, name or "mesh", max_triangles, content_hash, siblings=siblings)
-    path = Path(source)
-    data, found, explained = gather_explained(path, ftype)
-    for warning in explained.values():
-        log.warning("%s: %s", path.name, warning)
-    return _load(data, ftype, name or path.stem, max_triangles, content_hash, found, explained)
+    if isinstance(source, (str, os.PathLike)):
+        path = Path(source)
+        ftype = _file_type(file_type if file_type else path.suffix)
+        if ftype in ARCHIVE_FORMATS or entry is not None:
+            return _from_archive(read_mesh_file(path)[1], ftype, entry, name, max_triangles, content_hash)
+        data, found, explained = gather_explained(path, ftype)
+        for warning in explained.values():
+            log.warning("%s: %s", path.name, warning)
+        return _load(data, ftype, name or path.stem, max_triangles, content_hash, found, explained)
+    raise MeshError("a mesh source must be bytes or a file path")
