@@ -55,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "thumbs",
         help="batch thumbnails of mesh files and folders (resumable, atomic, local or Ray)",
-        description="Render a thumbnail per view of every STL/OBJ/PLY/OFF/GLB/glTF file under SRC.",
+        description="Render a thumbnail per view of every STL/OBJ/PLY/OFF/GLB/glTF/3MF file under SRC, "
+        "and of every mesh inside a .zip (named archive.zip/entry).",
     )
     p.add_argument("sources", nargs="+", metavar="SRC", help="mesh files or folders (walked recursively)")
     p.add_argument("-o", "--outdir", required=True, help="output folder (mirrors the source folders)")

@@ -15,7 +15,9 @@ back from the bytes alone (``unframe``). What the fields are is fixed per tag:
   ``array_fields``;
 - ``facet/etag-v1``: the parts of an HTTP ETag (app/service/state.py), as UTF-8;
 - reserved for what is coming: ``facet/texture-v1`` (one image file's bytes) and
-  ``facet/archive-v1`` (an archive's bytes), whose fields are fixed when their readers land.
+  ``facet/archive-v1`` (an archive's bytes). A mesh read from a .zip is hashed as ``facet/mesh-v2``
+  of what was read (the entry's bytes and its siblings), so it shares the hash of the same files
+  in a folder (app/mesh/archive_folder.py); the archive tag is unused.
 
 Hashing streams the fields into sha256 (``FramedHash``): nothing is concatenated in memory.
 """

@@ -11,6 +11,10 @@ a regular file within ``MAX_MESH_BYTES``, opened with ``O_NOFOLLOW | O_NONBLOCK`
 folder a batch walked). ``app.mesh.content_hash.content_digest`` hashes the mesh with what was
 gathered.
 
+Every source of siblings is a ``SiblingFolder`` (``has``, ``read``) read by the one gatherer
+``gather_from``: a folder on disk (``LocalFolder``), a folder of a .zip (app/mesh/archive_folder.py)
+or the extra parts of an upload (app/service/uploads.py).
+
 Bytes sources (HTTP uploads, the batch's workers) get the same files as ``siblings``, a mapping
 from the name the mesh uses to the bytes (app/mesh/load.py); the parsers only ever see bytes.
 """

@@ -281,7 +281,7 @@ def _stl_bytes() -> bytes:
          b"\"byteLength\": 12}]}", "gltf", 422),
         (b"v 0 0 0\n", "xyz", 415),
         (b"v 0 0 0\n", "3mf", 422),
-        (b"PK\x03\x04 not a package", None, 415),
+        (b"PK\x03\x04 not a package", None, 422),  # sniffed as a .zip: a damaged archive
     ],
 )
 def test_bad_input_raises_mesh_error(data, ftype, status):
