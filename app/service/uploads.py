@@ -22,6 +22,7 @@ from starlette.datastructures import UploadFile
 from app.common.errors import FacetError
 from app.mesh.archive_folder import archive_mesh, looks_like_archive
 from app.mesh.load import sniff_format
+from app.mesh.references import uri_name
 from app.mesh.siblings import Unreadable, gather_from
 from app.service.state import ResolvedMesh, Service
 from app.settings import ARCHIVE_FORMATS, ARCHIVE_UPLOAD_MAX_TOTAL_BYTES, FORMATS
@@ -40,6 +41,7 @@ class GivenParts:
         self.by_name: dict[str, str] = {}
         for key, part in parts.items():
             self.by_name.setdefault(key, key)
+            self.by_name.setdefault(uri_name(key), key)  # a part named by a glTF URI as written (%20)
             if part.filename:
                 self.by_name.setdefault(part.filename.replace("\\", "/").rsplit("/", 1)[-1], key)
 

@@ -71,6 +71,10 @@ def test_a_part_is_matched_by_field_name_or_file_name(server) -> None:
         buffer = client.post("/v1/render", data=SCENE,
                              files={"mesh": ("quad.gltf", gltf), "buffer": ("quad.bin", data)})
         assert buffer.status_code == 200 and _colours(buffer.content) == {(255, 0, 0), (0, 255, 0)}
+        spaced, _ = quad_gltf("my%20quad.bin")  # a URI, percent-encoded: the part by either spelling
+        for files in ({"my%20quad.bin": ("blob", data)}, {"buffer": ("my quad.bin", data)}):
+            reply = client.post("/v1/render", data=SCENE, files={"mesh": ("quad.gltf", spaced), **files})
+            assert reply.status_code == 200 and _colours(reply.content) == {(255, 0, 0), (0, 255, 0)}
 
 
 def test_an_unreferenced_part_is_a_422_naming_it(server) -> None:
