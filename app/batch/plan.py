@@ -30,7 +30,7 @@ from app.batch.manifest import Record, png_complete
 from app.common.errors import MeshError, UsageError
 from app.image.encode import image_suffix
 from app.mesh import content_digest, gather
-from app.mesh.archive_folder import mesh_entries, open_archive, read_entry
+from app.mesh.archive_folder import mesh_entries, open_archive, read_archive_entry
 from app.mesh.content_hash import mesh_file_digest
 from app.mesh.siblings import open_mesh_file, read_mesh_file
 from app.scene import Scene
@@ -221,7 +221,7 @@ def source_digest(source: Source) -> str:
     (or refused: read as the worker reads it, app/mesh/siblings.py)."""
     try:
         if source.entry is not None:
-            found = read_entry(open_archive(read_mesh_file(source.path, source.root)[1]), source.entry)
+            found = read_archive_entry(source.path, source.root, source.entry)
             return content_digest(found.data, found.siblings)
         if source.path.suffix.lower() in (".obj", ".gltf", ".glb"):
             data, siblings, _ = gather(source.path, source.root)

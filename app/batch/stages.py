@@ -32,8 +32,7 @@ from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
 from app.gpu import GLRenderer, GLUnavailable
 from app.mesh import content_digest, gather, load_mesh, mesh_from_arrays
-from app.mesh.archive_folder import open_archive, read_entry
-from app.mesh.siblings import read_mesh_file
+from app.mesh.archive_folder import read_archive_entry
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
 
@@ -88,7 +87,7 @@ def read_source(job: FileJob) -> Source:
     regular file within its size limit opened with ``O_NOFOLLOW | O_NONBLOCK``, whose real path
     stays inside the folder the job was found in (MeshError otherwise: the job fails, never hangs)."""
     if job.entry is not None:  # a mesh in an archive, read like a folder (app/mesh/archive_folder.py)
-        found = read_entry(open_archive(read_mesh_file(job.source, job.root)[1]), job.entry)
+        found = read_archive_entry(job.source, job.root, job.entry)
         return found.data, found.siblings
     data, siblings, _warnings = gather(job.source, job.root)  # what is left out becomes a note of the mesh
     return data, siblings

@@ -14,12 +14,13 @@ part of it.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 
 from app.common.errors import MeshError
 from app.mesh.archive import SafeZip, shown
-from app.mesh.siblings import MAX_MESH_BYTES, Unreadable, gather_from
+from app.mesh.siblings import MAX_MESH_BYTES, Unreadable, gather_from, read_mesh_file
 from app.settings import ARCHIVE_MAX_TOTAL_BYTES, FORMATS
 
 ENTRY_FORMATS = tuple(kind for kind in FORMATS if kind != "3mf")  # a 3MF is itself an archive
@@ -116,6 +117,13 @@ def read_entry(archive: SafeZip, entry: str, mesh_limit: int = MAX_MESH_BYTES) -
     folder = entry.rpartition("/")[0]
     found, notes = gather_from(ArchiveFolder(archive, f"{folder}/" if folder else ""), data, file_type)
     return ArchiveMesh(entry, file_type, data, found, notes)
+
+
+def read_archive_entry(path: str | os.PathLike[str], root: str | os.PathLike[str] | None, entry: str
+                       ) -> ArchiveMesh:
+    """The mesh ``entry`` of the archive file ``path`` (read as a mesh file is: ``read_mesh_file``
+    with the folder ``root`` a batch walked), with its siblings."""
+    return read_entry(open_archive(read_mesh_file(path, root)[1]), entry)
 
 
 def archive_mesh(data: bytes, entry: str | None = None, max_total: int = ARCHIVE_MAX_TOTAL_BYTES,
