@@ -60,12 +60,14 @@ class GivenParts:
 
     def unreferenced(self, parts: dict[str, UploadFile]) -> FacetError | None:
         """A 422 naming the first part the mesh does not refer to, None if every part was taken."""
-        for key in sorted(set(self.blobs) - self.taken):
-            filename = parts[key].filename
-            given = f"part '{key[:40]}'" + (f" (file {filename[:60]!r})" if filename else "")
-            asked = ", ".join(repr(n[:60]) for n in dict.fromkeys(self.asked)) or "no other file"
-            return FacetError(f"{given}: the mesh does not refer to it; it refers to {asked}", 422, key[:40])
-        return None
+        left = sorted(set(self.blobs) - self.taken)
+        if not left:
+            return None
+        key, filename = left[0], parts[left[0]].filename
+        given = f"part '{key[:40]}'" + (f" (file {filename[:60]!r})" if filename else "")
+        names = list(dict.fromkeys(self.asked))[:MAX_NAMES_LISTED]
+        asked = ", ".join(repr(name[:60]) for name in names) or "no other file"
+        return FacetError(f"{given}: the mesh does not refer to it; it refers to {asked}", 422, key[:40])
 
 
 def _kind(part: UploadFile, data: bytes, given: str | None) -> str:
@@ -83,7 +85,8 @@ def _kind(part: UploadFile, data: bytes, given: str | None) -> str:
 
 async def _from_archive(service: Service, data: bytes, entry: str | None, extras: dict[str, UploadFile]
                         ) -> ResolvedMesh:
-    for key in sorted(extras):
+    if extras:
+        key = min(extras)
         raise FacetError(f"part '{key[:40]}': an archive carries its own files; put it inside the .zip",
                          422, key[:40])
     found = await asyncio.to_thread(archive_mesh, data, entry, ARCHIVE_UPLOAD_MAX_TOTAL_BYTES)
