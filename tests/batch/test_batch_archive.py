@@ -1,4 +1,4 @@
-"""A .zip in `facet thumbs` and `facet render`: read like a folder, so the image of a zipped OBJ +
+"""A .zip in `facet thumbs`, `facet render` and the Python API: read like a folder, so the image of a zipped OBJ +
 MTL (+ texture) is pixel for pixel that of the unzipped folder; a zip of two meshes gives two
 thumbnails named ``archive.zip/entry`` (the manifest says so), and `facet render` takes
 ``--entry`` (without it, several meshes are an error listing them)."""
@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from app import render
 from app.batch.manifest import read_records
 from app.cli.main import main
 from tests.mesh.test_archive import model_files, model_zip, two_mesh_zip, write_folder
@@ -67,3 +68,13 @@ def test_render_a_zip_like_its_folder_and_entry_choice(tmp_path: Path, capsys) -
     assert not (tmp_path / "x.png").exists()
     assert main(["render", str(two), "--entry", "model/parts.obj", "-o", str(tmp_path / "e.png"), *FLAT]) == 0
     assert (pixels(tmp_path / "e.png") == pixels(tmp_path / "dir.png")).all()
+
+
+def test_the_python_api_renders_a_zip_entry_as_its_folder(tmp_path: Path) -> None:
+    src = write_folder(tmp_path / "src", model_files())
+    two = tmp_path / "two.zip"
+    two.write_bytes(two_mesh_zip())
+    look = {"size": 64, "samples": 1, "azimuth": 0, "elevation": 0}
+    zipped = render(two, entry="model/parts.obj", **look).to_numpy()
+    assert (zipped == render(src / "model/parts.obj", **look).to_numpy()).all()
+    assert (render(two.read_bytes(), entry="model/parts.obj", **look).to_numpy() == zipped).all()
