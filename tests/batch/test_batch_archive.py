@@ -1,7 +1,7 @@
-"""A .zip in `facet thumbs`, `facet render` and the Python API: read like a folder, so the image of a zipped OBJ +
-MTL (+ texture) is pixel for pixel that of the unzipped folder; a zip of two meshes gives two
-thumbnails named ``archive.zip/entry`` (the manifest says so), and `facet render` takes
-``--entry`` (without it, several meshes are an error listing them)."""
+"""A .zip in `facet thumbs`, `facet render` and the Python API: read like a folder, so the image
+of a zipped OBJ + MTL (+ texture) is pixel for pixel that of the unzipped folder; a zip of two
+meshes gives two thumbnails named ``archive.zip/entry`` (the manifest says so), and `facet render`
+and ``render()`` take an entry (without it, several meshes are an error listing them)."""
 
 from __future__ import annotations
 
