@@ -27,7 +27,8 @@ from typing import Any
 
 from app.batch.plan import FileJob
 from app.batch.remote_io import REMOTE_WRITES_IN_FLIGHT
-from app.batch.stages import STORAGE_ENV_PREFIXES, Result, failed, worker_main
+from app.batch.remote_io import storage_env as current_storage_env
+from app.batch.stages import Result, failed, worker_main
 from app.gpu import GLUnavailable
 from app.gpu.context import gl_was_used
 from app.scene import Scene
@@ -46,7 +47,7 @@ class _Worker:
         self.results, result_write = ctx.Pipe(duplex=False)
         # a fork server's child has the server as its parent, which outlives us only briefly
         parent = 0 if ctx.get_start_method() == "forkserver" else os.getpid()
-        storage_env = {k: v for k, v in os.environ.items() if k.startswith(STORAGE_ENV_PREFIXES)}
+        storage_env = current_storage_env()
         self.process = ctx.Process(target=worker_main, name="facet-thumbs-worker", daemon=True,
                                    args=(job_read, result_write, *args, parent, storage_env))
         self.process.start()

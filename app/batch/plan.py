@@ -8,6 +8,12 @@ line (a file given directly sits at the top of the output folder). With one view
 ``scene``, ``turn000``...). When two sources in one folder share a stem (``a.stl`` and ``a.obj``)
 both keep their extension in the name (``a.stl.png``, ``a.obj.png``); any collision left after
 that is an error, reported before anything is rendered.
+
+Archives: a ``.zip`` is read like a folder (app/mesh/archive_folder.py); each mesh entry is a
+source of its own, named ``archive.zip/entry`` (its path relative to the folder given, then the
+entry's name in the archive), so its thumbnail is ``OUT/archive.zip/entry-stem.png`` (the entry's
+folders kept, its extension dropped as for any source) and the manifest's ``output`` says so. An
+archive that cannot be read, or holds no mesh, is one source whose job fails with the reason.
 """
 
 from __future__ import annotations
@@ -21,32 +27,20 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 from app.batch.manifest import Record, png_complete
-from app.common.errors import MeshError, UsageError
+from app.batch.views import BatchError, parse_views, view_label, view_scene  # noqa: F401 (the batch API)
+from app.common.errors import MeshError
 from app.image.encode import image_suffix
 from app.mesh import content_digest
+from app.mesh.archive_folder import mesh_entries, open_archive, read_archive_entry
 from app.mesh.content_hash import mesh_file_digest
-from app.mesh.siblings import open_mesh_file
+from app.mesh.siblings import open_mesh_file, read_mesh_file
 from app.scene import Scene
-from app.scene.presets import ISO_AZIMUTH, ISO_ELEVATION
-from app.settings import FORMATS
+from app.settings import ARCHIVE_FORMATS, FORMATS
 from app.storage import Location, StorageOptions, is_url, parse_location
 from app.storage.io import gather_source, list_prefix
 from app.storage.objects import exists as exists_object
 
-MESH_SUFFIXES = tuple(f".{kind}" for kind in FORMATS)
-VIEW_ANGLES: dict[str, tuple[float, float]] = {  # (azimuth, elevation) in degrees
-    "iso": (ISO_AZIMUTH, ISO_ELEVATION),
-    "front": (0.0, 0.0),
-    "side": (90.0, 0.0),
-    "top": (0.0, 90.0),
-}
-MAX_TURNTABLE = 360
-
-
-class BatchError(UsageError):
-    """A user error in a batch request (bad view, missing source, colliding outputs)."""
-
-
+MESH_SUFFIXES = tuple(f".{kind}" for kind in (*FORMATS, *ARCHIVE_FORMATS))
 @dataclass(frozen=True)
 class Thumbnail:
     """One thumbnail to make."""
@@ -69,68 +63,42 @@ class FileJob:
     root: str | None = None  # the local folder it was found in: its real path must stay inside
     options: StorageOptions = ()  # the source's storage options (a remote source)
     listed_size: int | None = None  # a remote object's size by the listing (read without a HEAD)
+    entry: str | None = None  # the mesh's name inside the (local) archive ``source``, if it is one
 
     @property
     def location(self) -> Location:
         return Location(self.source, self.options)
 
+    @property
+    def mesh_path(self) -> PurePosixPath:
+        """The mesh file's name (an archive entry's name in the archive): its type and stem."""
+        return PurePosixPath(self.entry if self.entry is not None else PurePosixPath(self.source).name)
+
 
 @dataclass(frozen=True)
 class Source:
     path: str  # an absolute local path or a URL
-    rel: PurePosixPath  # relative to the folder (or prefix) it was found in
+    rel: PurePosixPath  # relative to the folder (or prefix) it was found in (an archive entry: rel/entry)
     root: Path | None = None  # that local folder (walked); None for a file named directly or remote
     options: StorageOptions = ()  # the storage options of a remote source
     listed_size: int | None = None  # a remote object's size as listed
+    entry: str | None = None  # the mesh's name inside the (local) archive ``path``
 
     @property
     def location(self) -> Location:
         return Location(str(self.path), self.options)
 
 
-def parse_views(spec: str | Sequence[str]) -> list[str]:
-    """``"iso,front"``, ``["top", "turntable:8"]`` -> view ids in order, without duplicates
-    (turntable views are ``turn000:8`` ... ``turn007:8``; ``view_label`` drops the ``:8``)."""
-    items = [spec] if isinstance(spec, str) else list(spec)
-    labels: list[str] = []
-    for item in items:
-        for word in (w.strip().lower() for w in item.split(",")):
-            if not word:
-                continue
-            if word in VIEW_ANGLES or word == "scene":
-                new = [word]
-            elif word.startswith("turntable:"):
-                count = word.partition(":")[2]
-                if not count.isdigit() or not 1 <= int(count) <= MAX_TURNTABLE:
-                    raise BatchError(f"view {word!r}: turntable:N needs 1 <= N <= {MAX_TURNTABLE}")
-                if any(label.startswith("turn") for label in labels):
-                    raise BatchError("give at most one turntable:N view")
-                new = [f"turn{i:03d}:{count}" for i in range(int(count))]
-            else:
-                raise BatchError(f"unknown view {word!r}: use iso, front, top, side, scene or turntable:N")
-            labels.extend(label for label in new if label not in labels)
-    if not labels:
-        raise BatchError("no views given")
-    return labels
-
-
-def view_label(view: str) -> str:
-    """The name used in file names and the manifest: turntable views drop their ``:N``."""
-    return view.partition(":")[0]
-
-
-def view_scene(scene: Scene, view: str) -> Scene:
-    """The scene seen from ``view``: the camera orbits to the view's angles (eye cleared); the
-    rest of the camera (fov, zoom, projection, target) is the scene's. ``scene`` keeps it all."""
-    if view == "scene":
-        return scene
-    if view.startswith("turn"):
-        index, _, count = view[4:].partition(":")
-        azimuth, elevation = 360.0 * int(index) / int(count), scene.camera.elevation
-    else:
-        azimuth, elevation = VIEW_ANGLES[view]
-    camera = scene.camera.model_copy(update={"azimuth": azimuth, "elevation": elevation, "eye": None})
-    return scene.model_copy(update={"camera": type(scene.camera).model_validate(camera.model_dump())})
+def archive_sources(source: Source) -> list[Source]:
+    """A local ``.zip`` source as one source per mesh entry; unreadable or without meshes: itself
+    (its job then fails with the archive's reason). Archives in object stores are not expanded."""
+    if is_url(source.path) or Path(source.path).suffix.lower().lstrip(".") not in ARCHIVE_FORMATS:
+        return [source]
+    try:
+        names = mesh_entries(open_archive(read_mesh_file(source.path, source.root)[1]))
+    except MeshError:
+        return [source]
+    return [Source(source.path, source.rel / name, source.root, entry=name) for name in names] or [source]
 
 
 def _matches(rel: PurePosixPath, patterns: Iterable[str]) -> bool:
@@ -195,7 +163,7 @@ def discover(
         local_skip = Path(skip.url).resolve() if isinstance(skip, Location) and skip.local else skip
         for source in _discover_local(Path(item), include, exclude, local_skip):
             add(source)
-    return found
+    return [entry for source in found for entry in archive_sources(source)]
 
 
 def _discover_local(top: Path, include: Sequence[str], exclude: Sequence[str],
@@ -247,7 +215,10 @@ def source_digest(source: Source) -> str:
     names (an OBJ's MTL, a glTF's buffers), so editing an MTL re-renders its OBJ; "" if unreadable
     (or refused: read as the worker reads it, app/mesh/siblings.py)."""
     try:
-        if is_url(source.path) or Path(source.path).suffix.lower() in (".obj", ".gltf", ".glb"):
+        if source.entry is not None:
+            found = read_archive_entry(source.path, source.root, source.entry)
+            return content_digest(found.data, found.siblings)
+        if is_url(source.path) or Path(source.path).suffix.lower() in (".obj", ".gltf", ".glb", ".ply"):
             root = None if source.root is None else str(source.root)
             data, siblings, _ = gather_source(source.location, root)
             return content_digest(data, siblings)
@@ -291,5 +262,5 @@ def plan(
         if needed:
             root = None if source.root is None else str(source.root)
             jobs.append(FileJob(len(jobs), source.path, tuple(needed), root, source.options,
-                                source.listed_size))
+                                source.listed_size, source.entry))
     return jobs, current

@@ -14,6 +14,7 @@ thread as before.
 from __future__ import annotations
 
 import functools
+import os
 import queue
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -114,3 +115,19 @@ class WriteBehind:
         self.sends.put(None)
         self.sender.join()
         self.pool.shutdown(wait=True)
+
+
+STORAGE_ENV_PREFIXES = ("AWS_", "GOOGLE_", "GCE_", "AZURE_", "FSSPEC_")  # each backend's standard chain
+
+
+def storage_env() -> dict[str, str]:
+    """This process's storage credentials and endpoints (each backend's standard chain)."""
+    return {k: v for k, v in os.environ.items() if k.startswith(STORAGE_ENV_PREFIXES)}
+
+
+def adopt_storage_env(env: dict[str, str]) -> None:
+    """Make ``env`` this process's storage environment (a fork server's child starts with the
+    server's, from whenever it started, not the batch's)."""
+    for name in [n for n in os.environ if n.startswith(STORAGE_ENV_PREFIXES)]:
+        os.environ.pop(name)
+    os.environ.update(env)

@@ -22,17 +22,17 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from app import pipeline
 from app.batch.plan import FileJob, Thumbnail
-from app.batch.remote_io import WriteBehind, read_ahead
+from app.batch.remote_io import WriteBehind, adopt_storage_env, read_ahead
 from app.common.confine import die_with_parent
 from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, UnsafeOutput
 from app.gpu import GLRenderer, GLUnavailable
 from app.mesh import content_digest, mesh_from_arrays
+from app.mesh.archive_folder import read_archive_entry
 from app.mesh.isolate import load_isolated
 from app.scene import Scene
 from app.settings import MAX_TRIANGLES
@@ -40,9 +40,7 @@ from app.storage import Location
 from app.storage.io import gather_source, write_output
 
 _END = object()
-STORAGE_ENV_PREFIXES = ("AWS_", "GOOGLE_", "GCE_", "AZURE_", "FSSPEC_")  # each backend's standard chain
-# the warm-up mesh: a closed octahedron from arrays (a built-in would be a PLY, whose reader
-# imports trimesh: 150 ms the first file may not need)
+# the warm-up mesh: a closed octahedron from arrays (no reader needed)
 _OCTAHEDRON = (
     [(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)],
     [(0, 2, 4), (2, 1, 4), (1, 3, 4), (3, 0, 4), (2, 0, 5), (1, 2, 5), (3, 1, 5), (0, 3, 5)],
@@ -88,7 +86,11 @@ Source = tuple[bytes, dict[str, bytes]]  # a mesh file's bytes and the files bes
 
 def read_source(job: FileJob) -> Source:
     """The file and the siblings it names, read under the local or remote rules of
-    app/storage/io.py (MeshError otherwise: the job fails, never hangs)."""
+    app/storage/io.py, or a mesh of a local archive read like a folder (app/mesh/archive_folder.py);
+    MeshError otherwise: the job fails, never hangs."""
+    if job.entry is not None:
+        found = read_archive_entry(job.source, job.root, job.entry)
+        return found.data, found.siblings
     data, siblings, _warnings = gather_source(job.location, job.root, listed_size=job.listed_size)
     return data, siblings
 
@@ -143,7 +145,7 @@ class _Stages:
                     digest = content_digest(data, siblings)  # the one hash of the file (and siblings)
                     t1 = time.perf_counter()
                     mesh, _parse = load_isolated(  # in a confined child (app/mesh/isolate.py)
-                        data, Path(job.source).suffix, Path(job.source).stem, self.max_triangles,
+                        data, job.mesh_path.suffix, job.mesh_path.stem, self.max_triangles,
                         content_hash=digest, siblings=siblings)
                     timings = {"read": t1 - t0, "parse": time.perf_counter() - t1}
                     self.parsed.put(_Loaded(job, digest, mesh, timings))
@@ -260,13 +262,11 @@ def worker_main(
 ) -> None:
     """Entry point of one pool process: messages out are ("ready", pid), ("fatal", text),
     ("done", job index, results). ``storage_env``: the parent's storage credentials and endpoints
-    (``STORAGE_ENV_PREFIXES``) now; a fork server's child would otherwise have the server's, from
+    (app/batch/remote_io.py) now; a fork server's child would otherwise have the server's, from
     whenever it started."""
     die_with_parent()  # a killed batch leaves no orphan writing files
     if storage_env is not None:
-        for name in [n for n in os.environ if n.startswith(STORAGE_ENV_PREFIXES)]:
-            os.environ.pop(name)
-        os.environ.update(storage_env)
+        adopt_storage_env(storage_env)
     if parent_pid and os.getppid() != parent_pid:  # the parent died before prctl took effect
         return
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle

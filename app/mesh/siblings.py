@@ -11,6 +11,10 @@ naming the reason. The mesh file itself is read the same way (``read_mesh_file``
 within ``MAX_MESH_BYTES``, opened with ``O_NOFOLLOW | O_NONBLOCK``, inside the folder a batch
 walked). ``app.mesh.content_hash.content_digest`` hashes the mesh with what was gathered.
 
+Every source of siblings is a ``SiblingFolder`` (``has``, ``read``) read by the one gatherer
+``gather_from``: a folder on disk (``LocalFolder``), a folder of a .zip (app/mesh/archive_folder.py)
+or the extra parts of an upload (app/service/uploads.py).
+
 Bytes sources (HTTP uploads, the batch's workers) get the same files as ``siblings``, a mapping
 from the name the mesh uses to the bytes (app/mesh/load.py); the parsers only ever see bytes.
 """
@@ -21,6 +25,7 @@ import os
 import stat
 from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol
 
 from app.common.errors import MeshError
 from app.mesh import references
@@ -196,6 +201,35 @@ def siblings_of(
         names = references.ply_texture_names(data)
         _gather_files(names, MAX_TEXTURE_BYTES, texture_note, read, found, skipped)
     return found, skipped
+
+
+class SiblingFolder(Protocol):
+    """Where a mesh's siblings are read from, by the names the mesh uses (already judged by
+    ``references.problem``): a folder on disk, an archive's folder (app/mesh/archive_folder.py)
+    or an upload's parts (app/service/uploads.py). ``read`` raises Unreadable with the reason."""
+
+    def has(self, name: str) -> bool: ...
+
+    def read(self, name: str, limit: int) -> bytes: ...
+
+
+class LocalFolder:
+    """A folder on disk as a source of siblings (``SiblingFolder``): ``read_beside``'s rules."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+
+    def has(self, name: str) -> bool:
+        return (self.folder / name).is_file()
+
+    def read(self, name: str, limit: int) -> bytes:
+        return read_beside(self.folder, name, limit)
+
+
+def gather_from(folder: SiblingFolder, data: bytes, ftype: str) -> tuple[dict[str, bytes], dict[str, str]]:
+    """``siblings_of`` read from ``folder`` (the one gatherer of every source), with the notes of
+    the files left out (keyed by name)."""
+    return siblings_of(data, ftype, folder.read, folder.has)
 
 
 def _mesh_unreadable(path: str | os.PathLike[str], exc: Unreadable) -> MeshError:
