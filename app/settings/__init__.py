@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-VERSION = "0.2.1"
+VERSION = "0.3.0"
 RENDERER_VERSION = f"facet-{VERSION}"  # part of every ETag: a new renderer invalidates cached images
 MiB = 1024 * 1024
 
