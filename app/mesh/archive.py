@@ -75,6 +75,20 @@ def shown(name: str) -> str:
     return repr(name[:80])
 
 
+_END_OF_DIRECTORY = b"PK\x05\x06"  # the end-of-central-directory record's signature
+_END_RECORD_BYTES = 22  # its size without the comment (which is at most 65535 bytes)
+
+
+def declared_entries(data: bytes) -> int | None:
+    """The entry count the archive's end-of-central-directory record declares (None: no record
+    found, or a ZIP64 count; zipfile's own parse then judges the archive)."""
+    start = data.rfind(_END_OF_DIRECTORY, max(0, len(data) - _END_RECORD_BYTES - 65535))
+    if start < 0 or len(data) - start < _END_RECORD_BYTES:
+        return None
+    count = int.from_bytes(data[start + 10:start + 12], "little")  # total entries in the directory
+    return None if count == 0xFFFF else count
+
+
 class SafeZip:
     """An archive's entries after every check of its directory; ``what`` names it in messages
     ("the 3MF package", "the archive"). ``max_total``: inflated bytes allowed over all reads."""
@@ -83,6 +97,10 @@ class SafeZip:
         self.what, self.max_total, self.inflated = what, max_total, 0
         if not data.startswith(b"PK"):
             raise MeshError(f"{what} is not a ZIP archive: it does not start like one")
+        declared = declared_entries(data)
+        if declared is not None and declared > ARCHIVE_MAX_ENTRIES:  # before zipfile parses them all
+            raise MeshError(f"{what} has {declared} entries, more than the limit of "
+                            f"{ARCHIVE_MAX_ENTRIES}", 413)
         try:
             self.zip = zipfile.ZipFile(BytesIO(data))
             entries = self.zip.infolist()

@@ -52,7 +52,10 @@ def test_obj_with_mtl_and_gltf_with_bin_in_one_folder(tmp_path: Path) -> None:
     records = {Path(r.source).name: r for r in read_records(out / "manifest.jsonl").values()}
     assert len(records) == 3 and all(r.status == "ok" for r in records.values())
     assert any("lost.mtl" in note for note in records["lost.obj"].notes)
-    assert records["two.obj"].notes == [] and "+parts" in (records["two.obj"].variant or "")
+    # its MTL's one note: blue's d 0.5, which Facet draws opaque (docs/formats.md, MTL Tr/d)
+    opaque = "material 'blue' is partly transparent (d 0.5, Tr None): drawn opaque"
+    assert records["two.obj"].notes == [opaque]
+    assert "+parts" in (records["two.obj"].variant or "")
     assert "+parts" not in (records["lost.obj"].variant or "")
 
 

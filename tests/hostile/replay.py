@@ -20,11 +20,13 @@ avoid, a memory-speed pass whose cost grows with the file's size.
 
 from __future__ import annotations
 
+import io
 import json
 import mmap
 import re
 import sys
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -80,7 +82,20 @@ def warm_up() -> dict[str, float]:
     def load(kind: str) -> Callable[[], object]:
         data, siblings = sample_bytes(kind)
         return lambda: load_mesh(data, kind, siblings=siblings)
-    return {kind: least_cpu_s(load(kind)) for kind in FORMATS}
+    reference = {kind: least_cpu_s(load(kind)) for kind in FORMATS}
+    archive = _zipped_sample()  # an archive's reference: the OBJ sample and its MTL in a zip
+    reference["zip"] = least_cpu_s(lambda: load_mesh(archive, "zip"))
+    return reference
+
+
+def _zipped_sample() -> bytes:
+    data, siblings = sample_bytes("obj")
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("tetra.obj", data)
+        for name, blob in (siblings or {}).items():
+            archive.writestr(name, blob)
+    return buffer.getvalue()
 
 
 def refuse(path: Path, max_triangles: int) -> tuple[int, str, list]:
