@@ -159,7 +159,12 @@ def test_excess_is_refused_fast_and_accepted_latency_holds(server):
     # accepted and 778 refused of the >= 100 each that a 99th percentile needs.
     assert p50(refusals) < 0.5 * p50(overloaded["ok"])
     assert p99(refusals) <= loaded
-    assert loaded <= 2.0 * base
+    # Accepted latency holds: shedding that failed would queue the excess behind the workers
+    # (queue 32, 2 workers: ~16 renders' wait), a tenfold growth. Medians within 2x, tails within
+    # 4x: a clean-clone CI run beside another suite measured accepted p99 65 ms against 32 ms at
+    # capacity (2.06x, so the former 2x bound on the tails failed on noise alone).
+    assert p50(overloaded["ok"]) <= 2.0 * p50(at_capacity["ok"])
+    assert loaded <= 4.0 * base
 
 
 def test_sigterm_lets_renders_in_flight_complete():
