@@ -12,6 +12,7 @@ source reads them from its own folder only (app/mesh/siblings.py); a bytes sourc
 
 from __future__ import annotations
 
+import importlib
 import logging
 import os
 import re
@@ -37,11 +38,12 @@ from app.mesh.scenes import stored_vertex_normals as stored_vertex_normals
 from app.mesh.siblings import gather_explained
 from app.mesh.stl import read_binary_stl
 from app.mesh.threemf import read_3mf
-from app.settings import FORMATS, MAX_TRIANGLES, TEXT_FORMATS
+from app.settings import CAD_FORMATS, FORMATS, MAX_TRIANGLES, TEXT_FORMATS
 
 __all__ = ["internals_report", "load_bytes", "load_mesh", "scene_arrays", "stored_vertex_normals"]
 
 log = logging.getLogger(__name__)
+CAD_READER = "app.mesh.cad"  # STEP/IGES/BREP: imported on first use, so a plain render never loads it
 
 
 def _file_type(value: str) -> str:
@@ -72,6 +74,9 @@ def _sniff(data: bytes) -> str:
         return "gltf"
     if re.search(rb"(?m)^[ \t]*v[ \t]", data[:1 << 16]) and re.search(rb"(?m)^[ \t]*f[ \t]", data):
         return "obj"
+    cad = importlib.import_module(CAD_READER).sniff(data)
+    if cad is not None:
+        return str(cad)
     names = ", ".join(FORMATS)
     raise MeshError(f"could not recognise the mesh format; name the file type ({names})", 415)
 
@@ -79,6 +84,9 @@ def _sniff(data: bytes) -> str:
 def _parse(data: bytes, ftype: str, max_triangles: int, checked: GltfParts | None,
            siblings: Mapping[str, bytes] | None, explained: Mapping[str, str]) -> ParsedMesh:
     """The file's triangles and materials, in its own units."""
+    if ftype in CAD_FORMATS:
+        parsed: ParsedMesh = importlib.import_module(CAD_READER).read_cad(data, ftype, max_triangles)
+        return parsed
     payload = data
     if ftype in TEXT_FORMATS or (ftype == "stl" and binary_stl_count(data) is None):
         try:

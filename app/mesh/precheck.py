@@ -10,7 +10,8 @@ file outside the upload is refused); with a mapping (the files beside the mesh, 
 mesh uses: app/mesh/siblings.py) a buffer must be a plain relative name that the mapping holds, and
 MTL names are the loader's business (a bad one is ignored with a note). A GLB's chunks are read as
 trimesh reads them: the BIN chunk follows the JSON chunk's declared length, padded or not.
-3MF packages are judged by their own reader (app/mesh/threemf_package.py).
+3MF packages are judged by their own reader (app/mesh/threemf_package.py), STEP/IGES/BREP files by
+the CAD reader's check (app/mesh/cad_check.py, before OpenCascade runs).
 
 Every refusal is a ``MeshError`` (app/common/errors.py): one clear line, and an HTTP status.
 """
@@ -148,4 +149,4 @@ def _precheck(data: bytes, ftype: str, max_triangles: int,
         _check_ply(data, max_triangles)
     elif ftype == "off":
         _check_off(data, max_triangles)
-    return None  # 3MF: its reader judges the package (app/mesh/threemf_package.py)
+    return None  # 3MF and CAD: their readers judge them (threemf_package.py, cad_check.py)

@@ -76,6 +76,8 @@ def _hook(event: str, args: tuple[object, ...]) -> None:
         if _open_allowed(guard, path, mode, flags):
             return
         detail = repr(path)[:200]
+    elif event == "os.fork" and getattr(_local, "bounded_child", False):
+        return  # Facet's own bounded child (``bounded_child``), not the parser's doing
     elif event in NETWORK_EVENTS or event in PROCESS_EVENTS:
         detail = repr(args)[:200]
     else:
@@ -105,3 +107,16 @@ def guard(allow: tuple[str | os.PathLike[str], ...] = (), enforce: bool = True) 
         yield active
     finally:
         _local.guard = previous
+
+
+@contextmanager
+def bounded_child() -> Iterator[None]:
+    """Let Facet's own code fork on this thread for the block, guard or no guard: the CAD reader
+    runs OpenCascade in a forked child under CPU, wall-time and memory bounds (app/mesh/cad.py).
+    Only ``os.fork``: starting programs (exec, spawn, Popen) stays refused."""
+    previous = getattr(_local, "bounded_child", False)
+    _local.bounded_child = True
+    try:
+        yield
+    finally:
+        _local.bounded_child = previous

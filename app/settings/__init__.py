@@ -22,8 +22,11 @@ RENDERER_VERSION = f"facet-{VERSION}"  # part of every ETag: a new renderer inva
 MiB = 1024 * 1024
 
 # -- formats
-FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")  # mesh file types read (by extension or sniffed)
+MESH_FORMATS = ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")  # read by the base install
+CAD_FORMATS = ("step", "stp", "iges", "igs", "brep")  # B-rep files, tessellated with the facet[cad] extra
+FORMATS = MESH_FORMATS + CAD_FORMATS  # mesh file types read (by extension or sniffed)
 TEXT_FORMATS = ("obj", "off", "gltf")
+CAD_EXTRA = "pip install 'facet[cad]'"  # what a plain install says to read STEP, IGES and BREP
 
 # -- the scene contract's hard limits (a request over them is invalid whatever the settings)
 MAX_LIGHTS = 1024
@@ -47,6 +50,25 @@ DEFAULT_CREASE_ANGLE = 43.0
 # -- local files (CLI, batch, Python API): the user trusts them more than an upload
 MAX_TRIANGLES = 5_000_000
 BATCH_FILE_TIMEOUT_S = 300.0
+
+# -- CAD files (app/mesh/cad.py): OpenCascade runs in a child process under these bounds
+CAD_SECONDS = 60.0  # wall and CPU seconds of one tessellation (FACET_CAD_SECONDS)
+CAD_MEMORY_BYTES = 4096 * MiB  # address space the child may add to the forked process (FACET_CAD_MEMORY_MIB)
+
+
+def cad_bounds(environ: dict[str, str] | None = None) -> tuple[float, int]:
+    """(seconds, bytes) for one CAD tessellation: the defaults above unless the environment sets
+    ``FACET_CAD_SECONDS`` / ``FACET_CAD_MEMORY_MIB`` (positive numbers; anything else is an error)."""
+    env = os.environ if environ is None else environ
+    seconds, memory = env.get("FACET_CAD_SECONDS", "").strip(), env.get("FACET_CAD_MEMORY_MIB", "").strip()
+    try:
+        bounds = (float(seconds) if seconds else CAD_SECONDS, int(memory) * MiB if memory else CAD_MEMORY_BYTES)
+    except ValueError:
+        raise ValueError("FACET_CAD_SECONDS and FACET_CAD_MEMORY_MIB must be positive numbers") from None
+    if not (0 < bounds[0] < float("inf") and bounds[1] > 0):
+        raise ValueError("FACET_CAD_SECONDS and FACET_CAD_MEMORY_MIB must be positive numbers")
+    return bounds
+
 
 # -- output
 DEFAULT_COMPRESS_LEVEL = 1  # zlib level of PNGs: at large sizes encoding dominates; 1 is 2-3x faster than 6
