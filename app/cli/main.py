@@ -22,6 +22,7 @@ from app.mesh import builtin_info
 from app.mesh.load import internals_report as mesh_internals
 from app.pipeline import render_png
 from app.scene import Scene
+from app.settings import FORMATS_SHOWN
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILURE = 1
@@ -101,7 +102,7 @@ def make_parser(extensions: bool | str = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="facet", description="Headless Phong-model mesh renderer")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("render", help="render a mesh file or built-in to a PNG")
-    p.add_argument("mesh", help="mesh file (STL/OBJ/PLY/OFF/GLB/glTF) or built-in name")
+    p.add_argument("mesh", help=f"mesh file ({FORMATS_SHOWN}) or built-in name")
     p.add_argument("-o", "--output", required=True, help="output PNG path (written atomically)")
     p.add_argument("-v", "--verbose", action="store_true")
     add_render_flags(p)

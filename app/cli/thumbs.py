@@ -12,7 +12,7 @@ import sys
 from app.batch import thumbnails
 from app.cli.flags import add_render_flags, scene_from_args
 from app.common.errors import UsageError
-from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
+from app.settings import BATCH_FILE_TIMEOUT_S, FORMATS_SHOWN, MAX_TRIANGLES
 
 MAX_LISTED_FAILURES = 20
 
@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "thumbs",
         help="batch thumbnails of mesh files and folders (resumable, atomic, local or Ray)",
-        description="Render a thumbnail per view of every STL/OBJ/PLY/OFF/GLB/glTF file under SRC.",
+        description=f"Render a thumbnail per view of every mesh file ({FORMATS_SHOWN}) under SRC.",
     )
     p.add_argument("sources", nargs="+", metavar="SRC", help="mesh files or folders (walked recursively)")
     p.add_argument("-o", "--outdir", required=True, help="output folder (mirrors the source folders)")

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import ctypes
 import importlib
-import importlib.util
 import json
 import math
 import os
@@ -34,18 +33,13 @@ from app.common.errors import MeshError
 from app.mesh import sandbox
 from app.mesh.cad_check import SNIFF_BYTES, check_cad, sniff_cad
 from app.mesh.parsed import FileMaterial, ParsedMesh
-from app.settings import CAD_EXTRA, MAX_PARTS, MiB, cad_bounds
+from app.settings import CAD_EXTRA, MAX_PARTS, MiB, cad_available, cad_bounds
 
 KINDS = {"step": "step", "stp": "step", "iges": "iges", "igs": "iges", "brep": "brep"}
 KERNEL = "app.mesh.cad_kernel"  # imported in the child only
 MAX_HEADER = 4 * MiB  # the child's JSON header: part names and colours (MAX_PARTS of them)
 _LENGTH = struct.Struct("<Q")
 _PR_SET_PDEATHSIG = 1
-
-
-def available() -> bool:
-    """Whether OpenCascade (``cadquery-ocp-novtk``) is installed; looked up, not imported."""
-    return importlib.util.find_spec("OCP") is not None
 
 
 def sniff(data: bytes) -> str | None:
@@ -57,7 +51,7 @@ def read_cad(data: bytes, ftype: str, max_triangles: int) -> ParsedMesh:
     """The triangles and parts of a STEP/IGES/BREP file (``ftype`` any of ``KINDS``); MeshError:
     415 without the extra, 413 past a bound (triangles, time, memory), 422 unreadable."""
     kind = KINDS[ftype]
-    if not available():
+    if not cad_available():
         raise MeshError(f"{kind.upper()} files need the CAD extra, which is not installed: {CAD_EXTRA}", 415)
     check_cad(data, kind)
     seconds, memory = cad_bounds()

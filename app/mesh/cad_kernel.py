@@ -18,6 +18,7 @@ instance's, an instance's over its shape's, a shape's over its assembly's). A pa
 from __future__ import annotations
 
 import io
+import os
 from typing import Any
 
 import numpy as np
@@ -26,13 +27,14 @@ from OCP.BRep import BRep_Builder
 from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.BRepTools import BRepTools
+from OCP.collections import Sequence_TDF_Label
 from OCP.IFSelect import IFSelect_ReturnStatus
 from OCP.IGESCAFControl import IGESCAFControl_Reader
+from OCP.Message import Message, Message_Gravity
 from OCP.RWMesh import RWMesh_FaceIterator
 from OCP.STEPCAFControl import STEPCAFControl_Reader
 from OCP.TCollection import TCollection_ExtendedString
 from OCP.TDataStd import TDataStd_Name
-from OCP.collections import Sequence_TDF_Label
 from OCP.TDocStd import TDocStd_Document
 from OCP.TopoDS import TopoDS_Shape
 from OCP.XCAFDoc import XCAFDoc_DocumentTool, XCAFDoc_ShapeTool
@@ -42,6 +44,9 @@ from app.common.errors import MeshError
 
 LINEAR_DEFLECTION = 0.004  # x the largest bounding-box extent (OpenCascade's Prs3d deviation coefficient)
 ANGULAR_DEFLECTION = 0.5  # radians (~28.6 degrees): BRepMesh's and cascadio's default
+
+for _printer in Message.DefaultMessenger_s().Printers():  # OpenCascade reports progress on stdout
+    _printer.SetTraceLevel(Message_Gravity.Message_Fail)
 
 
 class _Collected:
@@ -95,12 +100,24 @@ def _document(data: bytes, kind: str) -> Any:
     reader = STEPCAFControl_Reader() if kind == "step" else IGESCAFControl_Reader()
     reader.SetColorMode(True)
     reader.SetNameMode(True)
-    status = reader.ReadStream("upload", io.BytesIO(data))
+    status = reader.ReadStream("upload", io.BytesIO(data)) if kind == "step" else _read_iges(reader, data)
     if status != IFSelect_ReturnStatus.IFSelect_RetDone:
         raise MeshError(f"could not read the {what} data: OpenCascade's reader says {status.name}")
     if not reader.Transfer(doc):
         raise MeshError(f"the {what} file holds nothing OpenCascade can turn into shapes")
     return doc
+
+
+def _read_iges(reader: Any, data: bytes) -> Any:
+    """OpenCascade reads IGES from a file only: an anonymous in-memory file (memfd), no disk."""
+    fd = os.memfd_create("upload.igs")
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+        return reader.ReadFile(f"/proc/self/fd/{fd}")
+    finally:
+        os.close(fd)
 
 
 def _triangulate(doc: Any) -> None:

@@ -44,7 +44,7 @@ from app.pool.messages import (
     StartFailed,
 )
 from app.scene import Output, Scene
-from app.settings import FORMATS
+from app.settings import MESH_FORMATS
 from app.settings.service import Settings
 
 log = logging.getLogger("facet.worker")
@@ -94,7 +94,7 @@ class RenderWorker:
         try:
             render_png(self.renderer, Scene(), load_builtin(WARM_MESH), self.config.compress_level)
             box = trimesh.creation.box()
-            for kind in FORMATS:
+            for kind in MESH_FORMATS:  # CAD files are read in a child of their own (app/mesh/cad.py)
                 data = box.export(file_type=kind, **({"embed_buffers": True} if kind == "gltf" else {}))
                 data = data.get("model.gltf", b"") if isinstance(data, dict) else data
                 load_mesh(data.encode() if isinstance(data, str) else data, kind)

@@ -11,7 +11,7 @@ from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 
 from app.service.state import PNG
-from app.settings import FORMATS
+from app.settings import FORMATS, FORMATS_SHOWN
 
 _ERROR = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
@@ -22,7 +22,7 @@ PNG_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {"content": {PNG: {}}, "description": "the PNG image"},
     304: {"description": "not modified (If-None-Match matched the ETag)"},
 }
-MESH_FILE = {"type": "string", "format": "binary", "description": "STL/OBJ/PLY/OFF/GLB/glTF file"}
+MESH_FILE = {"type": "string", "format": "binary", "description": f"{FORMATS_SHOWN} file"}
 MESH_FORMAT = {
     "type": "string",
     "enum": list(FORMATS),

@@ -27,7 +27,7 @@ from app.service.openapi import MESH_FILE, MESH_FORMAT, json_text, request_body
 from app.service.query import QUERY_DOC, query_field, scene_from_query
 from app.service.sheet import SheetRequest, sheet_columns, sheet_scenes
 from app.service.state import HASH_RE, ResolvedMesh, Service, etag, if_none_match
-from app.settings import FORMATS, MAX_SIBLINGS, VERSION
+from app.settings import FORMATS, MAX_SIBLINGS, VERSION, unavailable_formats
 
 
 class _Strict(BaseModel):
@@ -184,7 +184,8 @@ async def list_meshes(request: Request) -> JSONResponse:
     uploaded = [
         {**asdict(u.info), "format": u.file_type, "bytes": len(u.data)} for _, u in service.uploads.items()
     ]
-    return JSONResponse({"builtin": builtin, "uploaded": uploaded, "formats": list(FORMATS)})
+    return JSONResponse({"builtin": builtin, "uploaded": uploaded, "formats": list(FORMATS),
+                         "unavailable": unavailable_formats()})
 
 
 async def mesh_info(request: Request) -> JSONResponse:

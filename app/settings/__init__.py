@@ -14,6 +14,7 @@ contract, the loaders, the GL context, the pool and the service all read it).
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from dataclasses import dataclass
 
@@ -27,6 +28,18 @@ CAD_FORMATS = ("step", "stp", "iges", "igs", "brep")  # B-rep files, tessellated
 FORMATS = MESH_FORMATS + CAD_FORMATS  # mesh file types read (by extension or sniffed)
 TEXT_FORMATS = ("obj", "off", "gltf")
 CAD_EXTRA = "pip install 'facet[cad]'"  # what a plain install says to read STEP, IGES and BREP
+FORMATS_SHOWN = "STL/OBJ/PLY/OFF/GLB/glTF/3MF, STEP/IGES/BREP with facet[cad]"  # help texts
+
+
+def cad_available() -> bool:
+    """Whether the ``facet[cad]`` extra (OpenCascade's ``OCP`` package) is installed: looked up,
+    never imported (importing it costs seconds and ~400 MB of libraries)."""
+    return importlib.util.find_spec("OCP") is not None
+
+
+def unavailable_formats() -> dict[str, str]:
+    """Formats listed but not readable on this install -> what to install (GET /v1/meshes)."""
+    return {} if cad_available() else dict.fromkeys(CAD_FORMATS, CAD_EXTRA)
 
 # -- the scene contract's hard limits (a request over them is invalid whatever the settings)
 MAX_LIGHTS = 1024
@@ -62,7 +75,7 @@ def cad_bounds(environ: dict[str, str] | None = None) -> tuple[float, int]:
     env = os.environ if environ is None else environ
     seconds, memory = env.get("FACET_CAD_SECONDS", "").strip(), env.get("FACET_CAD_MEMORY_MIB", "").strip()
     try:
-        bounds = (float(seconds) if seconds else CAD_SECONDS, int(memory) * MiB if memory else CAD_MEMORY_BYTES)
+        bounds = (float(seconds or CAD_SECONDS), int(memory) * MiB if memory else CAD_MEMORY_BYTES)
     except ValueError:
         raise ValueError("FACET_CAD_SECONDS and FACET_CAD_MEMORY_MIB must be positive numbers") from None
     if not (0 < bounds[0] < float("inf") and bounds[1] > 0):

@@ -1,0 +1,120 @@
+"""Writes the small CAD files of tests/mesh/test_cad.py with OpenCascade (``facet[cad]``):
+
+- ``bench.step``: an assembly "bench" of a block (a 20 x 20 x 10 box, red, its top face blue: a
+  face's own colour), a peg (a cylinder whose *instance* is green, the shape has no colour) and a
+  tray sub-assembly (its instance yellow) holding a plate without a colour of its own (inherits it);
+- ``bench_x1000.step``: the same, every length x 1000 (the deflection follows the size);
+- ``bench.igs``: the same assembly as IGES (colours per entity); ``bench.brep``: the shapes alone.
+
+Run: ``.venv/bin/python tests/mesh/data/make_cad.py`` (rewrites the files beside it).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from OCP.BRep import BRep_Builder
+from OCP.BRepGProp import BRepGProp
+from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder
+from OCP.BRepTools import BRepTools
+from OCP.gp import gp_Pnt, gp_Trsf, gp_Vec
+from OCP.GProp import GProp_GProps
+from OCP.IFSelect import IFSelect_ReturnStatus
+from OCP.IGESCAFControl import IGESCAFControl_Writer
+from OCP.Interface import Interface_Static
+from OCP.Quantity import Quantity_Color, Quantity_TOC_sRGB
+from OCP.STEPCAFControl import STEPCAFControl_Writer
+from OCP.STEPControl import STEPControl_AsIs
+from OCP.TCollection import TCollection_ExtendedString
+from OCP.TDataStd import TDataStd_Name
+from OCP.TDocStd import TDocStd_Document
+from OCP.TopAbs import TopAbs_FACE
+from OCP.TopExp import TopExp_Explorer
+from OCP.TopLoc import TopLoc_Location
+from OCP.TopoDS import TopoDS, TopoDS_Compound
+from OCP.XCAFDoc import XCAFDoc_ColorSurf, XCAFDoc_DocumentTool
+
+HERE = Path(__file__).resolve().parent
+# sRGB 8-bit colours as the files store them (OpenCascade decodes them to linear on reading)
+RED, BLUE, GREEN, YELLOW = (200, 30, 30), (40, 60, 220), (30, 180, 60), (230, 200, 40)
+
+
+def _color(rgb: tuple[int, int, int]) -> Quantity_Color:
+    return Quantity_Color(rgb[0] / 255, rgb[1] / 255, rgb[2] / 255, Quantity_TOC_sRGB)
+
+
+def _top_face(shape, height: float):
+    explorer = TopExp_Explorer(shape, TopAbs_FACE)
+    while explorer.More():
+        face = TopoDS.Face(explorer.Current())
+        props = GProp_GProps()
+        BRepGProp.SurfaceProperties_s(face, props)
+        if abs(props.CentreOfMass().Z() - height) < 1e-9 * max(1.0, height):
+            return face
+        explorer.Next()
+    raise AssertionError("no top face")
+
+
+def _moved(x: float, y: float, z: float) -> TopLoc_Location:
+    trsf = gp_Trsf()
+    trsf.SetTranslation(gp_Vec(x, y, z))
+    return TopLoc_Location(trsf)
+
+
+def bench(scale: float) -> tuple[TDocStd_Document, list]:
+    doc = TDocStd_Document(TCollection_ExtendedString("XmlOcaf"))
+    shapes = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
+    colors = XCAFDoc_DocumentTool.ColorTool_s(doc.Main())
+    block = BRepPrimAPI_MakeBox(gp_Pnt(0, 0, 0), 20 * scale, 20 * scale, 10 * scale).Shape()
+    peg = BRepPrimAPI_MakeCylinder(4 * scale, 10 * scale).Shape()
+    plate = BRepPrimAPI_MakeBox(gp_Pnt(0, 0, 0), 20 * scale, 12 * scale, 2 * scale).Shape()
+    root = shapes.NewShape()
+    tray = shapes.NewShape()
+    labels = {}
+    for name, shape in (("block", block), ("peg", peg), ("plate", plate)):
+        labels[name] = shapes.AddShape(shape, False)
+        TDataStd_Name.Set_s(labels[name], TCollection_ExtendedString(name))
+    for label, name in ((root, "bench"), (tray, "tray")):
+        TDataStd_Name.Set_s(label, TCollection_ExtendedString(name))
+    colors.SetColor(labels["block"], _color(RED), XCAFDoc_ColorSurf)
+    top = shapes.AddSubShape(labels["block"], _top_face(block, 10 * scale))
+    colors.SetColor(top, _color(BLUE), XCAFDoc_ColorSurf)
+    shapes.AddComponent(root, labels["block"], _moved(0, 0, 0))
+    peg_instance = shapes.AddComponent(root, labels["peg"], _moved(34 * scale, 10 * scale, 0))
+    colors.SetColor(peg_instance, _color(GREEN), XCAFDoc_ColorSurf)
+    shapes.AddComponent(tray, labels["plate"], TopLoc_Location())
+    tray_instance = shapes.AddComponent(root, tray, _moved(0, -20 * scale, 0))
+    colors.SetColor(tray_instance, _color(YELLOW), XCAFDoc_ColorSurf)
+    shapes.UpdateAssemblies()
+    return doc, [block, peg.Moved(_moved(34 * scale, 10 * scale, 0)), plate.Moved(_moved(0, -20 * scale, 0))]
+
+
+def main() -> int:
+    Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
+    for scale, stem in ((1.0, "bench"), (1000.0, "bench_x1000")):
+        doc, solids = bench(scale)
+        writer = STEPCAFControl_Writer()
+        writer.SetColorMode(True)
+        writer.SetNameMode(True)
+        writer.Transfer(doc, STEPControl_AsIs)
+        assert writer.Write(str(HERE / f"{stem}.step")) == IFSelect_ReturnStatus.IFSelect_RetDone
+        if scale == 1.0:
+            iges = IGESCAFControl_Writer()
+            iges.SetColorMode(True)
+            iges.SetNameMode(True)
+            iges.Transfer(doc)
+            assert iges.Write(str(HERE / "bench.igs"))
+            compound = TopoDS_Compound()
+            builder = BRep_Builder()
+            builder.MakeCompound(compound)
+            for solid in solids:
+                builder.Add(compound, solid)
+            BRepTools.Write_s(compound, str(HERE / "bench.brep"))
+    for path in sorted(HERE.glob("bench*")):
+        print(path.name, path.stat().st_size)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
