@@ -1,4 +1,5 @@
-"""Writes the hostile-input corpus (tests/hostile/*.stl|obj|ply|off|glb|gltf|3mf) and expected.json.
+"""Writes the hostile-input corpus (tests/hostile/*.stl|obj|ply|off|glb|gltf|3mf|step|igs|brep) and
+expected.json.
 
 Each file is small (< 64 KiB) and deterministic (fixed seeds). Files that must be large to be what
 they are (an OBJ face line with 10^7 vertices, a glTF with 10^6 nodes) or whose bytes depend on the
@@ -166,6 +167,22 @@ def nan_glb() -> bytes:
     return glb(document, struct.pack("<3f", float("nan"), 0.0, 0.0) + binary[12:])
 
 
+def step_document(data: str) -> bytes:
+    """A STEP (ISO 10303-21) file: header, then the DATA section ``data``."""
+    header = ("ISO-10303-21;\nHEADER;\nFILE_DESCRIPTION(('hostile'),'2;1');\n"
+              "FILE_NAME('h','',(''),(''),'','','');\nFILE_SCHEMA(('AUTOMOTIVE_DESIGN'));\nENDSEC;\n")
+    return (header + "DATA;\n" + data + "ENDSEC;\nEND-ISO-10303-21;\n").encode()
+
+
+def step_assembly(links: list[tuple[int, int]]) -> bytes:
+    """Product definitions #1.. linked by NEXT_ASSEMBLY_USAGE_OCCURRENCE (parent, child) pairs."""
+    lines = [f"#{1000 + i}=NEXT_ASSEMBLY_USAGE_OCCURRENCE('{i}','n','',#{a},#{b},$);\n"
+             for i, (a, b) in enumerate(links)]
+    nodes = sorted({n for link in links for n in link})
+    lines += [f"#{n}=PRODUCT_DEFINITION('p{n}','',#999,#998);\n" for n in nodes]
+    return step_document("".join(lines))
+
+
 def _random(magic: bytes, size: int, seed: int) -> bytes:
     rng = random.Random(seed)
     return magic + bytes(rng.randrange(256) for _ in range(size))
@@ -290,6 +307,20 @@ CORPUS: dict[str, tuple[bytes, int, str, str]] = {
     "empty.obj": (b"", 422, "empty", "an empty file"),
     "empty.ply": (b"", 422, "empty", "an empty file"),
     "empty.glb": (b"", 422, "empty", "an empty file"),
+    "step_truncated.step": (
+        step_assembly([(1, 2)])[:-40], 422, "truncated", "a STEP file cut off before END-ISO-10303-21;"),
+    "step_random.step": (
+        _random(b"ISO-10303-21;\n", 4000, 8), 422, "binary", "STEP magic, then random bytes"),
+    "step_assembly_bomb.step": (
+        step_assembly([(level, level + 1) for level in range(1, 11) for _ in range(10)]), 413, "instances",
+        "an entity bomb: 10 assembly levels, each placing the next 10 times (10^10 instances)"),
+    "step_assembly_cycle.step": (
+        step_assembly([(1, 2), (2, 3), (3, 1)]), 422, "contains itself", "an assembly containing itself"),
+    "iges_truncated.igs": (
+        b"hostile".ljust(72) + b"S      1\n", 422, "truncated", "an IGES Start record and nothing more"),
+    "brep_random.brep": (
+        _random(b"DBRep_DrawableShape\n\nCASCADE Topology V1, (c) Matra-Datavision\n", 4000, 9), 422,
+        "binary", "BREP magic, then random bytes"),
 }
 
 
@@ -342,9 +373,12 @@ def expected() -> dict[str, dict[str, object]]:
     return out
 
 
+SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf", ".3mf", ".step", ".igs", ".brep")
+
+
 def main() -> int:
     for old in HERE.iterdir():
-        if old.is_file() and old.suffix in (".stl", ".obj", ".ply", ".off", ".glb", ".gltf", ".3mf"):
+        if old.is_file() and old.suffix in SUFFIXES:
             old.unlink()
     for name, (data, *_rest) in CORPUS.items():
         assert len(data) < 64 * 1024, name
