@@ -7,8 +7,13 @@ m10 m11 m12 m20 m21 m22 m30 m31 m32" acts on row vectors, [x y z 1]·M: in colum
 t = M[3] (as trimesh reads it); a component's transform applies first, then its parent's, then the
 item's. A mirroring placement (negative determinant) has its winding reversed, so the shape keeps
 the sign of its volume (§3.3).
-Only the root model part is read (the StartPart of _rels/.rels, else 3D/3dmodel.model): an item or
-component naming another part (production extension ``p:path``) is a 422.
+The root model part is the StartPart of _rels/.rels, else 3D/3dmodel.model. A component may name an
+object in another model part of the package (production extension ``p:path``, as Bambu Studio,
+OrcaSlicer and PrusaSlicer 2.6+ write one part per object): each part is read once, under the same
+XML and size bounds, its ids its own; a path that is not an absolute part name inside the package
+(``..``, a scheme, a backslash) is a 422, and so is a part the package does not hold. Only the root
+part's <build> is drawn. Slicer colours (app/mesh/threemf_slicer.py) apply to objects that have no
+3MF material of their own.
 
 Materials: each <basematerials> entry used is one part (its name; displaycolor sRGB -> linear).
 Triangles coloured from a <m:colorgroup> share a part "colors" (diffuse white) and their corner
@@ -25,19 +30,35 @@ files: docs/formats.md.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from app.common.errors import MeshError
 from app.mesh import threemf_package as safe
 from app.mesh.parsed import FileMaterial, ParsedMesh
 from app.mesh.threemf_reader import DRAWN_TYPES, MAX_DEPTH, MAX_INSTANCES, ModelReader, _Group, _Object
+from app.mesh.threemf_slicer import slicer_materials
+
+MAX_MODEL_PARTS = 1024  # model parts of one package (the production extension: one per object)
 
 
 def read_3mf(data: bytes, max_triangles: int) -> ParsedMesh:
     """The triangles and materials of a 3MF package; MeshError (4xx) for anything unreadable."""
     package, model = safe.open_package(data, max_triangles)
     reader = _Build(max_triangles, safe.part_name(model.filename))
-    safe.parse_xml(safe.read_part(package, model, safe.model_cap(max_triangles)), "model part", reader.bind)
+    cap = safe.model_cap(max_triangles)
+    safe.parse_xml(safe.read_part(package, model, cap), "model part", reader.bind)
+    done = {reader.root_part}
+    while pending := [part for part in reader.wanted if part not in done]:
+        if len(done) >= MAX_MODEL_PARTS:
+            raise MeshError(f"the 3MF components name more than {MAX_MODEL_PARTS} model parts", 413)
+        part = pending[0]
+        done.add(part)
+        info = safe.find_part(package, part)
+        read = functools.partial(reader.read_from, part)
+        safe.parse_xml(safe.read_part(package, info, cap), "model part", read)
+    reader.slicer = slicer_materials(package, reader)
     return reader.result()
 
 
@@ -60,7 +81,7 @@ class _Build(ModelReader):
             self._place(oid, matrix, placed)
         if not placed:
             raise MeshError("the 3MF build places no triangles")
-        self.keys: dict[tuple[int, int], int] = {}
+        self.keys: dict[tuple[object, object], int] = {}
         self.parts: list[FileMaterial] = []
         meshes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]] = {}
         vertices, faces, keys, corners, offset = [], [], [], [], 0
@@ -147,8 +168,9 @@ class _Build(ModelReader):
         keys, corners = np.empty(len(f), np.int32), None
         for g in np.unique(pid):
             mask, group = pid == g, self._group(int(g), obj)
-            if group is None:
-                keys[mask] = self._key((-1, 0), FileMaterial("scene"))
+            if group is None:  # the slicer's colour of the object, else the scene's
+                material = self.slicer.get(obj.id, FileMaterial("scene"))
+                keys[mask] = self._key(("slicer", material), material)
                 continue
             used = p[mask] if group.kind == "color" else p[mask][:, :1]
             if used.max() >= len(group.colors):
@@ -173,7 +195,7 @@ class _Build(ModelReader):
                             "does not define")
         return self.groups[pid]
 
-    def _key(self, key: tuple[int, int], material: FileMaterial) -> int:
+    def _key(self, key: tuple[object, object], material: FileMaterial) -> int:
         if key not in self.keys:
             self.keys[key] = len(self.parts)
             self.parts.append(material)

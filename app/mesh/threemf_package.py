@@ -66,6 +66,27 @@ def part_name(name: str) -> str:
     return unquote(name).strip().lstrip("/").lower()
 
 
+def referenced_part(path: str) -> str:
+    """The part key of a component's ``p:path`` (production extension): an absolute part name
+    inside the package ("/3D/Objects/object_1.model"); anything that could leave it is refused."""
+    raw = unquote(path).strip()
+    segments = raw.split("/")[1:]
+    if (not raw.startswith("/") or "\\" in raw or ":" in raw or "\0" in raw
+            or any(s in ("", ".", "..") for s in segments)):
+        raise MeshError(f"the 3MF names a model part outside the package ({path[:80]!r}); a p:path is an "
+                        "absolute part name such as /3D/Objects/object_1.model")
+    return part_name(raw)
+
+
+def find_part(package: zipfile.ZipFile, key: str) -> zipfile.ZipInfo:
+    """The package entry of part ``key`` (``part_name``), or a MeshError naming it."""
+    for info in package.infolist():
+        if part_name(info.filename) == key and not info.is_dir():
+            return info
+    raise MeshError(f"the 3MF names a part the package does not hold ({key[:80]!r}; a production "
+                    "extension p:path, or a slicer's settings)")
+
+
 def open_package(data: bytes, max_triangles: int) -> tuple[zipfile.ZipFile, zipfile.ZipInfo]:
     """The package and its root model part, after checking everything its directory claims."""
     if not data.startswith(b"PK"):

@@ -12,6 +12,7 @@ import numpy as np
 
 from app.common.errors import MeshError
 from app.mesh import threemf_package as safe
+from app.mesh.parsed import FileMaterial
 
 CORE = "http://schemas.microsoft.com/3dmanufacturing/core/2015/02}"
 MATERIAL = "http://schemas.microsoft.com/3dmanufacturing/material/2015/02}"
@@ -60,6 +61,11 @@ class ModelReader:
 
     def __init__(self, max_triangles: int, root_part: str):
         self.max_triangles, self.root_part = max_triangles, root_part
+        self.part = root_part  # the model part being read (``read_from``)
+        self.keys_of: dict[tuple[str, int], int] = {}  # (part, id) of another part -> key (negative)
+        self.wanted: dict[str, None] = {}  # parts that components name, in order of first mention
+        self.names: dict[int, tuple[str, int]] = {}  # key -> (part, id in it), for messages and metadata
+        self.slicer: dict[int, FileMaterial] = {}  # object key -> its slicer colour (threemf_slicer.py)
         self.objects: dict[int, _Object] = {}
         self.groups: dict[int, _Group] = {}
         self.items: list[tuple[int, np.ndarray]] = []
@@ -78,6 +84,21 @@ class ModelReader:
         self.prefixes: dict[str, str] = {}
         self.others = 0  # elements other than vertices and triangles (colours, metadata, unknown)
         self.max_others = MAX_OTHER_ELEMENTS + 4 * max_triangles
+
+    def key(self, part: str, rid: int) -> int:
+        """The key of resource ``rid`` of ``part``: its id in the root part, a negative number in
+        another (ids are per part: the production extension)."""
+        if part == self.root_part:
+            return rid
+        if (part, rid) not in self.keys_of:
+            self.keys_of[(part, rid)] = -1 - len(self.keys_of)
+            self.names[self.keys_of[(part, rid)]] = (part, rid)
+        return self.keys_of[(part, rid)]
+
+    def read_from(self, part: str, parser: Any) -> None:
+        """Read another model part (one a component names) into the same objects and groups."""
+        self.part, self.root = part, False
+        self.bind(parser)
 
     def namespace(self, prefix: str | None, uri: str) -> None:
         self.prefixes[prefix or ""] = uri
@@ -150,7 +171,7 @@ class ModelReader:
             kind = a.get("type", "model")
             if kind not in OBJECT_TYPES:
                 raise MeshError(f"3MF object id {oid} has type {kind[:30]!r}, not one of {OBJECT_TYPES}")
-            pid = safe.integer(a["pid"], "pid", 1) if "pid" in a else -1
+            pid = self.key(self.part, safe.integer(a["pid"], "pid", 1)) if "pid" in a else -1
             pindex = safe.integer(a.get("pindex", "0"), "pindex")
             self.obj = self.objects[oid] = _Object(oid, kind, pid, pindex)
         elif tag in self.sections:
@@ -160,13 +181,14 @@ class ModelReader:
             self.parser.StartElementHandler = self.sections[tag]
             self.parser.EndElementHandler = self.section_end
         elif tag == CORE + "component" or tag == CORE + "item":
-            oid = safe.integer(a["objectid"], "objectid", 1)
             path = a.get(PRODUCTION + "path")
-            if path is not None and safe.part_name(path) != self.root_part:
-                raise MeshError(f"the 3MF refers to object {oid} in another model part ({path[:80]!r}, the "
-                                "production extension); only the root model part is read")
+            part = self.part if path is None else safe.referenced_part(path)
+            oid = self.key(part, safe.integer(a["objectid"], "objectid", 1))
+            if part != self.part and part != self.root_part:
+                self.wanted.setdefault(part)
             if tag == CORE + "item":
-                self.items.append((oid, safe.transform(a.get("transform"))))
+                if self.part == self.root_part:  # the build of another part is not the package's
+                    self.items.append((oid, safe.transform(a.get("transform"))))
             elif self.obj is None:
                 raise MeshError("a 3MF <component> is outside an object")
             else:
@@ -187,9 +209,10 @@ class ModelReader:
 
     def _new_id(self, text: str) -> int:
         rid = safe.integer(text, "resource id", 1)
-        if rid in self.objects or rid in self.groups:
+        key = self.key(self.part, rid)
+        if key in self.objects or key in self.groups:
             raise MeshError(f"the 3MF defines resource id {rid} twice")
-        return rid
+        return key
 
     def end(self, tag: str) -> None:
         if tag == CORE + "object":
@@ -219,6 +242,8 @@ class ModelReader:
             values = safe.numbers(self.pv, int, "triangle property").reshape(-1, 4)
             if (values < -1).any():
                 raise MeshError(f"3MF object id {obj.id} has a negative triangle property")
+            if self.part != self.root_part:  # property group ids are the part's own
+                values[:, 0] = [self.key(self.part, int(g)) if g > 0 else g for g in values[:, 0]]
             obj.props.append(np.column_stack([np.array(self.px, dtype=np.int64), values]))
             self.px.clear()
             self.pv.clear()
