@@ -54,32 +54,35 @@ class _Collected:
 
     def __init__(self, max_triangles: int):
         self.max_triangles = max_triangles
-        self.points: list[list[float]] = []
-        self.normals: list[list[float]] = []
-        self.faces: list[tuple[int, int, int]] = []
-        self.face_parts: list[int] = []
+        self.points: list[tuple[float, float, float]] = []
+        self.normals: list[tuple[float, float, float]] = []
+        self.faces: list[np.ndarray] = []
+        self.face_parts: list[np.ndarray] = []
+        self.count = 0
         self.parts: dict[tuple[str, tuple[float, float, float] | None], int] = {}
 
     def part(self, name: str, color: tuple[float, float, float] | None) -> int:
         return self.parts.setdefault((name, color), len(self.parts))
 
     def add_face(self, faces: Any, part: int) -> None:
-        """One face's triangulation (an ``RWMesh_FaceIterator`` positioned on it), in world space."""
+        """One face's triangulation (an ``RWMesh_FaceIterator`` positioned on it), in world space,
+        oriented as the face is (one call per node and per triangle: the hot loop)."""
         count = faces.NbTriangles()
-        if len(self.faces) + count > self.max_triangles:
+        self.count += count
+        if self.count > self.max_triangles:
             raise MeshError(f"the CAD model tessellates to more than the limit of {self.max_triangles} "
                             "triangles", 413)
+        nodes = range(faces.NodeLower(), faces.NodeUpper() + 1)
         base = len(self.points) - faces.NodeLower()
-        has_normals = faces.HasNormals()
-        for i in range(faces.NodeLower(), faces.NodeUpper() + 1):
-            p = faces.NodeTransformed(i)
-            self.points.append([p.X(), p.Y(), p.Z()])
-            n = faces.NormalTransformed(i) if has_normals else None
-            self.normals.append([n.X(), n.Y(), n.Z()] if n is not None else [0.0, 0.0, 0.0])
-        for i in range(faces.ElemLower(), faces.ElemUpper() + 1):
-            a, b, c = faces.TriangleOriented(i).Get()
-            self.faces.append((a + base, b + base, c + base))
-        self.face_parts.extend([part] * count)
+        node, normal, triangle = faces.NodeTransformed, faces.NormalTransformed, faces.TriangleOriented
+        self.points.extend([node(i).Coord() for i in nodes])
+        if faces.HasNormals():
+            self.normals.extend([normal(i).Coord() for i in nodes])
+        else:
+            self.normals.extend([(0.0, 0.0, 0.0)] * len(nodes))
+        corners = [triangle(i).Get() for i in range(faces.ElemLower(), faces.ElemUpper() + 1)]
+        self.faces.append(np.asarray(corners, dtype=np.int64).reshape(-1, 3) + base)
+        self.face_parts.append(np.full(count, part, np.int32))
 
 
 def _document(data: bytes, kind: str) -> Any:
@@ -169,7 +172,7 @@ def _collect(doc: Any, max_triangles: int) -> _Collected:
                 collected.add_face(faces, collected.part(name, _color(faces.FaceStyle())))
             faces.Next()
         explorer.Next()
-    if not collected.faces:
+    if not collected.count:
         raise MeshError("the CAD model tessellates to no triangles (no faces, or only curves and points)")
     return collected
 
@@ -185,7 +188,7 @@ def tessellate(data: bytes, kind: str, max_triangles: int) -> dict[str, Any]:
     return {
         "points": np.asarray(collected.points, dtype=np.float64),
         "normals": np.asarray(collected.normals, dtype=np.float64),
-        "faces": np.asarray(collected.faces, dtype=np.int64),
-        "face_parts": np.asarray(collected.face_parts, dtype=np.int32),
+        "faces": np.concatenate(collected.faces),
+        "face_parts": np.concatenate(collected.face_parts),
         "parts": list(collected.parts),
     }

@@ -6,11 +6,14 @@
 - ``bench_x1000.step``: the same, every length x 1000 (the deflection follows the size);
 - ``bench.igs``: the same assembly as IGES (colours per entity); ``bench.brep``: the shapes alone.
 
-Run: ``.venv/bin/python tests/mesh/data/make_cad.py`` (rewrites the files beside it).
+Run: ``.venv/bin/python tests/mesh/data/make_cad.py`` (rewrites the files beside it), or
+``make_cad.py --assembly OUT.step N``: an assembly of N distinct coloured parts (boxes, cylinders,
+spheres, cones, tori of random sizes on a grid; seed 1) for docs/performance.md (N = 2600: ~20 MB).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -90,7 +93,42 @@ def bench(scale: float) -> tuple[TDocStd_Document, list]:
     return doc, [block, peg.Moved(_moved(34 * scale, 10 * scale, 0)), plate.Moved(_moved(0, -20 * scale, 0))]
 
 
+def assembly(path: Path, count: int) -> None:
+    """``count`` distinct shapes (none instanced twice, so the file grows with them), each its own
+    coloured part of one assembly."""
+    import random
+
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeCone, BRepPrimAPI_MakeSphere, BRepPrimAPI_MakeTorus
+
+    rng = random.Random(1)
+    doc = TDocStd_Document(TCollection_ExtendedString("XmlOcaf"))
+    shapes = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
+    colors = XCAFDoc_DocumentTool.ColorTool_s(doc.Main())
+    root = shapes.NewShape()
+    TDataStd_Name.Set_s(root, TCollection_ExtendedString("assembly"))
+    side = math.ceil(count ** (1 / 3))
+    for i in range(count):
+        a, b, c = (rng.uniform(2, 8) for _ in range(3))
+        shape = [lambda: BRepPrimAPI_MakeBox(a, b, c).Shape(), lambda: BRepPrimAPI_MakeCylinder(a / 2, c).Shape(),
+                 lambda: BRepPrimAPI_MakeSphere(a / 2).Shape(), lambda: BRepPrimAPI_MakeCone(a / 2, b / 4, c).Shape(),
+                 lambda: BRepPrimAPI_MakeTorus(a / 2, b / 6).Shape()][i % 5]()
+        label = shapes.AddShape(shape, False)
+        TDataStd_Name.Set_s(label, TCollection_ExtendedString(f"part {i}"))
+        colors.SetColor(label, _color((rng.randrange(256), rng.randrange(256), rng.randrange(256))),
+                        XCAFDoc_ColorSurf)
+        x, y, z = i % side, (i // side) % side, i // (side * side)
+        shapes.AddComponent(root, label, _moved(10.0 * x, 10.0 * y, 10.0 * z))
+    shapes.UpdateAssemblies()
+    writer = STEPCAFControl_Writer()
+    writer.Transfer(doc, STEPControl_AsIs)
+    assert writer.Write(str(path)) == IFSelect_ReturnStatus.IFSelect_RetDone
+
+
 def main() -> int:
+    if sys.argv[1:2] == ["--assembly"]:
+        assembly(Path(sys.argv[2]), int(sys.argv[3]))
+        print(sys.argv[2], Path(sys.argv[2]).stat().st_size)
+        return 0
     Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
     for scale, stem in ((1.0, "bench"), (1000.0, "bench_x1000")):
         doc, solids = bench(scale)
