@@ -47,6 +47,7 @@ class Shot:
     mesh: str  # a built-in name, or a file under docs/gallery/meshes/ (uploaded with its siblings)
     scene: dict[str, Any]
     siblings: tuple[str, ...] = ()  # the files beside the mesh it names (multipart parts)
+    beside: str = ""  # another renderer's picture of the same file (docs/gallery/<beside>.png)
 
     @property
     def upload(self) -> bool:
@@ -262,6 +263,27 @@ GUIDE += [
             Shot("cad-bolt-flat", "flat shading, for comparison", "bolt.stl", {**CAD, "shading": "flat"}),
         ],
     ),
+    (
+        "CAD files: STEP and IGES, beside f3d",
+        "STEP and IGES files tessellated by OpenCascade (the `facet[cad]` extra: docs/formats.md), with "
+        "the colours their faces, parts and instances carry and the normals OpenCascade computes (hard "
+        "edges between B-rep faces, no crease angle). Top row: Facet's studio look. Bottom row: f3d 4.0 "
+        "(its Python module, offscreen on the same Mesa llvmpipe, default options, grid and axes off, +Z "
+        "up, the camera turned like the studio's) on the same files: with its default `model.coloring` "
+        "(material) the wheel draws them without their colours (`direct` colours the block only). "
+        "`featuretype.STEP` and `base_interface_AP214.STEP` are trimesh's public test models (MIT licence, "
+        "copied into docs/gallery/meshes/); `bench.step` and `bench.igs` are tests/mesh/data's (a red "
+        "block with a blue top face, a green peg instance, a plate inheriting its tray's yellow; IGES "
+        "keeps no assembly, and OpenCascade's IGES writer put the peg's green on its caps only).",
+        [
+            Shot("step-featuretype", "featuretype.STEP", "featuretype.STEP", STUDIO_VIEW,
+                 beside="f3d-featuretype"),
+            Shot("step-base-interface", "base_interface_AP214.STEP", "base_interface_AP214.STEP", STUDIO_VIEW,
+                 beside="f3d-base-interface"),
+            Shot("step-bench", "bench.step", "bench.step", STUDIO_VIEW, beside="f3d-bench"),
+            Shot("iges-bench", "bench.igs", "bench.igs", STUDIO_VIEW, beside="f3d-bench-iges"),
+        ],
+    ),
 ]
 
 QUICK_START = """\
@@ -401,6 +423,9 @@ def markdown() -> str:
         parts.append("| " + " | ".join(s.caption for s in shots) + " |")
         parts.append("|" + "---|" * len(shots))
         parts.append("| " + " | ".join(f"![{s.caption}](gallery/{s.name}.png)" for s in shots) + " |")
+        if any(s.beside for s in shots):
+            row = " | ".join(f"![f3d: {s.caption}](gallery/{s.beside}.png)" for s in shots)
+            parts.append(f"| {row} |")
         parts.append("")
         for s in shots:
             how = [] if not s.upload else ["```sh", s.curl(), "```", ""]
@@ -447,10 +472,49 @@ def render_all() -> None:
         renderer.release()
 
 
+def f3d_picture(mesh: Path, out: Path, size: int = 256) -> None:
+    """f3d's picture of ``mesh`` (its Python module, offscreen, default options but no grid or axes,
+    +Z up, the camera turned 35 degrees about the up axis and raised 30 degrees from f3d's default)."""
+    import f3d
+
+    f3d.Engine.autoload_plugins()
+    engine = f3d.Engine.create(True)
+    engine.options.update({"render.grid.enable": False, "ui.axis": False, "scene.up_direction": "+Z"})
+    engine.window.size = (size, size)
+    engine.scene.add(str(mesh))
+    camera = engine.window.camera  # near the studio's isometric view, CAD's +Z up
+    camera.reset_to_bounds()
+    camera.azimuth(35.0)
+    camera.elevation(30.0)
+    camera.reset_to_bounds()
+    engine.window.render_to_image().save(str(out))
+
+
+def f3d_pictures() -> None:
+    """The ``beside`` pictures, each in a process of its own (f3d's GL context apart from Facet's);
+    skipped without the f3d package (``pip install f3d``)."""
+    import importlib.util
+    import subprocess
+
+    if importlib.util.find_spec("f3d") is None:
+        print("f3d is not installed: its pictures are kept as they are")
+        return
+    for _, _, shots in GUIDE:
+        for shot in (s for s in shots if s.beside):
+            out = OUT / f"{shot.beside}.png"
+            command = [sys.executable, __file__, "--f3d", str(MESHES / shot.mesh), str(out)]
+            subprocess.run(command, check=True, capture_output=True)
+            print(f"{shot.beside:22s} f3d")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--md-only", action="store_true", help="only rewrite docs/gallery.md")
+    parser.add_argument("--f3d", nargs=2, metavar=("MESH", "PNG"), help="f3d's picture of one file")
     args = parser.parse_args(argv)
+    if args.f3d:
+        f3d_picture(Path(args.f3d[0]), Path(args.f3d[1]))
+        return 0
     names = [s.name for _, _, shots in GUIDE for s in shots]
     if len(set(names)) != len(names):
         raise SystemExit("make_gallery: duplicate picture names")
@@ -459,6 +523,7 @@ def main(argv: list[str] | None = None) -> int:
             Scene.model_validate(shot.scene)  # fail before rendering anything
     if not args.md_only:
         render_all()
+        f3d_pictures()
     write_atomic(MD, markdown().encode())
     print(f"wrote {MD.relative_to(ROOT)}")
     return 0
