@@ -14,12 +14,19 @@ spheres, cones, tori of random sizes on a grid; seed 1) for docs/performance.md 
 from __future__ import annotations
 
 import math
+import random
 import sys
 from pathlib import Path
 
 from OCP.BRep import BRep_Builder
 from OCP.BRepGProp import BRepGProp
-from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder
+from OCP.BRepPrimAPI import (
+    BRepPrimAPI_MakeBox,
+    BRepPrimAPI_MakeCone,
+    BRepPrimAPI_MakeCylinder,
+    BRepPrimAPI_MakeSphere,
+    BRepPrimAPI_MakeTorus,
+)
 from OCP.BRepTools import BRepTools
 from OCP.gp import gp_Pnt, gp_Trsf, gp_Vec
 from OCP.GProp import GProp_GProps
@@ -93,13 +100,22 @@ def bench(scale: float) -> tuple[TDocStd_Document, list]:
     return doc, [block, peg.Moved(_moved(34 * scale, 10 * scale, 0)), plate.Moved(_moved(0, -20 * scale, 0))]
 
 
+def _primitive(kind: int, a: float, b: float, c: float):
+    """A box, cylinder, sphere, cone or torus (``kind`` 0-4) of sizes a, b, c."""
+    if kind == 0:
+        return BRepPrimAPI_MakeBox(a, b, c).Shape()
+    if kind == 1:
+        return BRepPrimAPI_MakeCylinder(a / 2, c).Shape()
+    if kind == 2:
+        return BRepPrimAPI_MakeSphere(a / 2).Shape()
+    if kind == 3:
+        return BRepPrimAPI_MakeCone(a / 2, b / 4, c).Shape()
+    return BRepPrimAPI_MakeTorus(a / 2, b / 6).Shape()
+
+
 def assembly(path: Path, count: int) -> None:
     """``count`` distinct shapes (none instanced twice, so the file grows with them), each its own
     coloured part of one assembly."""
-    import random
-
-    from OCP.BRepPrimAPI import BRepPrimAPI_MakeCone, BRepPrimAPI_MakeSphere, BRepPrimAPI_MakeTorus
-
     rng = random.Random(1)
     doc = TDocStd_Document(TCollection_ExtendedString("XmlOcaf"))
     shapes = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
@@ -109,9 +125,7 @@ def assembly(path: Path, count: int) -> None:
     side = math.ceil(count ** (1 / 3))
     for i in range(count):
         a, b, c = (rng.uniform(2, 8) for _ in range(3))
-        shape = [lambda: BRepPrimAPI_MakeBox(a, b, c).Shape(), lambda: BRepPrimAPI_MakeCylinder(a / 2, c).Shape(),
-                 lambda: BRepPrimAPI_MakeSphere(a / 2).Shape(), lambda: BRepPrimAPI_MakeCone(a / 2, b / 4, c).Shape(),
-                 lambda: BRepPrimAPI_MakeTorus(a / 2, b / 6).Shape()][i % 5]()
+        shape = _primitive(i % 5, a, b, c)
         label = shapes.AddShape(shape, False)
         TDataStd_Name.Set_s(label, TCollection_ExtendedString(f"part {i}"))
         colors.SetColor(label, _color((rng.randrange(256), rng.randrange(256), rng.randrange(256))),
