@@ -3,7 +3,8 @@
 as a ``ParsedMesh`` with the normals OpenCascade computes and one part per (name, colour).
 
 The child (``os.fork``, allowed to Facet's own code under the parser guard by
-``sandbox.bounded_child``) asks to die with its parent, lowers its CPU-time limit to the bound
+``sandbox.bounded_child``) closes every descriptor but stdio and its answer pipe, asks to die with
+its parent, lowers its CPU-time limit to the bound
 (``RLIMIT_CPU``: SIGXCPU, then SIGKILL) and its address space to what the forked process held plus
 the memory bound (``RLIMIT_AS``), imports OpenCascade (first use: a plain render never loads it)
 and answers on a pipe with a JSON header and raw arrays. The parent waits at most the wall bound,
@@ -69,7 +70,11 @@ def _vm_bytes() -> int:
         return int(f.read().split()[0]) * resource.getpagesize()
 
 
-def _confine(seconds: float, memory: int) -> None:
+def _confine(write_fd: int, seconds: float, memory: int) -> None:
+    """The child's own limits; every descriptor but stdio and its answer pipe closed (a worker's
+    pipes, sockets and GL device files are not OpenCascade's)."""
+    os.closerange(3, write_fd)
+    os.closerange(write_fd + 1, resource.getrlimit(resource.RLIMIT_NOFILE)[0])
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
@@ -98,7 +103,7 @@ def _framed(header: dict[str, Any]) -> bytes:
 
 def _child(write_fd: int, data: bytes, kind: str, max_triangles: int, seconds: float, memory: int) -> None:
     try:
-        _confine(seconds, memory)
+        _confine(write_fd, seconds, memory)
         reply = _encode(importlib.import_module(KERNEL).tessellate(data, kind, max_triangles))
     except MeshError as exc:
         reply = _framed({"error": exc.message, "status": exc.status})

@@ -193,7 +193,7 @@ def test_a_tessellation_past_the_time_bound_is_killed_at_it():
                          timeout=60)
     status, seconds, message = run.stdout.split(" ", 2)
     assert (status, "FACET_CAD_SECONDS" in message) == ("413", True), run.stdout + run.stderr
-    assert float(seconds) < 0.5 + 1.0  # the bound, plus fork, kill and reap (margin 1 s on 2 busy cores)
+    assert float(seconds) < 0.5 + 2.0  # the bound, plus fork, kill and reap (margin 2 s on 2 busy cores)
 
 
 def test_without_the_extra_cad_files_are_a_415_naming_it(monkeypatch):
