@@ -579,4 +579,4 @@ def test_mesh_error_shape():
     e = MeshError("two\nlines", 415)
     assert str(e) == "two lines" and e.status == 415 and isinstance(e, ValueError)
     assert MeshError("x").status == 422
-    assert FORMATS == ("stl", "obj", "ply", "off", "glb", "gltf", "3mf")
+    assert FORMATS == ("stl", "obj", "ply", "off", "glb", "gltf", "3mf", "step", "stp", "iges", "igs", "brep")
