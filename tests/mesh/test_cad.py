@@ -15,16 +15,21 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from unittest.mock import patch
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from PIL import Image
 
 from app.common.errors import MeshError
 from app.mesh import cad, load_mesh
+from app.mesh.cad_check import check_cad
 from app.scene import Material
 from app.settings import CAD_EXTRA, cad_available, unavailable_formats
+from tests.hostile.make_corpus import step_assembly
 from tests.server import ROOT, Server
 
 pytestmark = pytest.mark.skipif(not cad_available(), reason=f"needs the CAD extra ({CAD_EXTRA})")
@@ -238,3 +243,48 @@ def test_refused_before_opencascade_runs():
         message = refused.value.message
         assert (refused.value.status, reason in message) == (status, True), message
         assert time.process_time() - start < 0.2  # the parent's own check: no child, no OpenCascade
+
+
+def _expanded(children: dict[int, list[int]], node: int) -> int:
+    """Instances under ``node`` by brute-force expansion (the oracle of the memoised count)."""
+    return 1 + sum(_expanded(children, kid) for kid in children.get(node, []))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(1, 8), st.integers(1, 8)), max_size=30))
+def test_the_assembly_count_is_exact_and_finds_every_cycle(links):
+    """With the limit at 50: an acyclic tree is refused (413) exactly when some product places more
+    than 50 instances (brute-force expansion); a cyclic one is always refused."""
+    children: dict[int, list[int]] = {}
+    for parent, child in links:
+        children.setdefault(parent, []).append(child)
+    reach = {n: set(children.get(n, [])) for n in range(1, 9)}
+    for _ in range(8):
+        reach = {n: r | {m for k in r for m in reach[k]} for n, r in reach.items()}
+    cyclic = any(n in reach[n] for n in reach)
+    with patch("app.mesh.cad_check.MAX_INSTANCES", 50):
+        try:
+            check_cad(step_assembly(links), "step")
+            status = None
+        except MeshError as refused:
+            status = refused.status
+    if cyclic:
+        assert status in (413, 422)
+    else:
+        over = max((_expanded(children, n) for n in children), default=0) > 50
+        assert status == (413 if over else None)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.data())
+def test_damaged_step_is_passed_on_or_refused_with_a_4xx(data):
+    step = bytearray((DATA / "bench.step").read_bytes())
+    cut = data.draw(st.integers(0, len(step)))
+    for _ in range(data.draw(st.integers(0, 8))):
+        step[data.draw(st.integers(0, len(step) - 1))] = data.draw(st.integers(0, 255))
+    start = time.process_time()
+    try:
+        check_cad(bytes(step[:cut]) if data.draw(st.booleans()) else bytes(step), "step")
+    except MeshError as refused:
+        assert 400 <= refused.status < 500
+    assert time.process_time() - start < 0.2  # linear checks on a 42 KB file
