@@ -288,3 +288,9 @@ def test_damaged_step_is_passed_on_or_refused_with_a_4xx(data):
     except MeshError as refused:
         assert 400 <= refused.status < 500
     assert time.process_time() - start < 0.2  # linear checks on a 42 KB file
+
+
+def test_the_other_extensions_name_the_same_readers(tmp_path):
+    for source, alias in (("bench.step", "BENCH.STP"), ("bench.igs", "bench.IGES")):
+        (tmp_path / alias).write_bytes((DATA / source).read_bytes())
+        assert load_mesh(tmp_path / alias).triangle_count == load_mesh(DATA / source).triangle_count
