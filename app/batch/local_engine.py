@@ -18,24 +18,23 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import signal
 import time
 from collections import deque
 from collections.abc import Callable
 from multiprocessing.connection import wait
 from typing import Any
 
+from app.batch.manifest import Record, Status
 from app.batch.plan import FileJob
-from app.batch.stages import Result, failed, worker_main
+from app.batch.stages import failed, worker_main
+from app.common.supervision import MAX_STARTUP_DEATHS, STARTUP_TIMEOUT_S, death_reason
 from app.gpu import GLUnavailable
 from app.gpu.context import gl_was_used
 from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 
 JOBS_AHEAD = 3  # jobs in flight per worker: one parsing, one rendering, one encoding
-MAX_STARTUP_DEATHS = 3
-STARTUP_TIMEOUT = 120.0  # seconds for a worker to import, create its GL context and say "ready"
-OnResult = Callable[[FileJob, list[Result]], None]
+OnResult = Callable[[FileJob, list[Record]], None]
 
 
 class _Worker:
@@ -73,15 +72,6 @@ class _Worker:
             self.process.join()
         self.jobs.close()
         self.results.close()
-
-
-def _death_reason(exitcode: int | None) -> str:
-    if exitcode is not None and exitcode < 0:
-        try:
-            return f"the render worker died (signal {signal.Signals(-exitcode).name})"
-        except ValueError:
-            return f"the render worker died (signal {-exitcode})"
-    return f"the render worker died (exit status {exitcode})"
 
 
 def start_method() -> str:
@@ -130,12 +120,12 @@ class LocalEngine:
     def busy(self) -> bool:
         return bool(self.pending or self.suspects or any(w.outstanding for w in self.pool))
 
-    def replace(self, worker: _Worker, reason: str) -> None:
+    def replace(self, worker: _Worker, reason: str, status: Status = "render_failed") -> None:
         held = worker.outstanding
         if not worker.ready:  # it died starting up: not the fault of the files it was given
             (self.suspects if worker.isolated else self.pending).extendleft(reversed(held))
         elif held and (worker.isolated or len(held) == 1):
-            self.on_result(held[0], failed(held[0], reason))
+            self.on_result(held[0], failed(held[0], reason, status=status))
             self.suspects.extend(held[1:])
         else:
             self.suspects.extend(held)
@@ -177,20 +167,21 @@ class LocalEngine:
             except (EOFError, OSError):
                 pass
             worker.process.join(timeout=5)
-            self.replace(worker, _death_reason(worker.process.exitcode))
+            self.replace(worker, death_reason(worker.process.exitcode))
 
     def check_deadlines(self) -> None:
         now = time.monotonic()
         for worker in list(self.pool):
-            if not worker.ready and now - worker.last_activity > max(self.timeout, STARTUP_TIMEOUT):
-                reason = f"the render worker did not start within {STARTUP_TIMEOUT:g} s"
+            status: Status = "render_failed"
+            if not worker.ready and now - worker.last_activity > max(self.timeout, STARTUP_TIMEOUT_S):
+                reason = f"the render worker did not start within {STARTUP_TIMEOUT_S:g} s"
             elif worker.ready and worker.outstanding and now - worker.last_activity > self.timeout:
-                reason = f"timed out: no result within {self.timeout:g} s"
+                reason, status = f"timed out: no result within {self.timeout:g} s", "timeout"
             else:
                 continue
             worker.process.kill()
             worker.process.join()
-            self.replace(worker, reason)
+            self.replace(worker, reason, status)
 
     def stop(self, timeout: float = 10.0) -> None:
         for w in self.pool:
@@ -200,7 +191,7 @@ class LocalEngine:
 def run_local(
     jobs: list[FileJob],
     scenes: dict[str, Scene],
-    on_result: Callable[[FileJob, list[Result]], None],
+    on_result: OnResult,
     workers: int = 1,
     backend: str | None = None,
     max_triangles: int = MAX_TRIANGLES,

@@ -24,9 +24,16 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from app.common.errors import UsageError
 from app.common.files import sync_filesystem
 
+# ok, or why not: the file could not be read (missing, refused, over a size limit), it is not a
+# valid mesh, the render failed (or its worker died), it outlasted --timeout, the image could not be
+# written; "failed" is what manifests written before these statuses say
+Status = Literal["ok", "read_failed", "mesh_error", "render_failed", "timeout", "write_failed"]
+STATUSES: tuple[str, ...] = Status.__args__  # type: ignore[attr-defined]
+
 
 class Record(BaseModel):
-    """One output of one source file."""
+    """One output of one source file: the one result record of a batch render (the worker makes
+    it, the engines carry it, the runner counts it, the manifest stores it)."""
 
     model_config = ConfigDict(extra="ignore")
 
@@ -35,7 +42,7 @@ class Record(BaseModel):
     scene: str  # sha256 of the canonical scene JSON with this view's camera applied
     view: str  # iso, front, top, side, turn000...
     output: str  # the PNG's path relative to the output folder (POSIX separators)
-    status: Literal["ok", "failed"]
+    status: Status | Literal["failed"]
     reason: str | None = None  # why it failed (or which shading mode auto chose)
     width: int | None = None
     height: int | None = None

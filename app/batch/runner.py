@@ -25,11 +25,11 @@ from typing import Any
 
 from tqdm import tqdm
 
+from app.batch.listing import listed_sources
 from app.batch.local_engine import LocalEngine
 from app.batch.manifest import ManifestWriter, Record, now, read_records
 from app.batch.plan import BatchError, FileJob, discover, parse_views, plan, view_scene
 from app.batch.ray_engine import run_ray
-from app.batch.stages import Result
 from app.scene import Scene
 from app.settings import BATCH_FILE_TIMEOUT_S, MAX_TRIANGLES
 
@@ -127,28 +127,6 @@ def remove_stale_temps(folder: Path) -> int:
     return removed
 
 
-def _record(job: FileJob, result: Result, engine: str) -> Record:
-    return Record(
-        source=job.source,
-        source_sha256=result.source_sha256,
-        scene=result.output.scene,
-        view=result.output.view,
-        output=result.output.rel,
-        status="ok" if result.status == "ok" else "failed",
-        reason=result.reason,
-        width=result.width,
-        height=result.height,
-        png_bytes=result.png_bytes,
-        png_sha256=result.png_sha256,
-        format=result.format,
-        variant=result.variant,
-        timings={k: round(v, 6) for k, v in result.timings.items()},
-        notes=list(result.notes),
-        engine=engine,
-        time=now(),
-    )
-
-
 def _check(engine: str, jobs: int) -> None:
     if engine not in ("local", "ray"):
         raise BatchError(f"unknown engine {engine!r}: use local or ray")
@@ -158,7 +136,7 @@ def _check(engine: str, jobs: int) -> None:
 
 def _run_recorded(
     manifest_path: Path, outdir: Path, count: int, progress: bool | None, summary: Summary,
-    render: Callable[[Callable[[FileJob, list[Result]], None]], None],
+    render: Callable[[Callable[[FileJob, list[Record]], None]], None],
 ) -> None:
     """Run ``render``, recording each finished file in the manifest and on the progress bar (the
     PNGs under ``outdir`` are made durable before their records are)."""
@@ -178,17 +156,16 @@ class _Recorder:
     summary: Summary
     engine: str
 
-    def __call__(self, job: FileJob, results: list[Result]) -> None:
+    def __call__(self, job: FileJob, results: list[Record]) -> None:
         summary = self.summary
-        for result in results:
-            self.writer.append(_record(job, result, self.engine))
-            if result.status == "ok":
+        for record in results:
+            record.engine, record.time = self.engine, now()
+            self.writer.append(record)
+            if record.status == "ok":
                 summary.succeeded += 1
             else:
                 summary.failed += 1
-                summary.failures.append(
-                    Failure(job.source, result.output.rel, result.output.view, result.reason or "")
-                )
+                summary.failures.append(Failure(job.source, record.output, record.view, record.reason or ""))
         self.bar.update(1)
         if summary.failed:
             self.bar.set_postfix(failed=summary.failed, refresh=False)
@@ -214,13 +191,15 @@ def thumbnails(
     backend: str | None = None,
     gpus_per_actor: float = 0.0,
     chunk_files: int = 8,
+    from_list: str | os.PathLike[str] | None = None,
 ) -> Summary:
     """Render a thumbnail per view of every mesh file under ``paths`` into ``outdir``.
 
     Resumable: outputs whose manifest record matches (source sha256, scene digest, view) and
     whose PNG is complete are skipped. Failures are recorded and counted, never raised; user
     errors (bad view, missing source, colliding names) raise BatchError before anything runs.
-    ``progress``: None shows a bar only when stderr is a terminal.
+    ``progress``: None shows a bar only when stderr is a terminal. ``from_list``: a file naming
+    more sources, one a line (app/batch/listing.py).
     """
     start = time.perf_counter()
     _check(engine, jobs)
@@ -232,6 +211,8 @@ def thumbnails(
     local = LocalEngine(scenes, jobs, backend, max_triangles, timeout) if engine == "local" else None
     try:
         sources = discover(sources_given, include, exclude, skip=out.resolve())
+        if from_list is not None:
+            sources += listed_sources(from_list)
         manifest_path = Path(manifest).absolute() if manifest else out / MANIFEST_NAME
         summary = Summary(manifest=str(manifest_path), engine=engine)
         out.mkdir(parents=True, exist_ok=True)
@@ -240,7 +221,7 @@ def thumbnails(
             todo, current = plan(sources, scenes, out, read_records(manifest_path))
             summary.files, summary.skipped = len(sources), len(current)
 
-            def render(on_result: Callable[[FileJob, list[Result]], None]) -> None:
+            def render(on_result: Callable[[FileJob, list[Record]], None]) -> None:
                 if local is not None:
                     local.run(todo, on_result)
                 else:

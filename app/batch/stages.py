@@ -6,10 +6,10 @@ next file and encoding/writing the previous one overlap with rendering:
 
     loader thread: read bytes, sha256, parse (load_isolated: in a confined child process)
     GL thread:     plan and draw every view (app.pipeline.draw, on the thread that created the renderer)
-    writer thread: pixels + PNG (app.pipeline.finish), store (write atomically, or keep the bytes for Ray)
+    writer thread: pixels + PNG (app.pipeline.finish), store (write atomically, where the worker runs)
 
 Every failure of one file (unreadable, corrupt, over a limit, a render error) becomes a failed
-Result with its reason; only the death of the process itself is left to the supervisor.
+record with its status and reason; only the death of the process itself is left to the supervisor.
 """
 
 from __future__ import annotations
@@ -23,11 +23,12 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from app import pipeline
+from app.batch.manifest import Record, Status
 from app.batch.plan import FileJob, Thumbnail
 from app.common.errors import MeshError
 from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
@@ -46,27 +47,19 @@ _OCTAHEDRON = (
 )
 
 
-@dataclass
-class Result:
-    """What became of one output."""
-
-    output: Thumbnail
-    status: str  # "ok" | "failed"
-    reason: str | None = None
-    source_sha256: str | None = None
-    width: int | None = None
-    height: int | None = None
-    png_bytes: int | None = None
-    png_sha256: str | None = None
-    variant: str | None = None
-    timings: dict[str, float] = field(default_factory=dict)
-    data: bytes | None = None  # the image file, when the driver writes it (Ray)
-    notes: tuple[str, ...] = ()  # what the loader could not honour (e.g. a missing MTL)
-    format: str = "png"  # the image file's format: png, webp, avif or jpeg
+def result(job: FileJob, output: Thumbnail, status: Status, reason: str | None = None,
+           digest: str | None = None, timings: dict[str, float] | None = None, **image: Any) -> Record:
+    """The manifest record of one output (the one result record: engines, runner and manifest
+    share it; ``engine`` and ``time`` are set when it is written). ``timings`` in seconds."""
+    return Record(source=job.source, source_sha256=digest, scene=output.scene, view=output.view,
+                  output=output.rel, status=status, reason=reason,
+                  timings={k: round(v, 6) for k, v in (timings or {}).items()}, **image)
 
 
-def failed(job: FileJob, reason: str, source_sha256: str | None = None, **timings: float) -> list[Result]:
-    return [Result(o, "failed", reason, source_sha256, timings=dict(timings)) for o in job.outputs]
+def failed(job: FileJob, reason: str, source_sha256: str | None = None,
+           status: Status = "render_failed", **timings: float) -> list[Record]:
+    """One failed record per output of ``job``."""
+    return [result(job, o, status, reason, source_sha256, timings) for o in job.outputs]
 
 
 def _describe(exc: BaseException) -> str:
@@ -110,14 +103,15 @@ class _Loaded:
     digest: str | None
     mesh: Any  # Mesh | BaseException
     timings: dict[str, float]
+    status: Status = "mesh_error"  # what a failure here is: read_failed (fetch) or mesh_error (parse)
 
 
 class _Stages:
     """The three stages of one worker's run_pipeline and the queues between them."""
 
     def __init__(self, fetch: Callable[[FileJob], Source], renderer: GLRenderer, scenes: dict[str, Scene],
-                 store: Callable[[Thumbnail, bytes], None] | None,
-                 finish: Callable[[FileJob, list[Result]], None], max_triangles: int):
+                 store: Callable[[Thumbnail, bytes], None],
+                 finish: Callable[[FileJob, list[Record]], None], max_triangles: int):
         self.fetch, self.renderer, self.store, self.finish = fetch, renderer, store, finish
         self.max_triangles = max_triangles
         self.by_label = {o_view.partition(":")[0]: s for o_view, s in scenes.items()}
@@ -130,9 +124,11 @@ class _Stages:
         try:
             for job in jobs:
                 t0 = time.perf_counter()
-                digest = None
+                digest: str | None = None
+                stage: Status = "read_failed"
                 try:
                     data, siblings = self.fetch(job)
+                    stage = "mesh_error"
                     digest = content_digest(data, siblings)  # the one hash of the file (and siblings)
                     t1 = time.perf_counter()
                     mesh, _parse = load_isolated(  # in a confined child (app/mesh/isolate.py)
@@ -141,7 +137,7 @@ class _Stages:
                     timings = {"read": t1 - t0, "parse": time.perf_counter() - t1}
                     self.parsed.put(_Loaded(job, digest, mesh, timings))
                 except Exception as exc:  # one bad file must not stop the batch
-                    self.parsed.put(_Loaded(job, digest, exc, {"read": time.perf_counter() - t0}))
+                    self.parsed.put(_Loaded(job, digest, exc, {"read": time.perf_counter() - t0}, stage))
         except BaseException as exc:  # the job source itself failed (lost connection)
             self.errors.append(exc)
         finally:
@@ -153,7 +149,8 @@ class _Stages:
             job, mesh = item.job, item.mesh
             if isinstance(mesh, BaseException):
                 reason = _describe(mesh)
-                self.rendered.put((item, job.outputs[0], failed(job, reason, item.digest, **item.timings)))
+                failures = failed(job, reason, item.digest, item.status, **item.timings)
+                self.rendered.put((item, job.outputs[0], failures))
             else:
                 for output in job.outputs:
                     try:
@@ -165,7 +162,7 @@ class _Stages:
 
     def write(self) -> None:
         """Writer thread: pixels, PNG, store; one ``finish`` call per job."""
-        results: list[Result] = []
+        results: list[Record] = []
         while (entry := self.rendered.get()) is not _END:
             item, output, payload = entry
             if output is None:  # the job is complete
@@ -178,25 +175,26 @@ class _Stages:
                 results.extend(payload)
             elif isinstance(payload, BaseException):
                 reason = _describe(payload)
-                results.append(Result(output, "failed", reason, item.digest, timings=item.timings))
+                results.append(result(item.job, output, "render_failed", reason, item.digest, item.timings))
             else:
                 results.append(self._encode(item, output, payload))
 
-    def _encode(self, item: _Loaded, output: Thumbnail, drawn: pipeline.Drawn) -> Result:
+    def _encode(self, item: _Loaded, output: Thumbnail, drawn: pipeline.Drawn) -> Record:
+        status: Status = "render_failed"
         try:
             t0 = time.perf_counter()
             image = pipeline.finish(drawn)
             t1 = time.perf_counter()
-            if self.store is not None:
-                self.store(output, image.data)
+            status = "write_failed"
+            self.store(output, image.data)
             t2 = time.perf_counter()
         except Exception as exc:
-            return Result(output, "failed", _describe(exc), item.digest, timings=item.timings)
+            return result(item.job, output, status, _describe(exc), item.digest, item.timings)
         timings = {**item.timings, "render": drawn.seconds, "encode": t1 - t0, "write": t2 - t1}
-        return Result(
-            output, "ok", image.reason, item.digest, image.width, image.height, len(image.data),
-            hashlib.sha256(image.data).hexdigest(), image.variant, timings,
-            None if self.store is not None else image.data, item.mesh.notes, image.format,
+        return result(
+            item.job, output, "ok", image.reason, item.digest, timings, width=image.width,
+            height=image.height, png_bytes=len(image.data), png_sha256=hashlib.sha256(image.data).hexdigest(),
+            variant=image.variant, notes=list(item.mesh.notes), format=image.format,
         )
 
 
@@ -205,13 +203,13 @@ def run_pipeline(
     fetch: Callable[[FileJob], Source],
     renderer: GLRenderer,
     scenes: dict[str, Scene],
-    store: Callable[[Thumbnail, bytes], None] | None,
-    finish: Callable[[FileJob, list[Result]], None],
+    store: Callable[[Thumbnail, bytes], None],
+    finish: Callable[[FileJob, list[Record]], None],
     max_triangles: int = MAX_TRIANGLES,
 ) -> None:
     """Process ``jobs`` in order; ``finish`` is called (on the writer thread) once per job.
 
-    ``store`` writes one PNG (local engine); with None the bytes travel back in Result.data.
+    ``store`` writes one PNG, where the worker runs (no image bytes travel back).
     Must be called on the thread that created ``renderer``."""
     stages = _Stages(fetch, renderer, scenes, store, finish, max_triangles)
     load_thread = threading.Thread(target=stages.load, args=(jobs,), name="facet-load", daemon=True)
@@ -288,7 +286,7 @@ def worker_main(
     def store(output: Thumbnail, png: bytes) -> None:
         write_png(output, png, mode)
 
-    def finish(job: FileJob, results: list[Result]) -> None:
+    def finish(job: FileJob, results: list[Record]) -> None:
         result_conn.send(("done", job.index, results))
 
     try:

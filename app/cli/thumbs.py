@@ -24,6 +24,8 @@ def cmd_thumbs(args: argparse.Namespace) -> int:
         scene = build_scene(scene, format=args.format)
     if args.jobs < 1:
         raise UsageError("--jobs must be at least 1")
+    if not args.sources and args.from_list is None:
+        raise UsageError("give SRC (files or folders) or --from-list FILE")
     summary = thumbnails(
         args.sources,
         args.outdir,
@@ -41,6 +43,7 @@ def cmd_thumbs(args: argparse.Namespace) -> int:
         backend=args.backend,
         gpus_per_actor=args.ray_gpus_per_actor,
         chunk_files=args.chunk,
+        from_list=args.from_list,
     )
     for failure in summary.failures[:MAX_LISTED_FAILURES]:
         print(f"facet thumbs: failed: {failure.source} [{failure.view}]: {failure.reason}", file=sys.stderr)
@@ -57,7 +60,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="batch thumbnails of mesh files and folders (resumable, atomic, local or Ray)",
         description="Render a thumbnail per view of every STL/OBJ/PLY/OFF/GLB/glTF file under SRC.",
     )
-    p.add_argument("sources", nargs="+", metavar="SRC", help="mesh files or folders (walked recursively)")
+    p.add_argument("sources", nargs="*", metavar="SRC", help="mesh files or folders (walked recursively)")
+    p.add_argument("--from-list", metavar="FILE",
+                   help="also render the files FILE names, one path a line (relative to FILE's folder)")
     p.add_argument("-o", "--outdir", required=True, help="output folder (mirrors the source folders)")
     p.add_argument("--views", action="append",
                    help="iso|front|top|side|scene|turntable:N, comma-separated or repeated (default iso)")

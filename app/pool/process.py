@@ -13,11 +13,11 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.forkserver
 import os
-import signal
 import time
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
+from app.common.supervision import exit_text
 from app.pool.child import WorkerConfig, worker_main
 from app.pool.isolation import worker_environment
 from app.pool.messages import Reply, Request, Started, StartFailed
@@ -48,15 +48,6 @@ def open_fds(pid: int) -> int:
         return len(os.listdir(f"/proc/{pid}/fd"))
     except OSError:
         return 0
-
-
-def exit_text(code: int | None) -> str:
-    if code is not None and code < 0:
-        try:
-            return signal.Signals(-code).name
-        except ValueError:
-            return f"signal {-code}"
-    return f"exit status {code}"
 
 
 def _start(proc: Any, settings: Settings) -> None:

@@ -20,7 +20,7 @@ from PIL import Image
 
 from app.batch import local_engine as batch_local
 from app.batch import stages as batch_worker
-from app.batch.manifest import ManifestWriter, Record, read_records
+from app.batch.manifest import STATUSES, ManifestWriter, Record, read_records
 from app.batch.plan import Source, discover, name_outputs, parse_views, view_scene
 from app.batch.runner import BatchError, remove_stale_temps, thumbnails
 from app.cli.main import main
@@ -171,7 +171,7 @@ def test_every_format_failures_recorded_and_rerun_renders_nothing(tmp_path: Path
         assert records[rel].source_sha256 is not None and len(records[rel].source_sha256) == 64
     for path in bad:
         record = records[path.relative_to(src).with_suffix(".png").as_posix()]
-        assert record.status == "failed" and record.reason, f"{path.name}: {record}"
+        assert record.status == "mesh_error" and record.reason, f"{path.name}: {record}"
         assert not (out / record.output).exists()
     assert "empty" in records["bad/empty.png"].reason
     before = {rel: (out / rel).stat().st_mtime_ns for rel in expected}
@@ -268,7 +268,7 @@ def _check_folder(out: Path, size: int) -> None:
         if path.is_dir():
             continue
         if path.name == "manifest.jsonl":
-            assert all(line["status"] in ("ok", "failed") for line in manifest_lines(path))
+            assert all(line["status"] in STATUSES for line in manifest_lines(path))
             continue
         if path.name.startswith(".") and path.name.endswith(".tmp"):
             continue

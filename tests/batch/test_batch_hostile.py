@@ -67,8 +67,8 @@ def test_hostile_sources_fail_fast_and_links_inside_are_followed(tmp_path: Path)
 
     records, elapsed = run([hostile_tree(tmp_path)], tmp_path / "thumbs")
     status = {rel: r.status for rel, r in records.items()}
-    assert status == {"good.png": "ok", "inside.png": "ok", "zero.png": "failed", "passwd.png": "failed",
-                      "fifo.png": "failed", "outside.png": "failed"}
+    assert status == {"good.png": "ok", "inside.png": "ok", "zero.png": "read_failed",
+                      "passwd.png": "read_failed", "fifo.png": "read_failed", "outside.png": "read_failed"}
     expected = {"zero.png": "leaves the folder walked", "passwd.png": "leaves the folder walked",
                 "outside.png": "leaves the folder walked", "fifo.png": "not a regular file"}
     for rel, words in expected.items():
@@ -83,7 +83,7 @@ def test_a_device_named_directly_is_refused(tmp_path: Path) -> None:
     still be a regular file."""
     (tmp_path / "zero.stl").symlink_to("/dev/zero")
     records, _ = run([tmp_path / "zero.stl"], tmp_path / "thumbs")
-    assert records["zero.png"].status == "failed"
+    assert records["zero.png"].status == "read_failed"
     assert "not a regular file" in (records["zero.png"].reason or "")
     assert records["zero.png"].timings["read"] <= READ_BOUND_S
 
@@ -101,7 +101,7 @@ def test_links_inside_outdir_get_no_output(tmp_path: Path) -> None:
     records, _ = run([src], out)
     assert records["c.png"].status == "ok" and (out / "c.png").stat().st_size == records["c.png"].png_bytes
     for rel in ("cars/a.png", "b.png"):
-        assert records[rel].status == "failed", rel
+        assert records[rel].status == "write_failed", rel
         assert "no output written" in (records[rel].reason or "") and "symbolic link" in records[rel].reason
     assert sorted(p.name for p in outside.iterdir()) == ["victim.png"]  # nothing new, no temp file
     assert (outside / "victim.png").read_bytes() == b"keep me"
