@@ -136,10 +136,11 @@ def run_ray(
     timeout: float = BATCH_FILE_TIMEOUT_S,
     gpus_per_actor: float = 0.0,
     chunk_files: int = 8,
-    renderer: type = Renderer,
+    renderer: type | None = None,
 ) -> None:
     """Render ``jobs`` on a Ray Data actor pool; ``on_result`` is called on the driver once per
-    job, in completion order (a job whose batch was lost too often gets a render_failed result)."""
+    job, in completion order (a job whose batch was lost too often gets a render_failed result).
+    ``renderer``: the actors' callable class (default ``Renderer``; tests give a subclass)."""
     if not jobs:
         return
     try:
@@ -153,7 +154,7 @@ def run_ray(
         constructor = {"scenes": scenes, "backend": backend, "max_triangles": max_triangles,
                        "timeout": timeout}
         by_index = {job.index: job for job in jobs}
-        dataset = _dataset(ray, jobs, renderer, constructor, actors, gpus_per_actor, chunk_files)
+        dataset = _dataset(ray, jobs, renderer or Renderer, constructor, actors, gpus_per_actor, chunk_files)
         for index, results, fatal in _rows(dataset):
             if fatal:
                 raise GLUnavailable(fatal)
