@@ -118,8 +118,8 @@ def test_cluster_one_record_per_input_same_pngs_as_local_no_mesh_read_by_driver(
 
 
 class CrashingRenderer(ray_engine.Renderer):
-    """A Renderer whose render worker is SIGKILLed by any file named crash*; each attempt on such a
-    file appends a line to ``<file>.attempts`` first."""
+    """A Renderer whose render worker is SIGKILLed by any file named crash* (each attempt on such a
+    file appends a line to ``<file>.attempts`` first) and hangs on slow* files."""
 
     def __init__(self, *args: Any, **kwargs: Any):
         original = batch_stages.read_source
@@ -129,30 +129,33 @@ class CrashingRenderer(ray_engine.Renderer):
                 with open(job.source + ".attempts", "a") as log:
                     log.write(f"{os.getpid()}\n")
                 os.kill(os.getpid(), signal.SIGKILL)
+            if Path(job.source).name.startswith("slow"):
+                time.sleep(60)
             return original(job)
 
         batch_stages.read_source = read  # the render worker is forked from this actor: it inherits this
         super().__init__(*args, **kwargs)
 
 
-def test_a_mesh_that_kills_its_worker_fails_after_bounded_attempts(
+def test_a_mesh_that_kills_or_outlasts_its_worker_fails_after_bounded_attempts(
     tmp_path: Path, cluster: Any, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     src = tmp_path / "src"
     src.mkdir()
     data = trimesh.creation.icosphere(subdivisions=1).export(file_type="stl")
-    for name in ["a.stl", "b.stl", "crash.stl", "c.stl", "d.stl", "e.stl"]:
+    for name in ["a.stl", "b.stl", "crash.stl", "c.stl", "d.stl", "slow.stl", "e.stl"]:
         (src / name).write_bytes(data)
     monkeypatch.setattr(ray_engine, "Renderer", CrashingRenderer)
     summary = thumbnails([src], tmp_path / "out", size=32, jobs=2, engine="ray", chunk_files=3,
-                         progress=False)
+                         timeout=3.0, progress=False)
     reasons = {f.output: f.reason for f in summary.failures}
-    assert (summary.succeeded, summary.failed) == (5, 1), reasons
+    assert (summary.succeeded, summary.failed) == (5, 2), reasons
     assert reasons["crash.png"] == "the render worker died (signal SIGKILL)"
+    assert reasons["slow.png"] == "timed out: no result within 3 s"
     attempts = (src / "crash.stl.attempts").read_text().splitlines()
     assert 1 <= len(attempts) <= WORKER_ATTEMPTS, attempts
     records = read_records(tmp_path / "out" / "manifest.jsonl")
-    assert records["crash.png"].status == "render_failed"
+    assert (records["crash.png"].status, records["slow.png"].status) == ("render_failed", "timeout")
     for name in "abcde":
         assert decode(tmp_path / "out" / f"{name}.png").shape == (32, 32, 3)
 
