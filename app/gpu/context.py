@@ -4,7 +4,9 @@ Everything is read through ``app.settings.GLSettings`` (the environment):
 ``FACET_GL_BACKEND=egl|osmesa`` forces one backend, ``FACET_LIBEGL``/``FACET_LIBGL``/
 ``FACET_LIBOSMESA`` name the libraries (by soname,
 ``libEGL.so.1``, ``libGL.so.1``, ``libOSMesa.so.8``, because the unversioned links exist only
-where -dev packages are installed), ``FACET_EGL_DEVICE`` picks an EGL device (GPU). Every context
+where -dev packages are installed), ``FACET_EGL_DEVICE`` picks an EGL device (GPU); without it, a
+process given a GPU (``CUDA_VISIBLE_DEVICES``, as Ray sets it) uses the EGL device that is that
+CUDA device (app/gpu/egl_devices.py). Every context
 needs OpenGL 4.3 core (storage buffers). A context belongs to the thread that created it; Facet
 gives each render worker its own.
 
@@ -23,6 +25,7 @@ from typing import Any
 
 import moderngl
 
+from app.gpu.egl_devices import cuda_egl_device
 from app.settings import GL_BACKENDS, GLSettings
 
 GL_REQUIRE = 430
@@ -110,6 +113,8 @@ def _egl(settings: GLSettings, device: int | None) -> GLContext:
             f"EGL: cannot load {settings.libegl} (apt-get install libegl1 libegl-mesa0)"
         ) from exc
     kwargs: dict[str, Any] = {"backend": "egl", "libegl": settings.libegl, "libgl": settings.libgl}
+    if device is None:  # the device choice: the GPU this process was given (app/gpu/egl_devices.py)
+        device = cuda_egl_device(settings.libegl)
     if device is not None:
         kwargs["device_index"] = device
     try:
