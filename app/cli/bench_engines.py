@@ -4,7 +4,8 @@ with what the driver itself spent: its CPU seconds and its peak resident memory.
 
 The files are ``--files`` small closed meshes (icospheres of 320 triangles, each scaled a little
 differently so that every file and PNG is distinct), rendered at ``--size``². The machine's load
-average is printed with the rows: on a shared machine the numbers move with it.
+average is printed with the rows: on a shared machine the numbers move with it. (It lives in
+app/cli, not app/bench: app.bench may not import app.batch, its sibling layer.)
 """
 
 from __future__ import annotations
