@@ -190,17 +190,15 @@ def thumbnails(
     timeout: float = BATCH_FILE_TIMEOUT_S,
     backend: str | None = None,
     gpus_per_actor: float = 0.0,
-    chunk_files: int = 8,
-    from_list: str | os.PathLike[str] | None = None,
+    chunk_files: int = 8, from_list: str | os.PathLike[str] | None = None,
 ) -> Summary:
     """Render a thumbnail per view of every mesh file under ``paths`` into ``outdir``.
 
     Resumable: outputs whose manifest record matches (source sha256, scene digest, view) and
     whose PNG is complete are skipped. Failures are recorded and counted, never raised; user
     errors (bad view, missing source, colliding names) raise BatchError before anything runs.
-    ``progress``: None shows a bar only when stderr is a terminal. ``from_list``: a file naming
-    more sources, one a line (app/batch/listing.py).
-    """
+    ``progress``: None shows a bar only when stderr is a terminal; ``from_list``: a file naming
+    more sources, one a line (app/batch/listing.py)."""
     start = time.perf_counter()
     _check(engine, jobs)
     sources_given = [paths] if isinstance(paths, (str, os.PathLike)) else list(paths)
@@ -210,9 +208,8 @@ def thumbnails(
     # local workers start now, and compile their programs while the folders are walked and hashed
     local = LocalEngine(scenes, jobs, backend, max_triangles, timeout) if engine == "local" else None
     try:
-        sources = discover(sources_given, include, exclude, skip=out.resolve())
-        if from_list is not None:
-            sources += listed_sources(from_list)
+        sources = discover(sources_given, include, exclude, skip=out.resolve()) + (
+            listed_sources(from_list) if from_list is not None else [])
         manifest_path = Path(manifest).absolute() if manifest else out / MANIFEST_NAME
         summary = Summary(manifest=str(manifest_path), engine=engine)
         out.mkdir(parents=True, exist_ok=True)
