@@ -496,7 +496,8 @@ def test_dropping_a_gltf_and_its_buffer(page: Any) -> None:
         )
 
     assert change(page, drop) == "ok"
-    digest = content_digest(text, {"bin/quad data.bin": data})
+    # the buffer is keyed by the URI the .gltf writes, as from a folder or a zip (one hash for all)
+    digest = content_digest(text, {"bin/quad%20data.bin": data})
     assert page.locator("#mesh-select").input_value() == f"upload:{digest}"  # the part the URI names
     assert page.locator("#drop-hint").is_hidden()
     parts = page.locator("#parts-list .part")
