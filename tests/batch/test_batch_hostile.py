@@ -25,7 +25,13 @@ from app.cli.main import main
 from app.common.files import DEFAULT_MODE, UnsafeOutput, write_atomic_under
 
 SIZE = 32
+# A refusal reads nothing: measured 0.13-0.27 ms per refused source at load 13-15 on a 2-core EPYC
+# VM, so 1 s is over 3,000x that; what the fix prevents is unbounded (a FIFO blocks until the 30 s
+# file timeout, /dev/zero reads until MemoryError at 2 GB, i.e. seconds).
 READ_BOUND_S = 1.0
+# The whole hostile run against the same run of the good files alone (the baseline, measured in the
+# same test): refusals add under a second in all; 10 s covers a worker restart and load spikes and is
+# still a third of the 30 s a blocked FIFO alone would add.
 RUN_MARGIN_S = 10.0
 FILE_TIMEOUT_S = 30.0  # the per-file timeout: what a FIFO would cost without the fix
 

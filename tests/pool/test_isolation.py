@@ -82,6 +82,10 @@ def test_the_worker_has_no_new_privs_and_a_bounded_address_space(server):
     pid = server.workers()[0]["pid"]
     assert status_field(pid, "NoNewPrivs") == "1"
     limit = address_space_limit(pid)
+    # Not a timing: the limit the worker set from its settings. RLIMIT_AS = the RSS ceiling + 2x the
+    # warm worker's virtual excess, at least MIN_HEADROOM (app/pool/isolation.py); the excess of a
+    # warm llvmpipe worker is 650-900 MB here, so the headroom is 1.3-1.8 GiB: 4 GiB bounds it above
+    # with a 2x margin, and a limit that were not set (unlimited) fails.
     assert RSS_LIMIT_MB * MiB + MIN_HEADROOM <= limit <= RSS_LIMIT_MB * MiB + 4096 * MiB
 
 

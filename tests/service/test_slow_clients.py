@@ -16,6 +16,7 @@ import pytest
 
 from tests.pool.test_crash import Background
 from tests.server import Server
+from tests.service.test_edge import read_all
 
 HEADER_S, BODY_S, LIMIT = 1.0, 1.5, 256 * 1024
 # The deadlines are the server's own timers on its event loop (no render runs there), so a cut-off
@@ -135,12 +136,7 @@ def test_chunked_upload_over_the_limit_is_stopped(server):
             sent += len(chunk)
     except OSError:
         pass  # the server closed the connection
-    answer = b""
-    try:
-        while data := sock.recv(65536):
-            answer += data
-    except OSError:
-        pass
+    answer = read_all(sock)
     sock.close()
     time.sleep(0.2)
     body_after, read_after = counters(server)
